@@ -1,0 +1,86 @@
+"""Type stub for the Rust extension `crackle._core` (crates/crackle-py).
+
+This is the contract between the Rust core and the Python package. All arrays are numpy.
+Errors raised by the core arrive as `ValueError` (bad input: mesh, parameters) or
+`RuntimeError` (a simulation that went numerically wrong); the message names the problem.
+"""
+
+from typing import Callable, Optional, TypedDict
+
+import numpy as np
+import numpy.typing as npt
+
+__version__: str
+
+class ParamSpec(TypedDict):
+    name: str  # e.g. "toughness"
+    symbol: str  # e.g. "τ"
+    default: float  # integer-valued params carry an integral float
+    kind: str  # "float" | "int"
+    equation: str  # e.g. "5.2" ("" where none)
+    doc: str  # one line
+
+def param_specs() -> list[ParamSpec]:
+    """Every simulation parameter (Table 8.1 and the extras of DESIGN §4), in a stable order."""
+
+class MeshReport(TypedDict):
+    vertices_in: int
+    faces_in: int
+    merged_vertices: int  # exact duplicates merged
+    vertices: int
+    faces: int
+    boundary_loops: int
+    min_angle_deg: float
+    mean_edge: float
+
+def check_mesh(vertices: npt.NDArray[np.float64], faces: npt.NDArray[np.int64]) -> MeshReport:
+    """Validate a triangle soup as the core would; raises ValueError naming the first
+    offending element (non-manifold edge/vertex, zero-area triangle, NaN/inf, bad index)."""
+
+class Result(TypedDict):
+    # the cracked surface, in INPUT units
+    vertices: npt.NDArray[np.float64]  # (V, 3)
+    faces: npt.NDArray[np.uint32]  # (F, 3), counter-clockwise as input
+    origin: npt.NDArray[np.uint32]  # (V,) node id of each vertex copy
+    face_stress: npt.NDArray[np.float64]  # (F, 6) world-space sxx sxy sxz syy syz szz
+    crack_sides: npt.NDArray[np.uint32]  # (S, 4) vertex1 vertex2 set iteration: one row per side
+    # the crack network, one node per origin, in INPUT units
+    nodes: npt.NDArray[np.float64]  # (N, 3)
+    normals: npt.NDArray[np.float64]  # (N, 3) unit normals per node
+    edges: npt.NDArray[np.uint32]  # (E, 4) node_i node_j set iteration
+    tips: npt.NDArray[np.uint32]  # node ids of crack tips inside the surface
+    outline: list[npt.NDArray[np.uint32]]  # the surface's own boundary loops, as node ids
+    displacement: npt.NDArray[np.float64]  # (V, 3) accumulated relaxation displacement D (6.2)
+    area: float  # surface area, input units
+    scale: float  # simulation units per input unit
+    counts: dict[str, int]  # triangles_in, triangles_out, vertices_out, crack_edges, crack_events,
+    #                         noops, iterations, tips
+    seconds: dict[str, float]  # setup, relax, separation, crack, total (the core's phases)
+    stability_dt: float  # estimated stability limit 2/lambda_max of the relaxation (sim units)
+
+class Simulation:
+    def __init__(
+        self,
+        vertices: npt.NDArray[np.float64],
+        faces: npt.NDArray[np.int64],
+        params: dict[str, float],
+        seed: int = 0,
+        fixed: Optional[npt.NDArray[np.bool_]] = None,
+        threads: int = 0,
+    ) -> None:
+        """Validates the mesh and params (ValueError otherwise), scales the mesh so its mean
+        edge is 0.75 (simulation units), initialises the stress field. threads=0: all cores."""
+    @property
+    def iteration(self) -> int: ...
+    @property
+    def done(self) -> bool: ...
+    @property
+    def warnings(self) -> list[str]: ...  # e.g. relax_rate above the stability limit
+    def step(self) -> bool:
+        """One iteration (crack up to eta nodes, relax R steps, per-iteration updates).
+        Returns False once the run is over (N_T reached or early stop)."""
+    def run(self, callback: Optional[Callable[[int, int], None]] = None) -> None:
+        """Steps until done; callback(iteration, total_iterations) after each iteration."""
+    def result(self) -> Result: ...
+    def validate(self) -> None:
+        """Full topology check of the current mesh; raises RuntimeError naming the problem."""
