@@ -1,3 +1,32 @@
-"""crackle: surface crack patterns on triangle meshes (Iben 2007, *Generating Surface Crack Patterns*)."""
+"""crackle: surface crack patterns on triangle meshes (Iben 2007, *Generating Surface Crack Patterns*).
+
+    import crackle
+    sim = crackle.Simulation("builtin:plane?triangles=2000", crackle.presets.load("mud"), seed=1)
+    sim.run(); sim.result().save("out")
+"""
 
 __version__ = "0.1.0"
+
+
+class CrackleError(ValueError):
+    """An error found in Python (bad input file, unknown parameter, bad value).
+    Errors found by the Rust core arrive as ValueError / RuntimeError with its message."""
+
+
+__all__ = ["CrackleError", "Simulation", "Result", "load", "presets", "meshes", "params", "__version__"]
+
+
+def __getattr__(name):  # lazy: `import crackle` works before the Rust extension is built
+    import importlib
+
+    if name in ("Simulation", "Result"):
+        from crackle import simulation
+
+        return getattr(simulation, name)
+    if name == "load":
+        from crackle.io import load
+
+        return load
+    if name in ("presets", "meshes", "params", "io", "crackmap", "simulation", "cli", "analyze"):
+        return importlib.import_module(f"crackle.{name}")
+    raise AttributeError(f"module 'crackle' has no attribute {name!r}")

@@ -1,0 +1,5 @@
+"""``python -m crackle`` is the ``crackle`` command."""
+
+from crackle.cli import main
+
+main()

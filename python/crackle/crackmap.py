@@ -1,0 +1,84 @@
+"""crackmap.png: the crack network drawn flat (DESIGN §4 output folder).
+
+Planar meshes are drawn top-down (orthographic along their normal; a mesh in a plane z = const
+is drawn with x to the right and y up); other meshes are projected orthographically along
+their smallest principal axis. Crack edges black, the surface's boundary loops thin grey,
+white background, antialiased by drawing at twice the size and downsampling.
+"""
+
+from __future__ import annotations
+
+import io as _io
+import os
+from typing import Any, Mapping
+
+import numpy as np
+
+SIZE = 1024  # pixels on the long side
+SUPERSAMPLE = 2
+
+
+def projection(points: np.ndarray) -> tuple[np.ndarray, bool]:
+    """(2D coordinates, planar?) for (N, 3) points. For points in a plane z = const the axes are
+    x and y; otherwise the two largest principal axes (signs fixed so the result is stable)."""
+    p = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    if len(p) == 0:
+        return np.zeros((0, 2)), True
+    extent = float(np.ptp(p, axis=0).max()) or 1.0
+    if np.ptp(p[:, 2]) <= 1e-9 * extent:
+        return p[:, :2].copy(), True
+    c = p - p.mean(axis=0)
+    _, s, vt = np.linalg.svd(c, full_matrices=False)
+    for i in range(3):  # deterministic signs: largest component of each axis positive
+        if vt[i, np.argmax(np.abs(vt[i]))] < 0:
+            vt[i] = -vt[i]
+    planar = bool(s[-1] <= 1e-9 * max(s[0], 1e-300) * np.sqrt(len(p)))
+    uv = c @ vt[:2].T
+    return uv, planar
+
+
+def draw(result: Mapping[str, Any], size: int = SIZE):
+    """The crack map of a result as a PIL image (RGB)."""
+    from PIL import Image, ImageDraw
+
+    nodes = np.asarray(result["nodes"], dtype=np.float64).reshape(-1, 3)
+    edges = np.asarray(result["edges"], dtype=np.int64).reshape(-1, 4)
+    uv, _ = projection(nodes if len(nodes) else np.asarray(result["vertices"]).reshape(-1, 3))
+    if len(uv) == 0:
+        return Image.new("RGB", (size, size), "white")
+    lo, hi = uv.min(axis=0), uv.max(axis=0)
+    span = np.maximum(hi - lo, 1e-12)
+    big = size * SUPERSAMPLE
+    margin = 0.02 * big
+    k = (big - 2 * margin) / span.max()
+    w = max(1, int(round(span[0] * k + 2 * margin)))
+    h = max(1, int(round(span[1] * k + 2 * margin)))
+    # image y grows downward: flip so +y is up
+    px = np.empty_like(uv)
+    px[:, 0] = margin + (uv[:, 0] - lo[0]) * k
+    px[:, 1] = h - (margin + (uv[:, 1] - lo[1]) * k)
+    img = Image.new("L", (w, h), 255)
+    d = ImageDraw.Draw(img)
+    outline_w = max(1, SUPERSAMPLE)
+    for loop in result["outline"]:
+        ids = np.asarray(loop, dtype=np.int64)
+        if len(ids) >= 2:
+            pts = [tuple(q) for q in px[np.r_[ids, ids[:1]]].tolist()]
+            d.line(pts, fill=150, width=outline_w)
+    crack_w = max(1, int(round(1.5 * SUPERSAMPLE)))
+    for i, j in edges[:, :2].tolist():
+        d.line([tuple(px[i]), tuple(px[j])], fill=0, width=crack_w)
+    small = img.resize((max(1, w // SUPERSAMPLE), max(1, h // SUPERSAMPLE)), Image.LANCZOS)
+    return small.convert("RGB")
+
+
+def png_bytes(result: Mapping[str, Any], size: int = SIZE) -> bytes:
+    buf = _io.BytesIO()
+    draw(result, size).save(buf, format="PNG", optimize=False)
+    return buf.getvalue()
+
+
+def write(path: str | os.PathLike, result: Mapping[str, Any], size: int = SIZE):
+    from crackle.io import atomic_write
+
+    return atomic_write(path, png_bytes(result, size))

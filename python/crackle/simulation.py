@@ -1,0 +1,199 @@
+"""The Python face of the simulation: ``crackle.Simulation`` and ``crackle.Result``.
+
+    sim = crackle.Simulation("builtin:plane?triangles=2000", {"toughness": 0.1}, seed=1)
+    sim.run()
+    res = sim.result()          # numpy arrays as attributes: res.vertices, res.edges, ...
+    res.save("out")             # the output folder (DESIGN §4)
+
+Errors found by the Rust core arrive unchanged (ValueError / RuntimeError with the core's
+message); errors found here are :class:`crackle.CrackleError` (a ValueError).
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+import time
+from collections.abc import Mapping
+from typing import Any, Callable, Iterator
+
+import numpy as np
+
+from crackle import CrackleError
+from crackle import params as _params
+
+#: the keys of a core result (crackle/_core.pyi, class Result)
+RESULT_KEYS = (
+    "vertices", "faces", "origin", "face_stress", "crack_sides", "nodes", "normals", "edges",
+    "tips", "outline", "displacement", "area", "scale", "counts", "seconds", "stability_dt",
+)
+
+
+def as_mesh(mesh: Any):
+    """A :class:`crackle.meshes.Mesh` from a Mesh, a (vertices, faces) pair, a ``builtin:``
+    spec or a mesh file path."""
+    from crackle import meshes
+
+    if isinstance(mesh, meshes.Mesh):
+        return mesh
+    if isinstance(mesh, (str, os.PathLike)):
+        text = os.fspath(mesh)
+        if text.startswith("builtin:"):
+            return meshes.from_spec(text)
+        from crackle.io import load
+
+        return load(text)
+    if isinstance(mesh, tuple) and len(mesh) == 2:
+        v = np.ascontiguousarray(mesh[0], dtype=np.float64)
+        f = np.asarray(mesh[1])
+        if v.ndim != 2 or v.shape[1] != 3:
+            raise CrackleError(f"vertices must be an (N, 3) array, got shape {v.shape}")
+        if f.ndim != 2 or f.shape[1] != 3:
+            raise CrackleError(f"faces must be an (M, 3) array of triangles, got shape {f.shape}")
+        if not np.issubdtype(f.dtype, np.integer):
+            raise CrackleError(f"faces must hold integer vertex indices, got dtype {f.dtype}")
+        return meshes.Mesh(vertices=v, faces=np.ascontiguousarray(f, dtype=np.int64), source="arrays")
+    raise CrackleError(
+        f"mesh must be a crackle.meshes.Mesh, a (vertices, faces) pair, a 'builtin:' spec or a file path, "
+        f"got {type(mesh).__name__}"
+    )
+
+
+class Result(Mapping):
+    """A finished (or current) simulation state: the core's arrays as attributes and keys
+    (``vertices faces origin face_stress crack_sides nodes normals edges tips outline
+    displacement area scale counts seconds stability_dt``) plus what a re-run needs
+    (``config``, ``seed``, ``mesh_source``)."""
+
+    def __init__(self, data: Mapping[str, Any], config: Mapping[str, Any] | None = None, seed: int = 0,
+                 mesh_source: str = "", seconds: Mapping[str, float] | None = None):
+        self._data = dict(data)
+        self.config = dict(config) if config is not None else {"params": {}}
+        self.seed = int(seed)
+        self.mesh_source = mesh_source
+        #: timings of the whole run so far: python phases (mesh) + the core's phases + total
+        self.timings = dict(seconds if seconds is not None else self._data.get("seconds", {}))
+
+    def __getitem__(self, key: str) -> Any:
+        return self._data[key]
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self._data)
+
+    def __len__(self) -> int:
+        return len(self._data)
+
+    def __getattr__(self, name: str) -> Any:
+        data = self.__dict__.get("_data")
+        if data is not None and name in data:
+            return data[name]
+        raise AttributeError(f"Result has no attribute {name!r}")
+
+    def __dir__(self):
+        return sorted(set(super().__dir__()) | set(self._data))
+
+    def __repr__(self) -> str:
+        c = self._data.get("counts", {})
+        return (f"<crackle.Result {c.get('triangles_out', '?')} triangles, {c.get('crack_edges', '?')} crack edges, "
+                f"{c.get('iterations', '?')} iterations>")
+
+    def save(self, out_dir: str | os.PathLike):
+        """Writes the output folder (cracked.ply, cracks.json, params.toml, summary.json,
+        crackmap.png); returns {file name: path}."""
+        from crackle import io
+
+        return io.save(out_dir, self, self.config, self.seed, self.mesh_source, self.timings)
+
+
+def _progress_callback(progress: Any):
+    """(callback or None, context manager) for Simulation.run's ``progress`` argument."""
+    import contextlib
+
+    if progress is None:
+        progress = sys.stderr.isatty()
+    if callable(progress):
+        return progress, contextlib.nullcontext()
+    if not progress:
+        return None, contextlib.nullcontext()
+    from rich.console import Console
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
+    bar = Progress(TextColumn("cracking"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
+                   console=Console(stderr=True), transient=True)
+    task = bar.add_task("cracking", total=None)
+
+    def cb(i: int, total: int) -> None:
+        bar.update(task, completed=i, total=total)
+
+    return cb, bar
+
+
+class Simulation:
+    """A crack simulation on a mesh (wraps ``crackle._core.Simulation``).
+
+    ``mesh``: a :class:`crackle.meshes.Mesh`, a (vertices, faces) pair, a ``builtin:`` spec or a
+    file path. ``params``: None (defaults), a dict of parameter overrides, or a resolved
+    configuration such as ``crackle.presets.load("mud")``. ``fixed``: optional per-vertex bools.
+    """
+
+    def __init__(self, mesh: Any, params: Mapping[str, Any] | None = None, seed: int = 0,
+                 fixed: Any = None, threads: int = 0):
+        t0 = time.perf_counter()
+        if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+            raise CrackleError(f"seed must be a non-negative integer, got {seed!r}")
+        self.config = _params.simulation_params(params)
+        self.seed = int(seed)
+        self.mesh = as_mesh(mesh)
+        t_mesh = time.perf_counter()
+        core = _params.core()
+        vertices = np.ascontiguousarray(self.mesh.vertices, dtype=np.float64)
+        faces = np.ascontiguousarray(self.mesh.faces, dtype=np.int64)
+        if fixed is not None:
+            fixed = np.ascontiguousarray(fixed, dtype=bool).reshape(-1)
+            if len(fixed) != len(vertices):
+                raise CrackleError(f"fixed has {len(fixed)} entries for {len(vertices)} vertices")
+        self._sim = core.Simulation(vertices, faces, _params.as_core_params(self.config),
+                                    seed=self.seed, fixed=fixed, threads=threads)
+        self._t0 = t0
+        self._seconds_mesh = t_mesh - t0
+
+    # the core's state
+    @property
+    def iteration(self) -> int:
+        return self._sim.iteration
+
+    @property
+    def done(self) -> bool:
+        return self._sim.done
+
+    @property
+    def warnings(self) -> list[str]:
+        """The core's warnings (e.g. relax_rate above the estimated stability limit)."""
+        return list(self._sim.warnings)
+
+    @property
+    def mesh_source(self) -> str:
+        return getattr(self.mesh, "source", "") or ""
+
+    def step(self) -> bool:
+        """One iteration; False once the run is over."""
+        return self._sim.step()
+
+    def run(self, progress: bool | Callable[[int, int], None] | None = None) -> "Simulation":
+        """Steps until done. ``progress``: None shows a rich progress bar when stderr is a
+        terminal, True always, False never; a callable gets (iteration, total) per iteration."""
+        cb, ctx = _progress_callback(progress)
+        with ctx:
+            self._sim.run(cb)
+        return self
+
+    def validate(self) -> None:
+        self._sim.validate()
+
+    def result(self) -> Result:
+        data = self._sim.result()
+        core_seconds = dict(data.get("seconds", {}))
+        seconds = {"mesh": self._seconds_mesh}
+        seconds.update({k: v for k, v in core_seconds.items() if k != "total"})
+        seconds["total"] = time.perf_counter() - self._t0
+        return Result(data, self.config, self.seed, self.mesh_source, seconds)
