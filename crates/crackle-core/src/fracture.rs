@@ -1,0 +1,188 @@
+//! Crack insertion at a failing node (thesis Chapter 5, Figs. 5.1–5.3, eqs. 5.2–5.3).
+//!
+//! The crack plane through the node, with normal n̂⁺ projected into the tangent plane, cuts
+//! the node's fan in up to two branches. Each branch follows an existing edge within θ₁,
+//! is dropped within θ₂ of an existing crack (no back-cracking), snaps to the nearer end of
+//! the crossed edge when the crossing lies within `edge_snap` of it, and otherwise splits
+//! the crossed edge. The branch edges then become crack edges in one `crack_edges` call.
+
+use crate::mesh::{cross, dot, lerp, next, normalize, prev, sub, CrackTag, Mesh};
+use crate::sim::Attrs;
+use crate::tensor::{add3, outer};
+
+/// Angles and factors of a crack event.
+#[derive(Clone, Copy, Debug)]
+pub struct CrackSettings {
+    pub tau: f64,
+    pub alpha: f64,
+    pub boost: f64,
+    pub cos_snap: f64,
+    pub cos_back: f64,
+    pub edge_snap: f64,
+}
+
+/// What a crack event did.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Event {
+    /// Branch ends that became crack tips, and ends that became junctions.
+    Cracked { tips: Vec<u32>, junctions: Vec<u32> },
+    /// No branch survived (all dropped, or the plane misses the open fan).
+    NoOp,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq)]
+enum Branch {
+    /// Crack the existing edge from the node to this ring vertex.
+    Follow(u32),
+    /// Split this link half-edge (opposite the node) at t, crack node → new vertex.
+    Split(u32, f64),
+}
+
+/// Area-weighted normal of v's fan.
+pub fn vertex_normal(mesh: &Mesh, v: u32) -> [f64; 3] {
+    let mut n = [0.0; 3];
+    for h in mesh.outgoing(v) {
+        let p = mesh.face_pos(h / 3);
+        let c = cross(&sub(&p[1], &p[0]), &sub(&p[2], &p[0]));
+        for i in 0..3 {
+            n[i] += c[i];
+        }
+    }
+    normalize(&n)
+}
+
+/// The branches of a crack through node n whose crack plane has (tangent) normal d.
+fn branches(mesh: &Mesh, n: u32, d: &[f64; 3], c: &[f64; 3], s: &CrackSettings) -> Vec<Branch> {
+    let pn = mesh.pos[n as usize];
+    let ring: Vec<u32> = mesh.outgoing(n).collect();
+    // Spokes: (ring vertex, edge is boundary).
+    let mut spokes: Vec<(u32, bool)> = ring.iter().map(|&h| (mesh.head(h), mesh.is_boundary(h))).collect();
+    if mesh.is_boundary(ring[0]) {
+        let last = *ring.last().unwrap();
+        spokes.push((mesh.vert(prev(last)), true));
+    }
+    let dir = |v: u32| normalize(&sub(&mesh.pos[v as usize], &pn));
+    let spoke_dirs: Vec<[f64; 3]> = spokes.iter().map(|&(r, _)| dir(r)).collect();
+    // Best crossing per side of the node along c.
+    let mut best: [Option<(f64, u32, f64, [f64; 3])>; 2] = [None, None];
+    for &h in &ring {
+        let link = next(h);
+        let x = mesh.vert(link);
+        let y = mesh.head(link);
+        let px = mesh.pos[x as usize];
+        let py = mesh.pos[y as usize];
+        let sx = dot(d, &sub(&px, &pn));
+        let sy = dot(d, &sub(&py, &pn));
+        if sx == sy || (sx > 0.0 && sy > 0.0) || (sx < 0.0 && sy < 0.0) {
+            continue;
+        }
+        let t = sx / (sx - sy);
+        let w = normalize(&sub(&lerp(&px, &py, t), &pn));
+        let a = dot(c, &w);
+        let side = usize::from(a < 0.0);
+        if best[side].map_or(true, |b| a.abs() > b.0) {
+            best[side] = Some((a.abs(), link, t, w));
+        }
+    }
+    let mut out: Vec<Branch> = Vec::new();
+    for (_, link, t, w) in best.into_iter().flatten() {
+        // No back-cracking: too close to a crack (or the outline) at n.
+        let near_crack = spokes
+            .iter()
+            .zip(&spoke_dirs)
+            .any(|(&(_, bnd), sd)| bnd && dot(&w, sd) > s.cos_back);
+        if near_crack {
+            continue;
+        }
+        let spoke_of = |v: u32| spokes.iter().position(|&(r, _)| r == v);
+        let follow = |v: u32| -> Option<Branch> {
+            let i = spoke_of(v)?;
+            (!spokes[i].1).then_some(Branch::Follow(v))
+        };
+        let (bi, bc) = spoke_dirs
+            .iter()
+            .enumerate()
+            .map(|(i, sd)| (i, dot(&w, sd)))
+            .fold((0, f64::NEG_INFINITY), |a, b| if b.1 > a.1 { b } else { a });
+        let b = if bc > s.cos_snap {
+            follow(spokes[bi].0)
+        } else if t < s.edge_snap {
+            follow(mesh.vert(link))
+        } else if t > 1.0 - s.edge_snap {
+            follow(mesh.head(link))
+        } else {
+            Some(Branch::Split(link, t))
+        };
+        if let Some(b) = b {
+            if !out.contains(&b) {
+                out.push(b);
+            }
+        }
+    }
+    out
+}
+
+/// Cracks node n (Fig. 5.1) whose effective separation tensor has largest eigenvalue
+/// `vplus` with unit eigenvector `nplus`. Hands α·v*·n̂⁺n̂⁺ᵀ (eqs. 5.2–5.3, v* = v⁺ − τ +
+/// boost) to each new tip, clears the residual of every vertex the crack splits, and
+/// records touched faces in `at.dirty`.
+pub fn crack_node(
+    mesh: &mut Mesh,
+    at: &mut Attrs,
+    n: u32,
+    vplus: f64,
+    nplus: [f64; 3],
+    s: &CrackSettings,
+    tag: CrackTag,
+) -> Event {
+    let normal = vertex_normal(mesh, n);
+    let d = sub(&nplus, &crate::mesh::scale(&normal, dot(&nplus, &normal)));
+    if crate::mesh::norm(&d) < 1e-6 {
+        return Event::NoOp;
+    }
+    let d = normalize(&d);
+    let c = cross(&normal, &d);
+    let plan = branches(mesh, n, &d, &c, s);
+    if plan.is_empty() {
+        return Event::NoOp;
+    }
+    let mut edges = Vec::with_capacity(2);
+    let mut ends = Vec::with_capacity(2);
+    for b in plan {
+        let (end, was_interior) = match b {
+            Branch::Follow(r) => (r, !mesh.is_boundary_vertex(r)),
+            Branch::Split(link, t) => {
+                let on_boundary = mesh.is_boundary(link);
+                (mesh.split_edge(link, t, at), !on_boundary)
+            }
+        };
+        match mesh.find_halfedge(n, end) {
+            Some(h) if mesh.can_mark_crack(h) => {
+                edges.push(h);
+                ends.push((end, was_interior));
+            }
+            _ => {}
+        }
+    }
+    if edges.is_empty() {
+        return Event::NoOp;
+    }
+    at.touched.push(n);
+    at.touched.extend(ends.iter().map(|&(e, _)| e));
+    mesh.crack_edges(&edges, tag, at);
+    let vstar = (vplus - s.tau + s.boost).max(0.0);
+    let res = outer(&nplus);
+    at.rho[n as usize] = [0.0; 6];
+    let mut tips = Vec::new();
+    let mut junctions = Vec::new();
+    for (e, was_interior) in ends {
+        if was_interior {
+            add3(&mut at.rho[e as usize], &res, s.alpha * vstar);
+            tips.push(e);
+        } else {
+            at.rho[e as usize] = [0.0; 6];
+            junctions.push(e);
+        }
+    }
+    Event::Cracked { tips, junctions }
+}

@@ -1,0 +1,203 @@
+//! Stress relaxation (thesis §4.1, eqs. 4.1–4.7): passes over contiguous arrays.
+//!
+//! One explicit step: corner forces f_j = −A E σ b_j per triangle (eq. 3.1, reduced), node
+//! forces F_n by a CSR gather over the node's corners (no scattered adds, so the result is
+//! independent of the thread count), virtual displacement Δp_n = Δt F_n (eq. 4.1; zero at
+//! fixed nodes), and the stress update σ += ½(L + Lᵀ) with L = Eᵀ Σ_j Δp_j b_jᵀ, the
+//! linearised Green strain that eq. 4.6 intends (stress = strain, constant 1).
+
+use crate::element::Element;
+use crate::tensor::Sym2;
+use rayon::prelude::*;
+
+/// Node → corner lists (corner c = 3f + j), rebuilt once per iteration after cracking.
+#[derive(Clone, Debug, Default)]
+pub struct Csr {
+    pub start: Vec<u32>,
+    pub corners: Vec<u32>,
+}
+
+impl Csr {
+    pub fn build(face_vertices: &[u32], n_vertices: usize) -> Csr {
+        let mut start = vec![0u32; n_vertices + 1];
+        for &v in face_vertices {
+            start[v as usize + 1] += 1;
+        }
+        for i in 0..n_vertices {
+            start[i + 1] += start[i];
+        }
+        let mut fill = start.clone();
+        let mut corners = vec![0u32; face_vertices.len()];
+        for (c, &v) in face_vertices.iter().enumerate() {
+            corners[fill[v as usize] as usize] = c as u32;
+            fill[v as usize] += 1;
+        }
+        Csr { start, corners }
+    }
+    #[inline]
+    pub fn of(&self, v: usize) -> &[u32] {
+        &self.corners[self.start[v] as usize..self.start[v + 1] as usize]
+    }
+    pub fn n_vertices(&self) -> usize {
+        self.start.len() - 1
+    }
+}
+
+const CHUNK: usize = 1024;
+
+/// Corner forces of every triangle (eq. 3.1), three per face.
+pub fn corner_forces(el: &[Element], sigma: &[Sym2], out: &mut [[f64; 3]]) {
+    out.par_chunks_mut(3 * CHUNK).enumerate().for_each(|(ci, chunk)| {
+        let f0 = ci * CHUNK;
+        for (k, fc) in chunk.chunks_mut(3).enumerate() {
+            let e = &el[f0 + k];
+            let s = &sigma[f0 + k];
+            for j in 0..3 {
+                fc[j] = crate::stress::corner_force(e, s, j);
+            }
+        }
+    });
+}
+
+/// Node forces F_n = Σ corners, then Δp_n = Δt F_n (zero where fixed); also accumulates
+/// the widening displacement D_n += γ F_n (eq. 6.2) when `disp` is given.
+pub fn gather(
+    csr: &Csr,
+    corner_f: &[[f64; 3]],
+    fixed: &[bool],
+    dt: f64,
+    gamma: f64,
+    dp: &mut [[f64; 3]],
+    disp: Option<&mut [[f64; 3]]>,
+) {
+    dp.par_chunks_mut(CHUNK).enumerate().for_each(|(ci, chunk)| {
+        for (k, d) in chunk.iter_mut().enumerate() {
+            let v = ci * CHUNK + k;
+            if fixed[v] {
+                *d = [0.0; 3];
+                continue;
+            }
+            let mut f = [0.0; 3];
+            for &c in csr.of(v) {
+                let x = corner_f[c as usize];
+                f[0] += x[0];
+                f[1] += x[1];
+                f[2] += x[2];
+            }
+            *d = f;
+        }
+    });
+    if let Some(disp) = disp {
+        disp.par_chunks_mut(CHUNK).zip(dp.par_chunks(CHUNK)).for_each(|(dc, fc)| {
+            for (d, f) in dc.iter_mut().zip(fc) {
+                for i in 0..3 {
+                    d[i] += gamma * f[i];
+                }
+            }
+        });
+    }
+    dp.par_chunks_mut(CHUNK).for_each(|c| {
+        for d in c.iter_mut() {
+            for x in d.iter_mut() {
+                *x *= dt;
+            }
+        }
+    });
+}
+
+/// σ += ½(L + Lᵀ), L = Σ_j (Eᵀ Δp_j) b_jᵀ (eqs. 4.5–4.7, linearised).
+pub fn apply_strain(el: &[Element], face_vertices: &[u32], dp: &[[f64; 3]], sigma: &mut [Sym2]) {
+    sigma.par_chunks_mut(CHUNK).enumerate().for_each(|(ci, chunk)| {
+        for (k, s) in chunk.iter_mut().enumerate() {
+            let f = ci * CHUNK + k;
+            let e = &el[f];
+            let (mut lxx, mut lxy, mut lyx, mut lyy) = (0.0, 0.0, 0.0, 0.0);
+            for j in 0..3 {
+                let d = dp[face_vertices[3 * f + j] as usize];
+                let qx = e.u[0] * d[0] + e.u[1] * d[1] + e.u[2] * d[2];
+                let qy = e.v[0] * d[0] + e.v[1] * d[1] + e.v[2] * d[2];
+                let b = e.b[j];
+                lxx += qx * b[0];
+                lxy += qx * b[1];
+                lyx += qy * b[0];
+                lyy += qy * b[1];
+            }
+            s[0] += lxx;
+            s[1] += 0.5 * (lxy + lyx);
+            s[2] += lyy;
+        }
+    });
+}
+
+/// Scratch buffers for relaxation.
+#[derive(Default)]
+pub struct Relaxer {
+    pub corner_f: Vec<[f64; 3]>,
+    pub dp: Vec<[f64; 3]>,
+}
+
+impl Relaxer {
+    /// One explicit relaxation step.
+    #[allow(clippy::too_many_arguments)]
+    pub fn step(
+        &mut self,
+        csr: &Csr,
+        el: &[Element],
+        face_vertices: &[u32],
+        fixed: &[bool],
+        dt: f64,
+        gamma: f64,
+        sigma: &mut [Sym2],
+        disp: Option<&mut [[f64; 3]]>,
+    ) {
+        self.corner_f.resize(face_vertices.len(), [0.0; 3]);
+        self.dp.resize(csr.n_vertices(), [0.0; 3]);
+        corner_forces(el, sigma, &mut self.corner_f);
+        gather(csr, &self.corner_f, fixed, dt, gamma, &mut self.dp, disp);
+        apply_strain(el, face_vertices, &self.dp, sigma);
+    }
+
+    /// λ_max of the relaxation operator K (σ ↦ strain of the displacement its forces cause,
+    /// with Δt = 1) by power iteration in the area-weighted inner product, where K is
+    /// self-adjoint and negative semi-definite; explicit steps are stable for Δt < 2/λ_max.
+    pub fn lambda_max(
+        &mut self,
+        csr: &Csr,
+        el: &[Element],
+        face_vertices: &[u32],
+        fixed: &[bool],
+        iterations: usize,
+        seed: u64,
+    ) -> f64 {
+        use rand::{Rng, SeedableRng};
+        let nf = el.len();
+        let mut rng = rand_pcg::Pcg64::seed_from_u64(seed);
+        let mut x: Vec<Sym2> = (0..nf).map(|_| [rng.gen::<f64>() - 0.5, rng.gen::<f64>() - 0.5, rng.gen::<f64>() - 0.5]).collect();
+        let norm = |s: &[Sym2]| -> f64 {
+            s.iter().zip(el).map(|(s, e)| e.area * (s[0] * s[0] + 2.0 * s[1] * s[1] + s[2] * s[2])).sum::<f64>().sqrt()
+        };
+        let mut lambda = 0.0;
+        for _ in 0..iterations {
+            let n0 = norm(&x);
+            if n0 == 0.0 {
+                return 0.0;
+            }
+            for s in x.iter_mut() {
+                for c in s.iter_mut() {
+                    *c /= n0;
+                }
+            }
+            // y = K x: apply a unit step to a copy and subtract.
+            let mut y = x.clone();
+            self.step(csr, el, face_vertices, fixed, 1.0, 0.0, &mut y, None);
+            for (yi, xi) in y.iter_mut().zip(&x) {
+                for c in 0..3 {
+                    yi[c] -= xi[c];
+                }
+            }
+            lambda = norm(&y);
+            x = y;
+        }
+        lambda
+    }
+}

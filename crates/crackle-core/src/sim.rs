@@ -1,0 +1,468 @@
+//! The iteration loop (thesis §3.1, Table 8.1): stress initialisation, cracking by priority,
+//! relaxation, per-iteration shrinkage, early stop.
+
+use crate::element::{self, Element};
+use crate::fracture::{self, CrackSettings, Event};
+use crate::mesh::{lerp, norm, sub, CrackTag, Mesh, MeshObserver};
+use crate::params::Params;
+use crate::relax::{Csr, Relaxer};
+use crate::stress::SeparationAcc;
+use crate::tensor::{add3, max_eigenpair, max_eigenvalue, Sym2, Sym3};
+use crate::Error;
+use rand::{Rng, SeedableRng};
+use rayon::prelude::*;
+use std::cmp::{Ordering, Reverse};
+use std::collections::BinaryHeap;
+use std::time::Instant;
+
+/// The mean edge length meshes are scaled to (DESIGN §3 "Simulation units").
+pub const SIM_MEAN_EDGE: f64 = 0.75;
+/// Iterations without failure, with nothing adding stress, before the run stops early.
+const PATIENCE: u32 = 10;
+
+/// Per-face and per-vertex simulation data; grows with the mesh through `MeshObserver`.
+#[derive(Clone, Debug, Default)]
+pub struct Attrs {
+    /// Per face: stress in the face's basis (tension positive).
+    pub sigma: Vec<Sym2>,
+    /// Per face: cached element (basis kept by children of a split, §5 / DESIGN).
+    pub el: Vec<Element>,
+    /// Per vertex: residual tensor ρ (eq. 5.3), world space.
+    pub rho: Vec<Sym3>,
+    /// Per vertex: accumulated displacement D (eq. 6.2).
+    pub disp: Vec<[f64; 3]>,
+    pub fixed: Vec<bool>,
+    /// Per vertex: separation-tensor scale s_n (§4.2.4); 1 by default.
+    pub sep_scale: Vec<f64>,
+    /// Faces whose element must be rebuilt.
+    pub dirty: Vec<u32>,
+    /// Vertices whose separation tensor must be refreshed.
+    pub touched: Vec<u32>,
+}
+
+impl MeshObserver for Attrs {
+    fn face_split(&mut self, parent: u32, child: u32) {
+        debug_assert_eq!(child as usize, self.sigma.len());
+        self.sigma.push(self.sigma[parent as usize]);
+        self.el.push(self.el[parent as usize]);
+        self.dirty.push(parent);
+        self.dirty.push(child);
+    }
+    fn edge_split(&mut self, a: u32, b: u32, t: f64, new: u32) {
+        debug_assert_eq!(new as usize, self.rho.len());
+        let (a, b) = (a as usize, b as usize);
+        self.rho.push([0.0; 6]);
+        self.disp.push(lerp(&self.disp[a], &self.disp[b], t));
+        self.fixed.push(self.fixed[a] && self.fixed[b]);
+        self.sep_scale.push(self.sep_scale[a] + t * (self.sep_scale[b] - self.sep_scale[a]));
+        self.touched.push(new);
+    }
+    fn vertex_copied(&mut self, src: u32, copy: u32) {
+        debug_assert_eq!(copy as usize, self.rho.len());
+        let s = src as usize;
+        self.rho.push([0.0; 6]);
+        self.disp.push(self.disp[s]);
+        self.fixed.push(self.fixed[s]);
+        self.sep_scale.push(self.sep_scale[s]);
+        self.touched.push(src);
+        self.touched.push(copy);
+    }
+}
+
+#[derive(Clone, Copy, PartialEq)]
+struct Key(f64, Reverse<u32>);
+impl Eq for Key {}
+impl PartialOrd for Key {
+    fn partial_cmp(&self, o: &Self) -> Option<Ordering> {
+        Some(self.cmp(o))
+    }
+}
+impl Ord for Key {
+    fn cmp(&self, o: &Self) -> Ordering {
+        self.0.total_cmp(&o.0).then(self.1.cmp(&o.1))
+    }
+}
+
+/// Seconds spent per phase.
+#[derive(Clone, Debug, Default)]
+pub struct Timings {
+    pub setup: f64,
+    pub relax: f64,
+    pub separation: f64,
+    pub crack: f64,
+}
+
+/// A running simulation.
+pub struct Simulation {
+    pub mesh: Mesh,
+    pub at: Attrs,
+    pub params: Params,
+    /// Simulation units per input unit.
+    pub scale: f64,
+    pub zeta: f64,
+    pub iteration: u32,
+    pub done: bool,
+    pub crack_events: u64,
+    pub noops: u64,
+    pub triangles_in: usize,
+    pub stability_dt: f64,
+    pub warnings: Vec<String>,
+    pub timings: Timings,
+    rng: rand_pcg::Pcg64,
+    csr: Csr,
+    csr_faces: usize,
+    csr_vertices: usize,
+    relaxer: Relaxer,
+    /// Per vertex: largest eigenvalue of the effective separation tensor.
+    vplus: Vec<f64>,
+    /// Per vertex: v⁺ at which a no-op happened (the node sleeps until it grows 5% past it).
+    dormant: Vec<f64>,
+    heap: BinaryHeap<Key>,
+    quiet: u32,
+    pool: rayon::ThreadPool,
+}
+
+impl Simulation {
+    /// Validates the inputs, scales the mesh to simulation units (mean edge 0.75), builds
+    /// elements and ζ (eq. 5.4), estimates the stability limit, initialises the stress field
+    /// (uniform shrinkage with noise, eqs. 4.8, 4.13–4.14) and the queue.
+    pub fn new(
+        positions: &[[f64; 3]],
+        faces: &[[i64; 3]],
+        params: Params,
+        seed: u64,
+        fixed: Option<&[bool]>,
+        threads: usize,
+    ) -> Result<Simulation, Error> {
+        let t0 = Instant::now();
+        params.validate()?;
+        if let Some(f) = fixed {
+            if f.len() != positions.len() {
+                return Err(Error::Input(format!(
+                    "fixed mask has {} entries but the mesh has {} vertices",
+                    f.len(),
+                    positions.len()
+                )));
+            }
+        }
+        let (mut mesh, report) = Mesh::from_triangles(positions, faces)?;
+        let mean_edge = mean_edge_length(&mesh);
+        let scale = SIM_MEAN_EDGE / mean_edge;
+        for p in mesh.pos.iter_mut() {
+            *p = p.map(|x| x * scale);
+        }
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .map_err(|e| Error::Input(format!("cannot start {threads} threads: {e}")))?;
+        let nf = mesh.n_faces();
+        let nv = mesh.n_vertices();
+        // A merged vertex is fixed if any of its input copies is.
+        let mut fixed_v = vec![false; nv];
+        if let Some(f) = fixed {
+            for (i, &m) in report.input_to_mesh.iter().enumerate() {
+                if m != crate::mesh::NONE && f[i] {
+                    fixed_v[m as usize] = true;
+                }
+            }
+        }
+        let mut el = Vec::with_capacity(nf);
+        let mut sing = Vec::with_capacity(nf);
+        for f in 0..nf as u32 {
+            let p = mesh.face_pos(f);
+            let (u, v) = element::initial_basis(&p);
+            sing.push(element::beta_max_singular(&p, &u, &v));
+            el.push((p, u, v));
+        }
+        let zeta = element::clamp_threshold(&sing, params.beta_clamp);
+        let el: Vec<Element> = el.into_iter().map(|(p, u, v)| element::build(&p, u, v, zeta)).collect();
+        let at = Attrs {
+            sigma: vec![[0.0; 3]; nf],
+            el,
+            rho: vec![[0.0; 6]; nv],
+            disp: vec![[0.0; 3]; nv],
+            fixed: fixed_v,
+            sep_scale: vec![1.0; nv],
+            dirty: Vec::new(),
+            touched: Vec::new(),
+        };
+        let mut sim = Simulation {
+            triangles_in: nf,
+            mesh,
+            at,
+            scale,
+            zeta,
+            iteration: 0,
+            done: false,
+            crack_events: 0,
+            noops: 0,
+            stability_dt: f64::INFINITY,
+            warnings: Vec::new(),
+            timings: Timings::default(),
+            rng: rand_pcg::Pcg64::seed_from_u64(seed),
+            csr: Csr::default(),
+            csr_faces: usize::MAX,
+            csr_vertices: usize::MAX,
+            relaxer: Relaxer::default(),
+            vplus: Vec::new(),
+            dormant: vec![f64::NEG_INFINITY; nv],
+            heap: BinaryHeap::new(),
+            quiet: 0,
+            params,
+            pool,
+        };
+        sim.ensure_csr();
+        let lambda = sim.pool.install(|| {
+            let fv = sim.mesh.face_vertices().to_vec();
+            sim.relaxer.lambda_max(&sim.csr, &sim.at.el, &fv, &sim.at.fixed, 60, seed ^ 0x5eed)
+        });
+        sim.stability_dt = if lambda > 0.0 { 2.0 / lambda } else { f64::INFINITY };
+        if sim.params.relax_rate > sim.stability_dt {
+            sim.warnings.push(format!(
+                "relax_rate Δt = {} is above the stability limit ≈ {:.4} (2/λ_max of the relaxation \
+                 on this mesh): relaxation will diverge; lower relax_rate and raise relax_steps instead",
+                sim.params.relax_rate, sim.stability_dt
+            ));
+        }
+        let c0 = sim.params.initial_shrinkage;
+        sim.add_shrinkage(c0);
+        sim.refresh_all();
+        sim.timings.setup = t0.elapsed().as_secs_f64();
+        Ok(sim)
+    }
+
+    /// σ += (c + r₁) I and σ_xy += r₂ in every triangle's own frame (eqs. 4.8, 4.13, 4.14);
+    /// r₁ ~ U[0, χ], r₂ ~ U[0, ψ] drawn afresh per triangle from the run's generator.
+    pub fn add_shrinkage(&mut self, c: f64) {
+        let (chi, psi) = (self.params.shrinkage_noise, self.params.stress_noise);
+        for s in self.at.sigma.iter_mut() {
+            let r1 = chi * self.rng.gen::<f64>();
+            let r2 = psi * self.rng.gen::<f64>();
+            s[0] += c + r1;
+            s[2] += c + r1;
+            s[1] += r2;
+        }
+    }
+
+    fn settings(&self) -> CrackSettings {
+        let p = &self.params;
+        CrackSettings {
+            tau: p.toughness,
+            alpha: p.propagation,
+            boost: p.residual_boost,
+            cos_snap: p.snap_angle.to_radians().cos(),
+            cos_back: p.backcrack_angle.to_radians().cos(),
+            edge_snap: p.edge_snap,
+        }
+    }
+
+    fn ensure_csr(&mut self) {
+        if self.csr_faces != self.mesh.n_faces() || self.csr_vertices != self.mesh.n_vertices() {
+            self.csr = Csr::build(self.mesh.face_vertices(), self.mesh.n_vertices());
+            self.csr_faces = self.mesh.n_faces();
+            self.csr_vertices = self.mesh.n_vertices();
+        }
+    }
+
+    /// Effective separation tensor s_n ς_n + ρ_n of vertex v, from its fan (eq. 3.3).
+    pub fn effective_tensor(&self, v: u32) -> Sym3 {
+        let mut acc = SeparationAcc::default();
+        for h in self.mesh.outgoing(v) {
+            let f = (h / 3) as usize;
+            acc.add_element_corner(&self.at.el[f], &self.at.sigma[f], (h % 3) as usize);
+        }
+        let mut t = acc.finish();
+        let s = self.at.sep_scale[v as usize];
+        for x in t.iter_mut() {
+            *x *= s;
+        }
+        add3(&mut t, &self.at.rho[v as usize], 1.0);
+        t
+    }
+
+    /// Recomputes v⁺ for every vertex (CSR gather) and rebuilds the queue.
+    fn refresh_all(&mut self) {
+        let t0 = Instant::now();
+        self.ensure_csr();
+        let nv = self.mesh.n_vertices();
+        self.vplus.resize(nv, 0.0);
+        self.dormant.resize(nv, f64::NEG_INFINITY);
+        let (csr, at) = (&self.csr, &self.at);
+        let vplus = &mut self.vplus;
+        self.pool.install(|| {
+            vplus.par_iter_mut().enumerate().for_each(|(v, out)| {
+                let mut acc = SeparationAcc::default();
+                for &c in csr.of(v) {
+                    let f = (c / 3) as usize;
+                    acc.add_element_corner(&at.el[f], &at.sigma[f], (c % 3) as usize);
+                }
+                let mut t = acc.finish();
+                let s = at.sep_scale[v];
+                for x in t.iter_mut() {
+                    *x *= s;
+                }
+                add3(&mut t, &at.rho[v], 1.0);
+                *out = max_eigenvalue(&t);
+            })
+        });
+        self.heap.clear();
+        let tau = self.params.toughness;
+        for v in 0..nv {
+            if self.vplus[v] > tau && self.vplus[v] > 1.05 * self.dormant[v] {
+                self.heap.push(Key(self.vplus[v], Reverse(v as u32)));
+            }
+        }
+        self.timings.separation += t0.elapsed().as_secs_f64();
+    }
+
+    /// Rebuilds elements of dirty faces and refreshes v⁺ of touched vertices.
+    fn refresh_local(&mut self) {
+        let mut dirty = std::mem::take(&mut self.at.dirty);
+        dirty.sort_unstable();
+        dirty.dedup();
+        for &f in &dirty {
+            let e = self.at.el[f as usize];
+            self.at.el[f as usize] = element::build(&self.mesh.face_pos(f), e.u, e.v, self.zeta);
+            self.at.touched.extend(self.mesh.face(f));
+        }
+        let mut touched = std::mem::take(&mut self.at.touched);
+        touched.sort_unstable();
+        touched.dedup();
+        let nv = self.mesh.n_vertices();
+        self.vplus.resize(nv, 0.0);
+        self.dormant.resize(nv, f64::NEG_INFINITY);
+        let tau = self.params.toughness;
+        for v in touched {
+            let t = self.effective_tensor(v);
+            let vp = max_eigenvalue(&t);
+            self.vplus[v as usize] = vp;
+            self.dormant[v as usize] = f64::NEG_INFINITY;
+            if vp > tau {
+                self.heap.push(Key(vp, Reverse(v)));
+            }
+        }
+    }
+
+    /// Cracks up to η failing nodes, most stressed first (Chapter 5).
+    fn crack_phase(&mut self) -> u32 {
+        let t0 = Instant::now();
+        let eta = self.params.cracks_per_iteration;
+        let cap = 4 * eta + 16;
+        let settings = self.settings();
+        let tag = CrackTag { set: 0, iteration: self.iteration };
+        let (mut events, mut attempts) = (0, 0);
+        while events < eta && attempts < cap {
+            let Some(Key(val, Reverse(v))) = self.heap.pop() else { break };
+            if val != self.vplus[v as usize] {
+                continue; // stale entry
+            }
+            if val <= settings.tau {
+                break;
+            }
+            attempts += 1;
+            let t = self.effective_tensor(v);
+            let (vp, dir) = max_eigenpair(&t);
+            match fracture::crack_node(&mut self.mesh, &mut self.at, v, vp, dir, &settings, tag) {
+                Event::Cracked { .. } => {
+                    events += 1;
+                    self.crack_events += 1;
+                    self.refresh_local();
+                }
+                Event::NoOp => {
+                    self.noops += 1;
+                    self.at.rho[v as usize] = [0.0; 6];
+                    self.dormant[v as usize] = vp;
+                    self.vplus[v as usize] = max_eigenvalue(&self.effective_tensor(v));
+                }
+            }
+        }
+        self.timings.crack += t0.elapsed().as_secs_f64();
+        events
+    }
+
+    /// R explicit relaxation steps (eqs. 4.1–4.7), accumulating D (eq. 6.2).
+    fn relax_phase(&mut self) {
+        let t0 = Instant::now();
+        self.ensure_csr();
+        let (dt, gamma) = (self.params.relax_rate, self.params.displacement_gain);
+        let steps = self.params.relax_steps;
+        let Simulation { relaxer, csr, at, mesh, pool, .. } = self;
+        let fv = mesh.face_vertices();
+        pool.install(|| {
+            for _ in 0..steps {
+                relaxer.step(csr, &at.el, fv, &at.fixed, dt, gamma, &mut at.sigma, Some(&mut at.disp));
+            }
+        });
+        self.timings.relax += t0.elapsed().as_secs_f64();
+    }
+
+    /// One iteration; false once the run is over.
+    pub fn step(&mut self) -> Result<bool, Error> {
+        if self.done {
+            return Ok(false);
+        }
+        if self.iteration >= self.params.iterations {
+            self.done = true;
+            return Ok(false);
+        }
+        let events = self.crack_phase();
+        self.relax_phase();
+        let c = self.params.shrinkage_rate;
+        let adds_stress = c > 0.0;
+        if adds_stress {
+            self.add_shrinkage(c);
+        }
+        self.refresh_all();
+        if self.vplus.iter().any(|v| !v.is_finite()) {
+            return Err(Error::Numeric(format!(
+                "the stress field became non-finite at iteration {} (relax_rate {} vs. stability \
+                 limit ≈ {:.4}); lower relax_rate",
+                self.iteration, self.params.relax_rate, self.stability_dt
+            )));
+        }
+        self.iteration += 1;
+        if events == 0 && self.heap.is_empty() && !adds_stress {
+            self.quiet += 1;
+        } else {
+            self.quiet = 0;
+        }
+        if self.quiet >= PATIENCE || self.iteration >= self.params.iterations {
+            self.done = true;
+        }
+        Ok(!self.done)
+    }
+
+    /// Steps until done; `cb(iteration, total)` after each iteration.
+    pub fn run(&mut self, mut cb: impl FnMut(u32, u32)) -> Result<(), Error> {
+        while self.step()? {
+            cb(self.iteration, self.params.iterations);
+        }
+        cb(self.iteration, self.params.iterations);
+        Ok(())
+    }
+
+    /// World-space stress E σ Eᵀ of face f.
+    pub fn world_stress(&self, f: usize) -> Sym3 {
+        let e = &self.at.el[f];
+        let s = self.at.sigma[f];
+        let (u, v) = (e.u, e.v);
+        let m = |i: usize, j: usize| {
+            s[0] * u[i] * u[j] + s[1] * (u[i] * v[j] + v[i] * u[j]) + s[2] * v[i] * v[j]
+        };
+        [m(0, 0), m(0, 1), m(0, 2), m(1, 1), m(1, 2), m(2, 2)]
+    }
+}
+
+/// Mean length of the mesh's edges (each counted once).
+pub fn mean_edge_length(mesh: &Mesh) -> f64 {
+    let (mut sum, mut n) = (0.0, 0usize);
+    for h in 0..mesh.n_halfedges() as u32 {
+        let t = mesh.twin(h);
+        if t == crate::mesh::NONE || h < t {
+            sum += norm(&sub(&mesh.pos[mesh.head(h) as usize], &mesh.pos[mesh.vert(h) as usize]));
+            n += 1;
+        }
+    }
+    sum / n as f64
+}
+

@@ -1,0 +1,210 @@
+//! Thin PyO3 bindings: numpy arrays in and out, Rust errors as Python exceptions.
+//! The contract is `python/crackle/_core.pyi`.
+
+use crackle_core::{mesh::Mesh, params, Error, Params, Simulation as CoreSim};
+use numpy::ndarray::Array2;
+use numpy::{IntoPyArray, PyReadonlyArray1, PyReadonlyArray2};
+use pyo3::exceptions::{PyRuntimeError, PyValueError};
+use pyo3::prelude::*;
+use pyo3::types::{PyDict, PyList};
+
+fn to_py(e: Error) -> PyErr {
+    match e {
+        Error::Numeric(s) => PyRuntimeError::new_err(s),
+        other => PyValueError::new_err(other.to_string()),
+    }
+}
+
+fn read_mesh(
+    vertices: &PyReadonlyArray2<'_, f64>,
+    faces: &Bound<'_, PyAny>,
+) -> PyResult<(Vec<[f64; 3]>, Vec<[i64; 3]>)> {
+    let v = vertices.as_array();
+    if v.ncols() != 3 {
+        return Err(PyValueError::new_err(format!("vertices must have shape (n, 3), got {:?}", v.shape())));
+    }
+    let np = faces.py().import_bound("numpy")?;
+    let f = np.call_method1("asarray", (faces, "int64"))?;
+    let f: PyReadonlyArray2<'_, i64> = f.extract().map_err(|_| {
+        PyValueError::new_err("faces must be a 2-D integer array of shape (m, 3)")
+    })?;
+    let f = f.as_array();
+    if f.ncols() != 3 {
+        return Err(PyValueError::new_err(format!(
+            "faces must have shape (m, 3) (triangles only), got {:?}",
+            f.shape()
+        )));
+    }
+    let pos = v.rows().into_iter().map(|r| [r[0], r[1], r[2]]).collect();
+    let tri = f.rows().into_iter().map(|r| [r[0], r[1], r[2]]).collect();
+    Ok((pos, tri))
+}
+
+fn rows<const N: usize, T: Copy + numpy::Element>(py: Python<'_>, data: &[[T; N]]) -> PyObject {
+    let flat: Vec<T> = data.iter().flat_map(|r| r.iter().copied()).collect();
+    Array2::from_shape_vec((data.len(), N), flat).unwrap().into_pyarray_bound(py).into_any().unbind()
+}
+
+/// Every parameter with its symbol, default, equation and doc (Table 8.1 + extras).
+#[pyfunction]
+fn param_specs(py: Python<'_>) -> PyResult<PyObject> {
+    let out = PyList::empty_bound(py);
+    for s in params::SPECS {
+        let d = PyDict::new_bound(py);
+        d.set_item("name", s.name)?;
+        d.set_item("symbol", s.symbol)?;
+        d.set_item("default", s.default)?;
+        d.set_item("kind", if s.integer { "int" } else { "float" })?;
+        d.set_item("equation", s.equation)?;
+        d.set_item("doc", s.doc)?;
+        out.append(d)?;
+    }
+    Ok(out.into_any().unbind())
+}
+
+/// Validates a triangle soup as the core would (raises ValueError naming the problem).
+#[pyfunction]
+fn check_mesh(py: Python<'_>, vertices: PyReadonlyArray2<'_, f64>, faces: &Bound<'_, PyAny>) -> PyResult<PyObject> {
+    let (pos, tri) = read_mesh(&vertices, faces)?;
+    let (mesh, report) = Mesh::from_triangles(&pos, &tri).map_err(|e| to_py(e.into()))?;
+    let d = PyDict::new_bound(py);
+    d.set_item("vertices_in", pos.len())?;
+    d.set_item("faces_in", tri.len())?;
+    d.set_item("merged_vertices", report.merged_vertices)?;
+    d.set_item("unreferenced_removed", report.unreferenced_removed)?;
+    d.set_item("vertices", mesh.n_vertices())?;
+    d.set_item("faces", mesh.n_faces())?;
+    d.set_item("boundary_loops", mesh.outline_loops().len())?;
+    d.set_item("mean_edge", crackle_core::sim::mean_edge_length(&mesh))?;
+    let mut min_angle = f64::INFINITY;
+    for f in 0..mesh.n_faces() as u32 {
+        let p = mesh.face_pos(f);
+        for k in 0..3 {
+            let a = crackle_core::mesh::sub(&p[(k + 1) % 3], &p[k]);
+            let b = crackle_core::mesh::sub(&p[(k + 2) % 3], &p[k]);
+            let c = crackle_core::mesh::dot(&a, &b) / (crackle_core::mesh::norm(&a) * crackle_core::mesh::norm(&b));
+            min_angle = min_angle.min(c.clamp(-1.0, 1.0).acos().to_degrees());
+        }
+    }
+    d.set_item("min_angle_deg", min_angle)?;
+    Ok(d.into_any().unbind())
+}
+
+/// A running simulation (see `_core.pyi`).
+#[pyclass(module = "crackle._core")]
+struct Simulation {
+    inner: CoreSim,
+}
+
+#[pymethods]
+impl Simulation {
+    #[new]
+    #[pyo3(signature = (vertices, faces, params=None, seed=0, fixed=None, threads=0))]
+    fn new(
+        py: Python<'_>,
+        vertices: PyReadonlyArray2<'_, f64>,
+        faces: &Bound<'_, PyAny>,
+        params: Option<&Bound<'_, PyDict>>,
+        seed: u64,
+        fixed: Option<PyReadonlyArray1<'_, bool>>,
+        threads: usize,
+    ) -> PyResult<Self> {
+        let (pos, tri) = read_mesh(&vertices, faces)?;
+        let mut p = Params::default();
+        if let Some(d) = params {
+            for (k, v) in d.iter() {
+                let name: String = k.extract()?;
+                let value: f64 = v.extract().map_err(|_| {
+                    PyValueError::new_err(format!("parameter '{name}' must be a number, got {v}"))
+                })?;
+                p.set(&name, value).map_err(|e| PyValueError::new_err(e.to_string()))?;
+            }
+        }
+        let fixed: Option<Vec<bool>> = fixed.map(|f| f.as_array().to_vec());
+        let inner = py
+            .allow_threads(|| CoreSim::new(&pos, &tri, p, seed, fixed.as_deref(), threads))
+            .map_err(to_py)?;
+        Ok(Simulation { inner })
+    }
+
+    #[getter]
+    fn iteration(&self) -> u32 {
+        self.inner.iteration
+    }
+    #[getter]
+    fn done(&self) -> bool {
+        self.inner.done
+    }
+    #[getter]
+    fn warnings(&self) -> Vec<String> {
+        self.inner.warnings.clone()
+    }
+
+    fn step(&mut self, py: Python<'_>) -> PyResult<bool> {
+        let inner = &mut self.inner;
+        py.allow_threads(|| inner.step()).map_err(to_py)
+    }
+
+    #[pyo3(signature = (callback=None))]
+    fn run(&mut self, py: Python<'_>, callback: Option<PyObject>) -> PyResult<()> {
+        loop {
+            let inner = &mut self.inner;
+            let more = py.allow_threads(|| inner.step()).map_err(to_py)?;
+            if let Some(cb) = &callback {
+                cb.call1(py, (self.inner.iteration, self.inner.params.iterations))?;
+            }
+            py.check_signals()?;
+            if !more {
+                return Ok(());
+            }
+        }
+    }
+
+    fn validate(&self) -> PyResult<()> {
+        self.inner.mesh.validate().map_err(PyRuntimeError::new_err)
+    }
+
+    fn result(&self, py: Python<'_>) -> PyResult<PyObject> {
+        let r = self.inner.result();
+        let d = PyDict::new_bound(py);
+        d.set_item("vertices", rows(py, &r.vertices))?;
+        d.set_item("faces", rows(py, &r.faces))?;
+        d.set_item("origin", r.origin.clone().into_pyarray_bound(py))?;
+        d.set_item("face_stress", rows(py, &r.face_stress))?;
+        let sides = if r.crack_sides.is_empty() { rows::<4, u32>(py, &[]) } else { rows(py, &r.crack_sides) };
+        d.set_item("crack_sides", sides)?;
+        d.set_item("nodes", rows(py, &r.nodes))?;
+        d.set_item("normals", rows(py, &r.normals))?;
+        d.set_item("edges", rows(py, &r.edges))?;
+        d.set_item("tips", r.tips.clone().into_pyarray_bound(py))?;
+        let outline = PyList::empty_bound(py);
+        for lp in &r.outline {
+            outline.append(lp.clone().into_pyarray_bound(py))?;
+        }
+        d.set_item("outline", outline)?;
+        d.set_item("displacement", rows(py, &r.displacement))?;
+        d.set_item("area", r.area)?;
+        d.set_item("scale", r.scale)?;
+        let counts = PyDict::new_bound(py);
+        for (k, v) in &r.counts {
+            counts.set_item(*k, *v)?;
+        }
+        d.set_item("counts", counts)?;
+        let secs = PyDict::new_bound(py);
+        for (k, v) in &r.seconds {
+            secs.set_item(*k, *v)?;
+        }
+        d.set_item("seconds", secs)?;
+        d.set_item("stability_dt", r.stability_dt / r.scale.powi(0))?;
+        Ok(d.into_any().unbind())
+    }
+}
+
+#[pymodule]
+fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add("__version__", env!("CARGO_PKG_VERSION"))?;
+    m.add_function(wrap_pyfunction!(param_specs, m)?)?;
+    m.add_function(wrap_pyfunction!(check_mesh, m)?)?;
+    m.add_class::<Simulation>()?;
+    Ok(())
+}
