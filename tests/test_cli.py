@@ -133,6 +133,17 @@ def test_core_errors_are_clean_errors(tmp_path):
 
 
 @needs_core
+def test_core_parameter_errors_and_warnings_reach_stderr(tmp_path):
+    # a value the core refuses (α > 1, §5.1): its message, exit 2
+    assert_clean_error(invoke("run", SMALL, "--set", "propagation=2", "--out", tmp_path / "a"), "propagation")
+    # a value the core warns about (Δt above the stability limit): printed, the run goes on
+    r = invoke("run", SMALL, "--set", "relax_rate=1", "--set", "iterations=2", "--out", tmp_path / "b")
+    assert r.exit_code == 0, r.output
+    assert "crackle: warning:" in r.stderr and "relax_rate" in r.stderr
+    assert (tmp_path / "b" / "cracked.ply").exists()
+
+
+@needs_core
 def test_presets_keys_lists_every_parameter():
     from crackle._core import param_specs
 

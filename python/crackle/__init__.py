@@ -27,6 +27,6 @@ def __getattr__(name):  # lazy: `import crackle` works before the Rust extension
         from crackle.io import load
 
         return load
-    if name in ("presets", "meshes", "params", "io", "crackmap", "simulation", "cli", "analyze"):
+    if name in ("presets", "meshes", "params", "io", "crackmap", "simulation", "cli", "analyze", "_core"):
         return importlib.import_module(f"crackle.{name}")
     raise AttributeError(f"module 'crackle' has no attribute {name!r}")

@@ -242,14 +242,28 @@ def write_cracks_json(path: str | os.PathLike, result: Mapping[str, Any]) -> Pat
     return atomic_write(path, _json(cracks_dict(result)))
 
 
+#: the order summary.json lists counts and phases in (others follow in the core's order)
+COUNT_ORDER = ("triangles_in", "triangles_out", "vertices_out", "crack_edges", "crack_events", "noops",
+               "iterations", "tips")
+PHASE_ORDER = ("mesh", "setup", "relax", "separation", "crack", "output", "total")
+
+
+def _ordered(d: Mapping[str, Any], order: tuple[str, ...]) -> dict[str, Any]:
+    first = [k for k in order if k in d]
+    return {k: d[k] for k in first + [k for k in d if k not in order]}
+
+
 def summary_dict(result: Mapping[str, Any], config: Mapping[str, Any], seed: int, mesh: str,
                  seconds: Mapping[str, float]) -> dict[str, Any]:
+    seconds = _ordered(seconds, PHASE_ORDER)
+    if "total" in seconds:  # total last
+        seconds["total"] = seconds.pop("total")
     return {
         "version": __version__,
         "preset": config.get("preset", config.get("name", "")),
         "mesh": mesh,
         "seed": int(seed),
-        "counts": {k: int(v) for k, v in dict(result["counts"]).items()},
+        "counts": {k: int(v) for k, v in _ordered(result["counts"], COUNT_ORDER).items()},
         "seconds": {k: round(float(v), 6) for k, v in seconds.items()},
     }
 
@@ -321,7 +335,6 @@ def save(out_dir: str | os.PathLike, result: Mapping[str, Any], config: Mapping[
     spent = time.perf_counter() - t0
     secs["output"] = spent
     secs["total"] = secs.get("total", 0.0) + spent
-    secs = {k: v for k, v in secs.items() if k != "total"} | {"total": secs["total"]}
     paths["summary.json"] = write_summary_json(out / "summary.json", result, config, seed, mesh, secs)
     return paths
 
