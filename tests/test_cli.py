@@ -77,7 +77,7 @@ def test_python_dash_m_crackle_runs_the_cli():
         assert command in p.stdout
 
 
-def test_a_broken_analysis_module_does_not_break_the_cli(monkeypatch):
+def test_a_broken_analysis_module_does_not_break_the_cli(monkeypatch, capsys):
     broken = types.ModuleType("crackle.analyze")
 
     def register(app):
@@ -87,6 +87,7 @@ def test_a_broken_analysis_module_does_not_break_the_cli(monkeypatch):
     monkeypatch.setitem(sys.modules, "crackle.analyze", broken)
     try:
         fresh = importlib.reload(cli)
+        assert "analysis commands unavailable" in capsys.readouterr().err
         r = runner.invoke(fresh.app, ["presets"])
         assert r.exit_code == 0 and "mud" in r.stdout
     finally:
@@ -209,3 +210,15 @@ def test_default_output_folder_is_named_after_the_preset(tmp_path, monkeypatch):
     r = invoke("run", SMALL, "--set", "iterations=2")
     assert r.exit_code == 0, r.output
     assert sorted(os.listdir(tmp_path / "crackle-out" / "mud")) == sorted(io.OUTPUT_FILES)
+
+
+def test_a_missing_analysis_module_is_silent(monkeypatch, capsys):
+    monkeypatch.setitem(sys.modules, "crackle.analyze", None)  # import raises ModuleNotFoundError
+    try:
+        fresh = importlib.reload(cli)
+        assert capsys.readouterr().err == ""
+        r = runner.invoke(fresh.app, ["presets"])
+        assert r.exit_code == 0 and "mud" in r.stdout
+    finally:
+        monkeypatch.undo()
+        importlib.reload(cli)

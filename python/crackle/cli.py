@@ -151,9 +151,10 @@ def _root(version: Annotated[bool, typer.Option("--version", help="Print the ver
 def _register_extras() -> None:
     """The analysis commands live in crackle.analyze (another module); if it is missing the
     rest of the CLI works without them, and if it is broken a one-line note says why."""
-    try:
-        from crackle import analyze
+    import importlib
 
+    try:
+        analyze = importlib.import_module("crackle.analyze")
         analyze.register(app)
     except ModuleNotFoundError as exc:
         if exc.name != "crackle.analyze":
