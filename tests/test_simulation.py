@@ -107,3 +107,8 @@ def test_save_writes_the_output_folder(result, tmp_path):
     ply = crackle.io.read_ply(paths["cracked.ply"])
     assert np.array_equal(ply["face"]["vertex_indices"], result.faces)
     assert len(ply["crack_edge"]) == len(result.crack_sides)
+    import json
+
+    summary = json.loads(paths["summary.json"].read_text())
+    assert summary["counts"] == result.counts and summary["seed"] == 3
+    assert result.timings == summary["seconds"] and "output" in result.timings

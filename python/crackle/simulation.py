@@ -100,9 +100,14 @@ class Result(Mapping):
     def save(self, out_dir: str | os.PathLike):
         """Writes the output folder (cracked.ply, cracks.json, params.toml, summary.json,
         crackmap.png); returns {file name: path}."""
+        import json
+
         from crackle import io
 
-        return io.save(out_dir, self, self.config, self.seed, self.mesh_source, self.timings)
+        paths = io.save(out_dir, self, self.config, self.seed, self.mesh_source, self.timings)
+        # the timings now include writing the files (what summary.json says)
+        self.timings = json.loads(paths["summary.json"].read_text())["seconds"]
+        return paths
 
 
 def _progress_callback(progress: Any):
