@@ -266,3 +266,7 @@ def test_load_refuses_what_is_not_a_triangle_mesh(tmp_path):
     (tmp_path / "x.dae").write_text("")
     with pytest.raises(CrackleError, match="unsupported"):
         io.load(tmp_path / "x.dae")
+
+
+def test_params_toml_without_a_mesh_source_names_no_mesh():
+    assert "mesh" not in tomllib.loads(io.params_toml(CONFIG, seed=1, mesh=""))

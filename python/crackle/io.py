@@ -286,7 +286,8 @@ def params_dict(config: Mapping[str, Any], seed: int, mesh: str, scale: float | 
     for key in ("name", "figure", "description", "preset"):
         if key in config:
             out[key] = config[key]
-    out["mesh"] = mesh
+    if mesh:  # arrays passed from Python have no source to record
+        out["mesh"] = mesh
     out["seed"] = int(seed)
     if scale is not None:
         out["scale"] = float(scale)

@@ -52,7 +52,7 @@ def as_mesh(mesh: Any):
             raise CrackleError(f"faces must be an (M, 3) array of triangles, got shape {f.shape}")
         if not np.issubdtype(f.dtype, np.integer):
             raise CrackleError(f"faces must hold integer vertex indices, got dtype {f.dtype}")
-        return meshes.Mesh(vertices=v, faces=np.ascontiguousarray(f, dtype=np.int64), source="arrays")
+        return meshes.Mesh(vertices=v, faces=np.ascontiguousarray(f, dtype=np.int64), source="")  # no source: params.toml then names no mesh
     raise CrackleError(
         f"mesh must be a crackle.meshes.Mesh, a (vertices, faces) pair, a 'builtin:' spec or a file path, "
         f"got {type(mesh).__name__}"
