@@ -104,13 +104,15 @@ def test_resolution_order_preset_then_file_then_set(tmp_path):
     assert set(cfg["params"]) == {s["name"] for s in SPECS}
 
 
-def test_default_preset_is_mud_and_file_alone_is_not_merged_with_mud(tmp_path):
+def test_default_preset_is_mud_or_the_one_the_file_names(tmp_path):
     assert params.resolve(specs_=SPECS)["name"] == "mud"
     f = tmp_path / "p.toml"
     f.write_text("[params]\ntoughness = 0.3\n")
     cfg = params.resolve(params_file=f, specs_=SPECS)
-    assert cfg["params"]["propagation"] == 0.5  # the default, not mud's 0.85
-    assert cfg["name"] == "custom"
+    assert cfg["params"]["toughness"] == 0.3 and cfg["params"]["propagation"] == 0.85  # mud underneath
+    assert cfg["name"] == "mud" and cfg["mesh"] == "builtin:plane"
+    f.write_text('preset = "nope"\n')
+    assert "unknown preset 'nope'" in error_of(params.resolve, params_file=f, specs_=SPECS)
 
 
 def test_other_sections_are_kept(tmp_path):

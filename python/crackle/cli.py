@@ -93,7 +93,8 @@ def run(
         help="Mesh file (.obj .ply .stl .off .glb) or builtin:NAME[?options]; default: the preset's mesh.")] = None,
     preset: Annotated[Optional[str], typer.Option("--preset", "-p", help="Preset name (default: mud).")] = None,
     params_file: Annotated[Optional[Path], typer.Option(
-        "--params", help="A params.toml (e.g. from an earlier run) or preset-shaped TOML file.")] = None,
+        "--params", help="A params.toml (re-runs that result) or any preset-shaped TOML file, "
+                         "applied over --preset (default: the preset the file names, else mud).")] = None,
     set_: Annotated[Optional[list[str]], typer.Option(
         "--set", help="KEY=VALUE override, dotted paths allowed (toughness=0.1, stress.0.amount=0.6).")] = None,
     seed: Annotated[Optional[int], typer.Option("--seed", help="Random seed (default: the params file's, else 0).")] = None,

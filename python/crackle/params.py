@@ -10,7 +10,7 @@ A configuration is a dict shaped like a preset file (DESIGN §4)::
     stress, fixed, stages, sets         lists of tables (heuristics; kept, not yet checked inside)
     seed, preset, scale, version        recorded by ``params.toml`` so that it re-runs exactly
 
-Layers are merged in order: top-level values replace, ``params`` merges key by key, the list
+Layers are merged in order (:func:`resolve`): top-level values replace, ``params`` merges key by key, the list
 sections (``stress`` ...) replace as a whole. ``--set`` takes dotted paths into the result.
 """
 
@@ -279,22 +279,23 @@ def resolve(
     sets: Iterable[str] = (),
     specs_=None,
 ) -> dict[str, Any]:
-    """The configuration of a run: ``preset`` (``mud`` when neither it nor a params file is
-    given), then ``params_file`` on top, then each ``--set``. Every parameter is present."""
+    """The configuration of a run, every parameter present. Layers, each over the one before:
+    the parameter defaults; the preset (``preset``, else the one ``params_file`` names with
+    ``preset = ...``, else ``mud``); ``params_file``; each ``--set`` in order. A complete
+    ``params.toml`` sets everything, so the base preset does not change what it re-runs."""
     from crackle import presets as _presets
 
-    data: dict[str, Any] = {}
-    if preset is None and params_file is None:
-        preset = "mud"
-    if preset is not None:
-        data = _presets.read(preset, specs_)
-        data["preset"] = data.get("name", preset)
+    overlay: dict[str, Any] = {}
     if params_file is not None:
         overlay = check_config(read_toml(params_file), str(params_file), specs_)
         # a params.toml records scale/version for the reader; they are outputs, not inputs
         overlay.pop("scale", None)
         overlay.pop("version", None)
-        data = merge(data, overlay)
+    if preset is None:
+        preset = overlay.get("preset", "mud")
+    data = _presets.read(preset, specs_)
+    data["preset"] = data.get("name", preset)
+    data = merge(data, overlay)
     for assignment in sets:
         apply_set(data, assignment, specs_)
     return finish(data, specs_)
