@@ -1,0 +1,115 @@
+//! The crack event's rules (Figs. 5.1–5.2) on hand-built fans, and run determinism.
+
+use crackle_core::fracture::{crack_node, CrackSettings, Event};
+use crackle_core::mesh::CrackTag;
+use crackle_core::{testing, Params, Simulation};
+
+fn settings() -> CrackSettings {
+    CrackSettings { tau: 0.1, alpha: 0.5, boost: 0.0, cos_snap: 15f64.to_radians().cos(), cos_back: 25f64.to_radians().cos(), edge_snap: 0.2 }
+}
+
+/// Regular hexagonal fan with a second ring so the centre's neighbours are interior.
+fn two_ring_fan() -> Simulation {
+    let mut v = vec![[0.0, 0.0, 0.0]];
+    let mut f = Vec::new();
+    for i in 0..6 {
+        let a = std::f64::consts::TAU * i as f64 / 6.0;
+        v.push([a.cos(), a.sin(), 0.0]);
+    }
+    for i in 0..6 {
+        let a = std::f64::consts::TAU * (i as f64 + 0.5) / 6.0;
+        v.push([2.0 * a.cos(), 2.0 * a.sin(), 0.0]);
+    }
+    for i in 0..6i64 {
+        let (b, c) = (1 + i, 1 + (i + 1) % 6);
+        let o = 7 + i;
+        f.push([0, b, c]);
+        f.push([b, o, c]);
+        f.push([b, 7 + (i + 5) % 6, o]);
+    }
+    Simulation::new(&v, &f, Params::default(), 0, None, 1).unwrap()
+}
+
+/// Crack-plane normal whose crack line makes angle `deg` with the x axis.
+fn plane_normal(deg: f64) -> [f64; 3] {
+    let a = (deg + 90.0).to_radians();
+    [a.cos(), a.sin(), 0.0]
+}
+
+#[test]
+fn branch_within_snap_angle_follows_the_edge() {
+    let mut sim = two_ring_fan();
+    let (nv, no) = (sim.mesh.n_vertices(), sim.mesh.n_origins);
+    let ev = crack_node(&mut sim.mesh, &mut sim.at, 0, 1.0, plane_normal(8.0), &settings(), CrackTag { set: 0, iteration: 0 });
+    sim.mesh.validate().unwrap();
+    assert!(matches!(ev, Event::Cracked { ref tips, .. } if tips.len() == 2), "{ev:?}");
+    assert_eq!(sim.mesh.n_origins, no, "no split: both branches follow spokes (8° < θ₁)");
+    assert_eq!(sim.mesh.n_vertices(), nv + 1, "only the centre splits in two");
+    // The crack edges are the spokes to (1,0) and (−1,0) (scaled to simulation units).
+    let ends: Vec<[f64; 3]> = (0..sim.mesh.n_halfedges() as u32).filter(|&h| sim.mesh.is_crack(h)).map(|h| sim.mesh.pos[sim.mesh.head(h) as usize]).collect();
+    assert!(ends.iter().any(|p| p[0] > 0.1 && p[1].abs() < 1e-12) && ends.iter().any(|p| p[0] < -0.1 && p[1].abs() < 1e-12), "{ends:?}");
+}
+
+#[test]
+fn branch_between_edges_splits_the_opposite_edge_and_hands_on_residual() {
+    let mut sim = two_ring_fan();
+    let no = sim.mesh.n_origins;
+    // 30°: midway between spokes at 0° and 60°: crosses the link edges at their middles.
+    let n = plane_normal(30.0);
+    let ev = crack_node(&mut sim.mesh, &mut sim.at, 0, 0.5, n, &settings(), CrackTag { set: 0, iteration: 0 });
+    sim.mesh.validate().unwrap();
+    let Event::Cracked { tips, junctions } = ev else { panic!("no-op") };
+    assert_eq!(sim.mesh.n_origins, no + 2, "two split points");
+    assert!(junctions.is_empty());
+    // Each tip gets ρ = α (v⁺ − τ) n̂⁺n̂⁺ᵀ (eq. 5.3): α = .5, v* = .4.
+    for t in tips {
+        let r = sim.at.rho[t as usize];
+        let want = 0.5 * 0.4;
+        assert!((r[0] - want * n[0] * n[0]).abs() < 1e-12 && (r[3] - want * n[1] * n[1]).abs() < 1e-12, "{r:?}");
+    }
+    assert!(sim.at.rho[0].iter().all(|&x| x == 0.0), "the cracked node's residual is consumed");
+}
+
+#[test]
+fn no_back_cracking_within_theta_2_of_a_crack() {
+    let mut sim = two_ring_fan();
+    let s = settings();
+    let tag = CrackTag { set: 0, iteration: 0 };
+    crack_node(&mut sim.mesh, &mut sim.at, 0, 1.0, plane_normal(30.0), &s, tag);
+    // Crack again at the tip on the +30° side, in nearly the same direction (10° off):
+    // the branch pointing back along the crack is dropped, the other extends it.
+    let tip = (0..sim.mesh.n_vertices() as u32)
+        .filter(|&v| sim.mesh.is_boundary_vertex(v) && sim.mesh.pos[v as usize][0] > 0.5 && sim.mesh.pos[v as usize][1] > 0.3)
+        .next()
+        .unwrap();
+    let cracks_before = (0..sim.mesh.n_halfedges() as u32).filter(|&h| sim.mesh.is_crack(h)).count();
+    let ev = crack_node(&mut sim.mesh, &mut sim.at, tip, 1.0, plane_normal(40.0), &s, tag);
+    sim.mesh.validate().unwrap();
+    assert!(matches!(ev, Event::Cracked { .. }), "{ev:?}");
+    let cracks_after = (0..sim.mesh.n_halfedges() as u32).filter(|&h| sim.mesh.is_crack(h)).count();
+    assert_eq!(cracks_after - cracks_before, 2, "exactly one new crack edge (two sides)");
+}
+
+#[test]
+fn same_seed_same_result_with_one_and_two_threads() {
+    let (v, f) = testing::grid_plane(30, 0.4, 9);
+    let mut p = Params::default();
+    p.toughness = 0.1;
+    p.initial_shrinkage = 0.5;
+    p.iterations = 40;
+    p.cracks_per_iteration = 6;
+    p.relax_rate = 0.05;
+    p.shrinkage_noise = 0.05;
+    p.stress_noise = 0.05;
+    p.shrinkage_rate = 0.002;
+    let run = |threads: usize, seed: u64| {
+        let mut s = Simulation::new(&v, &f, p.clone(), seed, None, threads).unwrap();
+        s.run(|_, _| {}).unwrap();
+        let r = s.result();
+        (r.vertices, r.faces, r.face_stress.iter().map(|s| s.map(f64::to_bits)).collect::<Vec<_>>(), r.edges)
+    };
+    let a = run(1, 5);
+    assert!(a.3.len() > 50);
+    assert!(a == run(2, 5), "thread count changed the result");
+    assert!(a != run(1, 6), "seed has no effect");
+}
