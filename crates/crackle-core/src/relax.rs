@@ -70,63 +70,73 @@ pub fn gather(
     dp: &mut [[f64; 3]],
     disp: Option<&mut [[f64; 3]]>,
 ) {
-    dp.par_chunks_mut(CHUNK).enumerate().for_each(|(ci, chunk)| {
-        for (k, d) in chunk.iter_mut().enumerate() {
-            let v = ci * CHUNK + k;
-            if fixed[v] {
-                *d = [0.0; 3];
-                continue;
-            }
-            let mut f = [0.0; 3];
+    let node_force = |v: usize| {
+        let mut f = [0.0; 3];
+        if !fixed[v] {
             for &c in csr.of(v) {
                 let x = corner_f[c as usize];
                 f[0] += x[0];
                 f[1] += x[1];
                 f[2] += x[2];
             }
-            *d = f;
         }
-    });
-    if let Some(disp) = disp {
-        disp.par_chunks_mut(CHUNK).zip(dp.par_chunks(CHUNK)).for_each(|(dc, fc)| {
-            for (d, f) in dc.iter_mut().zip(fc) {
+        f
+    };
+    match disp {
+        Some(disp) => dp.par_chunks_mut(CHUNK).zip(disp.par_chunks_mut(CHUNK)).enumerate().for_each(|(ci, (dc, pc))| {
+            for (k, (d, p)) in dc.iter_mut().zip(pc.iter_mut()).enumerate() {
+                let f = node_force(ci * CHUNK + k);
                 for i in 0..3 {
-                    d[i] += gamma * f[i];
+                    p[i] += gamma * f[i];
+                    d[i] = dt * f[i];
                 }
             }
-        });
-    }
-    dp.par_chunks_mut(CHUNK).for_each(|c| {
-        for d in c.iter_mut() {
-            for x in d.iter_mut() {
-                *x *= dt;
+        }),
+        None => dp.par_chunks_mut(CHUNK).enumerate().for_each(|(ci, dc)| {
+            for (k, d) in dc.iter_mut().enumerate() {
+                let f = node_force(ci * CHUNK + k);
+                *d = [dt * f[0], dt * f[1], dt * f[2]];
             }
-        }
-    });
+        }),
+    }
 }
 
-/// σ += ½(L + Lᵀ), L = Σ_j (Eᵀ Δp_j) b_jᵀ (eqs. 4.5–4.7, linearised).
-pub fn apply_strain(el: &[Element], face_vertices: &[u32], dp: &[[f64; 3]], sigma: &mut [Sym2]) {
-    sigma.par_chunks_mut(CHUNK).enumerate().for_each(|(ci, chunk)| {
-        for (k, s) in chunk.iter_mut().enumerate() {
-            let f = ci * CHUNK + k;
-            let e = &el[f];
-            let (mut lxx, mut lxy, mut lyx, mut lyy) = (0.0, 0.0, 0.0, 0.0);
-            for j in 0..3 {
-                let d = dp[face_vertices[3 * f + j] as usize];
-                let qx = e.u[0] * d[0] + e.u[1] * d[1] + e.u[2] * d[2];
-                let qy = e.v[0] * d[0] + e.v[1] * d[1] + e.v[2] * d[2];
-                let b = e.b[j];
-                lxx += qx * b[0];
-                lxy += qx * b[1];
-                lyx += qy * b[0];
-                lyy += qy * b[1];
-            }
-            s[0] += lxx;
-            s[1] += 0.5 * (lxy + lyx);
-            s[2] += lyy;
+/// σ += ½(L + Lᵀ), L = Σ_j (Eᵀ Δp_j) b_jᵀ (eqs. 4.5–4.7, linearised); then, if `forces`
+/// is given, the new corner forces of the face (fused, to read each face once per step).
+pub fn apply_strain(el: &[Element], face_vertices: &[u32], dp: &[[f64; 3]], sigma: &mut [Sym2], forces: Option<&mut [[f64; 3]]>) {
+    let update = |f: usize, s: &mut Sym2| {
+        let e = &el[f];
+        let (mut lxx, mut lxy, mut lyx, mut lyy) = (0.0, 0.0, 0.0, 0.0);
+        for j in 0..3 {
+            let d = dp[face_vertices[3 * f + j] as usize];
+            let qx = e.u[0] * d[0] + e.u[1] * d[1] + e.u[2] * d[2];
+            let qy = e.v[0] * d[0] + e.v[1] * d[1] + e.v[2] * d[2];
+            let b = e.b[j];
+            lxx += qx * b[0];
+            lxy += qx * b[1];
+            lyx += qy * b[0];
+            lyy += qy * b[1];
         }
-    });
+        s[0] += lxx;
+        s[1] += 0.5 * (lxy + lyx);
+        s[2] += lyy;
+    };
+    match forces {
+        Some(out) => sigma.par_chunks_mut(CHUNK).zip(out.par_chunks_mut(3 * CHUNK)).enumerate().for_each(|(ci, (chunk, fc))| {
+            for (k, s) in chunk.iter_mut().enumerate() {
+                let f = ci * CHUNK + k;
+                update(f, s);
+                for j in 0..3 {
+                    fc[3 * k + j] = crate::stress::corner_force(&el[f], s, j);
+                }
+            }
+        }),
+        None => sigma.par_chunks_mut(CHUNK).enumerate().for_each(|(ci, chunk)| {
+            for (k, s) in chunk.iter_mut().enumerate() {
+                update(ci * CHUNK + k, s);
+            }
+        }),
+    }
 }
 
 /// Scratch buffers for relaxation.
@@ -150,11 +160,35 @@ impl Relaxer {
         sigma: &mut [Sym2],
         disp: Option<&mut [[f64; 3]]>,
     ) {
+        self.run(1, csr, el, face_vertices, fixed, dt, gamma, sigma, disp);
+    }
+
+    /// `steps` explicit relaxation steps; the strain update of one step and the forces of
+    /// the next share one pass over the faces.
+    #[allow(clippy::too_many_arguments)]
+    pub fn run(
+        &mut self,
+        steps: u32,
+        csr: &Csr,
+        el: &[Element],
+        face_vertices: &[u32],
+        fixed: &[bool],
+        dt: f64,
+        gamma: f64,
+        sigma: &mut [Sym2],
+        mut disp: Option<&mut [[f64; 3]]>,
+    ) {
+        if steps == 0 {
+            return;
+        }
         self.corner_f.resize(face_vertices.len(), [0.0; 3]);
         self.dp.resize(csr.n_vertices(), [0.0; 3]);
         corner_forces(el, sigma, &mut self.corner_f);
-        gather(csr, &self.corner_f, fixed, dt, gamma, &mut self.dp, disp);
-        apply_strain(el, face_vertices, &self.dp, sigma);
+        for k in 0..steps {
+            gather(csr, &self.corner_f, fixed, dt, gamma, &mut self.dp, disp.as_deref_mut());
+            let next = (k + 1 < steps).then_some(&mut self.corner_f[..]);
+            apply_strain(el, face_vertices, &self.dp, sigma, next);
+        }
     }
 
     /// λ_max of the relaxation operator K (σ ↦ strain of the displacement its forces cause,

@@ -19,6 +19,9 @@ use std::time::Instant;
 pub const SIM_MEAN_EDGE: f64 = 0.75;
 /// Iterations without failure, with nothing adding stress, before the run stops early.
 const PATIENCE: u32 = 10;
+/// A face whose stress components all moved less than this since the last refresh keeps
+/// its nodes' cached v⁺ (the change in v⁺ is of the same order: far below any τ).
+const SIGMA_EPS: f64 = 1e-13;
 
 /// Per-face and per-vertex simulation data; grows with the mesh through `MeshObserver`.
 #[derive(Clone, Debug, Default)]
@@ -118,6 +121,10 @@ pub struct Simulation {
     /// Per vertex: v⁺ at which a no-op happened (the node sleeps until it grows 5% past it).
     dormant: Vec<f64>,
     heap: BinaryHeap<Key>,
+    /// Per face: σ at the last full refresh, its split (3.4–3.5), and whether it moved.
+    sigma_snap: Vec<Sym2>,
+    split: Vec<(Sym2, Sym2)>,
+    changed: Vec<bool>,
     quiet: u32,
     pool: rayon::ThreadPool,
 }
@@ -207,6 +214,9 @@ impl Simulation {
             vplus: Vec::new(),
             dormant: vec![f64::NEG_INFINITY; nv],
             heap: BinaryHeap::new(),
+            sigma_snap: Vec::new(),
+            split: Vec::new(),
+            changed: Vec::new(),
             quiet: 0,
             params,
             pool,
@@ -280,21 +290,46 @@ impl Simulation {
         t
     }
 
-    /// Recomputes v⁺ for every vertex (CSR gather) and rebuilds the queue.
+    /// Recomputes v⁺ where the stress changed since the last full refresh (CSR gather over
+    /// faces whose σ moved by more than `SIGMA_EPS`; the rest cannot have changed) and
+    /// rebuilds the queue.
     fn refresh_all(&mut self) {
         let t0 = Instant::now();
         self.ensure_csr();
         let nv = self.mesh.n_vertices();
+        let nf = self.mesh.n_faces();
         self.vplus.resize(nv, 0.0);
         self.dormant.resize(nv, f64::NEG_INFINITY);
+        self.split.resize(nf, ([0.0; 3], [0.0; 3]));
+        self.changed.resize(nf, true);
+        let snap_len = self.sigma_snap.len();
         let (csr, at) = (&self.csr, &self.at);
+        let (split, changed, snap) = (&mut self.split, &mut self.changed, &mut self.sigma_snap);
         let vplus = &mut self.vplus;
         self.pool.install(|| {
+            split
+                .par_iter_mut()
+                .zip(changed.par_iter_mut())
+                .enumerate()
+                .for_each(|(f, (sp, ch))| {
+                    let s = &at.sigma[f];
+                    *ch = f >= snap_len || {
+                        let o = &snap[f];
+                        (s[0] - o[0]).abs() > SIGMA_EPS || (s[1] - o[1]).abs() > SIGMA_EPS || (s[2] - o[2]).abs() > SIGMA_EPS
+                    };
+                    if *ch {
+                        *sp = crate::stress::split(s);
+                    }
+                });
             vplus.par_iter_mut().enumerate().for_each(|(v, out)| {
+                let corners = csr.of(v);
+                if !corners.iter().any(|&c| changed[(c / 3) as usize]) {
+                    return;
+                }
                 let mut acc = SeparationAcc::default();
-                for &c in csr.of(v) {
+                for &c in corners {
                     let f = (c / 3) as usize;
-                    acc.add_element_corner(&at.el[f], &at.sigma[f], (c % 3) as usize);
+                    acc.add_split_corner(&at.el[f], &split[f].0, &split[f].1, (c % 3) as usize);
                 }
                 let mut t = acc.finish();
                 let s = at.sep_scale[v];
@@ -303,8 +338,14 @@ impl Simulation {
                 }
                 add3(&mut t, &at.rho[v], 1.0);
                 *out = max_eigenvalue(&t);
-            })
+            });
         });
+        snap.resize(nf, [0.0; 3]);
+        for (f, ch) in changed.iter().enumerate() {
+            if *ch {
+                snap[f] = at.sigma[f];
+            }
+        }
         self.heap.clear();
         let tau = self.params.toughness;
         for v in 0..nv {
@@ -388,11 +429,7 @@ impl Simulation {
         let steps = self.params.relax_steps;
         let Simulation { relaxer, csr, at, mesh, pool, .. } = self;
         let fv = mesh.face_vertices();
-        pool.install(|| {
-            for _ in 0..steps {
-                relaxer.step(csr, &at.el, fv, &at.fixed, dt, gamma, &mut at.sigma, Some(&mut at.disp));
-            }
-        });
+        pool.install(|| relaxer.run(steps, csr, &at.el, fv, &at.fixed, dt, gamma, &mut at.sigma, Some(&mut at.disp)));
         self.timings.relax += t0.elapsed().as_secs_f64();
     }
 
