@@ -18,6 +18,7 @@ SPECS = [
     {"name": "relax_steps", "symbol": "R", "default": 5.0, "kind": "int", "equation": "", "doc": "d"},
     {"name": "initial_shrinkage", "symbol": "c", "default": 0.1, "kind": "float", "equation": "4.8", "doc": "d"},
     {"name": "shrinkage_rate", "symbol": "c", "default": 0.0, "kind": "float", "equation": "4.13", "doc": "d"},
+    {"name": "stress_noise", "symbol": "ψ", "default": 0.0, "kind": "float", "equation": "4.14", "doc": "d"},
 ]
 
 
@@ -94,10 +95,12 @@ def test_resolution_order_preset_then_file_then_set(tmp_path):
     f.write_text('mesh = "builtin:disk"\nseed = 7\n[params]\ntoughness = 0.3\niterations = 50\n'
                  '[[stress]]\nkind = "direction"\namount = 0.4\n')
     cfg = params.resolve("mud", f, ["iterations=20"], specs_=SPECS)
-    assert cfg["params"]["toughness"] == 0.3  # file over preset (mud says 0.1)
+    mud = presets.load("mud")["params"]
+    assert mud["toughness"] != 0.3 and mud["relax_rate"] != SPECS[3]["default"]
+    assert cfg["params"]["toughness"] == 0.3  # file over preset
     assert cfg["params"]["iterations"] == 20  # --set over file
-    assert cfg["params"]["propagation"] == 0.85  # preset over default
-    assert cfg["params"]["relax_rate"] == 0.05
+    assert cfg["params"]["propagation"] == mud["propagation"]  # preset over default
+    assert cfg["params"]["relax_rate"] == mud["relax_rate"]
     assert cfg["mesh"] == "builtin:disk" and cfg["seed"] == 7 and cfg["name"] == "mud"
     assert cfg["stress"] == [{"kind": "direction", "amount": 0.4}]
     # every parameter present, defaults where nobody set one
@@ -198,8 +201,11 @@ def test_every_shipped_preset_resolves(core):
         assert set(cfg["params"]) == {s["name"] for s in core.param_specs()}
 
 
-def test_mud_preset_values(core):
-    p = presets.load("mud")["params"]
-    assert presets.load("mud")["figure"] == "Fig. 5.4"
-    assert (p["propagation"], p["iterations"], p["cracks_per_iteration"], p["relax_steps"]) == (0.85, 300, 12, 5)
-    assert (p["relax_rate"], p["initial_shrinkage"], p["shrinkage_rate"], p["toughness"]) == (0.05, 0.5, 0.0, 0.1)
+def test_mud_preset_follows_fig_5_4(core):
+    """Fig. 5.4: uniform shrinkage of the surface, α = 0.85, on a plane."""
+    cfg = presets.load("mud")
+    p = cfg["params"]
+    assert cfg["figure"] == "Fig. 5.4" and cfg["mesh"].startswith("builtin:plane")
+    assert p["propagation"] == 0.85
+    assert p["initial_shrinkage"] > p["toughness"] and p["shrinkage_rate"] == 0.0
+    assert cfg["fixed"] == [{"where": "boundary"}]

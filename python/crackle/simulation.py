@@ -138,7 +138,8 @@ class Simulation:
 
     ``mesh``: a :class:`crackle.meshes.Mesh`, a (vertices, faces) pair, a ``builtin:`` spec or a
     file path. ``params``: None (defaults), a dict of parameter overrides, or a resolved
-    configuration such as ``crackle.presets.load("mud")``. ``fixed``: optional per-vertex bools.
+    configuration such as ``crackle.presets.load("mud")``. ``fixed``: optional per-vertex bools;
+    without it, the configuration's ``[[fixed]]`` selections (see :mod:`crackle.selection`).
     """
 
     def __init__(self, mesh: Any, params: Mapping[str, Any] | None = None, seed: int = 0,
@@ -153,6 +154,10 @@ class Simulation:
         core = _params.core()
         vertices = np.ascontiguousarray(self.mesh.vertices, dtype=np.float64)
         faces = np.ascontiguousarray(self.mesh.faces, dtype=np.int64)
+        if fixed is None:
+            from crackle.selection import fixed_mask
+
+            fixed = fixed_mask(self.config.get("fixed"), vertices, faces)
         if fixed is not None:
             fixed = np.ascontiguousarray(fixed, dtype=bool).reshape(-1)
             if len(fixed) != len(vertices):
