@@ -42,6 +42,8 @@ import math
 from pathlib import Path
 from typing import Optional
 
+from collections.abc import Mapping
+
 import numpy as np
 
 from .analyze_image import ImageError, image_network
@@ -673,8 +675,18 @@ def _orientation(net: _Net, paths, axis, center):
 
 def analyze_network(cracks: dict, axis=None, center=None, dir_len=None, t_angle=T_ANGLE_DEG,
                     corner_turn=CORNER_TURN_DEG, border_tol=None) -> dict:
-    """Statistics of a crack network given as a dict with the `cracks.json` keys (input units)."""
-    return _analyze_network(cracks, axis, center, dir_len, t_angle, corner_turn, border_tol)[0]
+    """Statistics of a crack network given as a dict with the `cracks.json` keys (input units),
+    or a simulation result (``crackle.Result`` / the core's result dict)."""
+    return _analyze_network(_as_cracks(cracks), axis, center, dir_len, t_angle, corner_turn, border_tol)[0]
+
+
+def _as_cracks(data):
+    """A simulation result (outline as node ids, arrays) → the cracks.json dict."""
+    if isinstance(data, Mapping) and "faces" in data and "origin" in data:
+        from crackle.io import cracks_dict
+
+        return cracks_dict(data)
+    return data
 
 
 def _analyze_image(image, axis=None, center=None, invert=False, merge_px=None, threshold=None, dir_len=None):
