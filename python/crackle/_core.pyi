@@ -27,6 +27,7 @@ class MeshReport(TypedDict):
     vertices_in: int
     faces_in: int
     merged_vertices: int  # exact duplicates merged
+    unreferenced_removed: int  # vertices no face uses, dropped
     vertices: int
     faces: int
     boundary_loops: int
@@ -67,9 +68,12 @@ class Simulation:
         seed: int = 0,
         fixed: Optional[npt.NDArray[np.bool_]] = None,
         threads: int = 0,
+        sep_scale: Optional[npt.NDArray[np.float64]] = None,
     ) -> None:
         """Validates the mesh and params (ValueError otherwise), scales the mesh so its mean
-        edge is 0.75 (simulation units), initialises the stress field. threads=0: all cores."""
+        edge is 0.75 (simulation units), initialises the stress field. threads=0: all cores.
+        fixed: per-vertex fixed nodes (§4.1); sep_scale: per-vertex separation-tensor scale
+        s_n ≥ 0 (§4.2.4; 1 by default)."""
     @property
     def iteration(self) -> int: ...
     @property

@@ -86,6 +86,15 @@ impl Ord for Key {
     }
 }
 
+/// Per-vertex inputs of a run, indexed like the input positions.
+#[derive(Clone, Copy, Default)]
+pub struct Inputs<'a> {
+    /// Fixed nodes (zero net force in relaxation, §4.1).
+    pub fixed: Option<&'a [bool]>,
+    /// Separation-tensor scale s_n (§4.2.4): ς is multiplied by it before the test v⁺ > τ.
+    pub sep_scale: Option<&'a [f64]>,
+}
+
 /// Seconds spent per phase.
 #[derive(Clone, Debug, Default)]
 pub struct Timings {
@@ -141,15 +150,34 @@ impl Simulation {
         fixed: Option<&[bool]>,
         threads: usize,
     ) -> Result<Simulation, Error> {
+        Self::with_inputs(positions, faces, params, seed, Inputs { fixed, sep_scale: None }, threads)
+    }
+
+    /// As `new`, with every per-vertex input (indexed like `positions`).
+    pub fn with_inputs(
+        positions: &[[f64; 3]],
+        faces: &[[i64; 3]],
+        params: Params,
+        seed: u64,
+        inputs: Inputs<'_>,
+        threads: usize,
+    ) -> Result<Simulation, Error> {
         let t0 = Instant::now();
         params.validate()?;
-        if let Some(f) = fixed {
-            if f.len() != positions.len() {
-                return Err(Error::Input(format!(
-                    "fixed mask has {} entries but the mesh has {} vertices",
-                    f.len(),
-                    positions.len()
-                )));
+        let Inputs { fixed, sep_scale } = inputs;
+        for (name, len) in [("fixed", fixed.map(<[bool]>::len)), ("sep_scale", sep_scale.map(<[f64]>::len))] {
+            if let Some(l) = len {
+                if l != positions.len() {
+                    return Err(Error::Input(format!(
+                        "{name} has {l} entries but the mesh has {} vertices",
+                        positions.len()
+                    )));
+                }
+            }
+        }
+        if let Some(s) = sep_scale {
+            if let Some(i) = s.iter().position(|x| !(x.is_finite() && *x >= 0.0)) {
+                return Err(Error::Input(format!("sep_scale[{i}] = {} must be finite and ≥ 0", s[i])));
             }
         }
         let (mut mesh, report) = Mesh::from_triangles(positions, faces)?;
@@ -166,10 +194,12 @@ impl Simulation {
         let nv = mesh.n_vertices();
         // A merged vertex is fixed if any of its input copies is.
         let mut fixed_v = vec![false; nv];
-        if let Some(f) = fixed {
-            for (i, &m) in report.input_to_mesh.iter().enumerate() {
-                if m != crate::mesh::NONE && f[i] {
-                    fixed_v[m as usize] = true;
+        let mut scale_v = vec![1.0; nv];
+        for (i, &m) in report.input_to_mesh.iter().enumerate() {
+            if m != crate::mesh::NONE {
+                fixed_v[m as usize] |= fixed.is_some_and(|f| f[i]);
+                if let Some(s) = sep_scale {
+                    scale_v[m as usize] = s[i];
                 }
             }
         }
@@ -189,7 +219,7 @@ impl Simulation {
             rho: vec![[0.0; 6]; nv],
             disp: vec![[0.0; 3]; nv],
             fixed: fixed_v,
-            sep_scale: vec![1.0; nv],
+            sep_scale: scale_v,
             dirty: Vec::new(),
             touched: Vec::new(),
         };

@@ -113,3 +113,24 @@ fn same_seed_same_result_with_one_and_two_threads() {
     assert!(a == run(2, 5), "thread count changed the result");
     assert!(a != run(1, 6), "seed has no effect");
 }
+
+#[test]
+fn separation_scale_multiplies_the_failure_test() {
+    use crackle_core::sim::Inputs;
+    let (v, f) = testing::grid_plane(20, 0.4, 2);
+    let mut p = Params::default();
+    p.initial_shrinkage = 0.5;
+    p.toughness = 0.1;
+    p.iterations = 5;
+    let events = |scale: f64| {
+        let s = vec![scale; v.len()];
+        let mut sim = Simulation::with_inputs(&v, &f, p.clone(), 0, Inputs { fixed: None, sep_scale: Some(&s) }, 1).unwrap();
+        sim.run(|_, _| {}).unwrap();
+        sim.crack_events
+    };
+    assert!(events(1.0) > 0);
+    assert_eq!(events(0.0), 0, "s_n = 0 switches failure off");
+    assert_eq!(events(0.1), 0, "0.1·v⁺ stays below τ");
+    let bad = vec![-1.0; v.len()];
+    assert!(Simulation::with_inputs(&v, &f, p, 0, Inputs { fixed: None, sep_scale: Some(&bad) }, 1).is_err());
+}

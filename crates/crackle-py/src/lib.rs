@@ -1,6 +1,7 @@
 //! Thin PyO3 bindings: numpy arrays in and out, Rust errors as Python exceptions.
 //! The contract is `python/crackle/_core.pyi`.
 
+use crackle_core::sim::Inputs;
 use crackle_core::{mesh::Mesh, params, Error, Params, Simulation as CoreSim};
 use numpy::ndarray::Array2;
 use numpy::{IntoPyArray, PyReadonlyArray1, PyReadonlyArray2};
@@ -99,7 +100,7 @@ struct Simulation {
 #[pymethods]
 impl Simulation {
     #[new]
-    #[pyo3(signature = (vertices, faces, params=None, seed=0, fixed=None, threads=0))]
+    #[pyo3(signature = (vertices, faces, params=None, seed=0, fixed=None, threads=0, sep_scale=None))]
     fn new(
         py: Python<'_>,
         vertices: PyReadonlyArray2<'_, f64>,
@@ -108,6 +109,7 @@ impl Simulation {
         seed: u64,
         fixed: Option<PyReadonlyArray1<'_, bool>>,
         threads: usize,
+        sep_scale: Option<PyReadonlyArray1<'_, f64>>,
     ) -> PyResult<Self> {
         let (pos, tri) = read_mesh(&vertices, faces)?;
         let mut p = Params::default();
@@ -121,8 +123,10 @@ impl Simulation {
             }
         }
         let fixed: Option<Vec<bool>> = fixed.map(|f| f.as_array().to_vec());
+        let sep_scale: Option<Vec<f64>> = sep_scale.map(|s| s.as_array().to_vec());
+        let inputs = Inputs { fixed: fixed.as_deref(), sep_scale: sep_scale.as_deref() };
         let inner = py
-            .allow_threads(|| CoreSim::new(&pos, &tri, p, seed, fixed.as_deref(), threads))
+            .allow_threads(|| CoreSim::with_inputs(&pos, &tri, p, seed, inputs, threads))
             .map_err(to_py)?;
         Ok(Simulation { inner })
     }
