@@ -7,7 +7,7 @@ use crate::mesh::{lerp, norm, sub, CrackTag, Mesh, MeshObserver};
 use crate::params::Params;
 use crate::relax::{Csr, Relaxer};
 use crate::stress::SeparationAcc;
-use crate::tensor::{add3, max_eigenpair, max_eigenvalue, Sym2, Sym3};
+use crate::tensor::{add3, eigenvalue_bound, max_eigenpair, max_eigenvalue, Sym2, Sym3};
 use crate::Error;
 use rand::{Rng, SeedableRng};
 use rayon::prelude::*;
@@ -180,7 +180,11 @@ impl Simulation {
                 return Err(Error::Input(format!("sep_scale[{i}] = {} must be finite and ≥ 0", s[i])));
             }
         }
-        let (mut mesh, report) = Mesh::from_triangles(positions, faces)?;
+        // Vertices and faces in Morton order: neighbours sit close in memory, which the
+        // gathers of relaxation and separation need (results do not depend on the order
+        // beyond it being fixed).
+        let (order, spos, sfaces) = spatial_order(positions, faces);
+        let (mut mesh, report) = Mesh::from_triangles(&spos, &sfaces)?;
         let mean_edge = mean_edge_length(&mesh);
         let scale = SIM_MEAN_EDGE / mean_edge;
         for p in mesh.pos.iter_mut() {
@@ -195,7 +199,8 @@ impl Simulation {
         // A merged vertex is fixed if any of its input copies is.
         let mut fixed_v = vec![false; nv];
         let mut scale_v = vec![1.0; nv];
-        for (i, &m) in report.input_to_mesh.iter().enumerate() {
+        for (i, &k) in order.iter().enumerate() {
+            let m = report.input_to_mesh[k as usize];
             if m != crate::mesh::NONE {
                 fixed_v[m as usize] |= fixed.is_some_and(|f| f[i]);
                 if let Some(s) = sep_scale {
@@ -333,6 +338,7 @@ impl Simulation {
         self.split.resize(nf, ([0.0; 3], [0.0; 3]));
         self.changed.resize(nf, true);
         let snap_len = self.sigma_snap.len();
+        let tau = self.params.toughness;
         let (csr, at) = (&self.csr, &self.at);
         let (split, changed, snap) = (&mut self.split, &mut self.changed, &mut self.sigma_snap);
         let vplus = &mut self.vplus;
@@ -367,9 +373,14 @@ impl Simulation {
                     *x *= s;
                 }
                 add3(&mut t, &at.rho[v], 1.0);
-                *out = max_eigenvalue(&t);
+                // Below τ the exact value is never used (only nodes above τ are queued).
+                let bound = eigenvalue_bound(&t);
+                *out = if bound <= tau { bound } else { max_eigenvalue(&t) };
             });
         });
+        if std::env::var_os("CRACKLE_DEBUG").is_some() {
+            eprintln!("refresh: {} of {} faces changed", changed.iter().filter(|c| **c).count(), nf);
+        }
         snap.resize(nf, [0.0; 3]);
         for (f, ch) in changed.iter().enumerate() {
             if *ch {
@@ -377,7 +388,6 @@ impl Simulation {
             }
         }
         self.heap.clear();
-        let tau = self.params.toughness;
         for v in 0..nv {
             if self.vplus[v] > tau && self.vplus[v] > 1.05 * self.dormant[v] {
                 self.heap.push(Key(self.vplus[v], Reverse(v as u32)));
@@ -533,3 +543,56 @@ pub fn mean_edge_length(mesh: &Mesh) -> f64 {
     sum / n as f64
 }
 
+
+/// 3 × 21-bit Morton code of a point in a bounding box.
+fn morton(p: &[f64; 3], lo: &[f64; 3], inv: &[f64; 3]) -> u64 {
+    let spread = |x: u64| {
+        let mut x = x & 0x1f_ffff;
+        x = (x | x << 32) & 0x1f00000000ffff;
+        x = (x | x << 16) & 0x1f0000ff0000ff;
+        x = (x | x << 8) & 0x100f00f00f00f00f;
+        x = (x | x << 4) & 0x10c30c30c30c30c3;
+        (x | x << 2) & 0x1249249249249249
+    };
+    let q = |i: usize| (((p[i] - lo[i]) * inv[i]).clamp(0.0, 1.0) * 2_097_151.0) as u64;
+    spread(q(0)) | spread(q(1)) << 1 | spread(q(2)) << 2
+}
+
+/// Vertices and faces sorted along a Morton curve. Returns, per input vertex, its index in
+/// the sorted soup, and the sorted soup (faces refer to sorted vertices). Inputs that are
+/// not finite or out of range are passed through for `Mesh::from_triangles` to refuse.
+fn spatial_order(positions: &[[f64; 3]], faces: &[[i64; 3]]) -> (Vec<u32>, Vec<[f64; 3]>, Vec<[i64; 3]>) {
+    let n = positions.len();
+    let ok = positions.iter().all(|p| p.iter().all(|x| x.is_finite()))
+        && faces.iter().all(|f| f.iter().all(|&i| i >= 0 && (i as usize) < n));
+    if !ok {
+        return ((0..n as u32).collect(), positions.to_vec(), faces.to_vec());
+    }
+    let mut lo = [f64::INFINITY; 3];
+    let mut hi = [f64::NEG_INFINITY; 3];
+    for p in positions {
+        for i in 0..3 {
+            lo[i] = lo[i].min(p[i]);
+            hi[i] = hi[i].max(p[i]);
+        }
+    }
+    let inv = [0, 1, 2].map(|i| if hi[i] > lo[i] { 1.0 / (hi[i] - lo[i]) } else { 0.0 });
+    let mut vs: Vec<(u64, u32)> = positions.iter().enumerate().map(|(i, p)| (morton(p, &lo, &inv), i as u32)).collect();
+    vs.sort_unstable();
+    let mut order = vec![0u32; n];
+    for (k, &(_, i)) in vs.iter().enumerate() {
+        order[i as usize] = k as u32;
+    }
+    let spos: Vec<[f64; 3]> = vs.iter().map(|&(_, i)| positions[i as usize]).collect();
+    let mut fs: Vec<(u64, usize)> = faces
+        .iter()
+        .enumerate()
+        .map(|(fi, f)| {
+            let c = [0, 1, 2].map(|a| f.iter().map(|&i| positions[i as usize][a]).sum::<f64>() / 3.0);
+            (morton(&c, &lo, &inv), fi)
+        })
+        .collect();
+    fs.sort_unstable();
+    let sfaces = fs.iter().map(|&(_, fi)| faces[fi].map(|i| order[i as usize] as i64)).collect();
+    (order, spos, sfaces)
+}

@@ -69,6 +69,14 @@ pub fn max_eigenvalue(a: &Sym3) -> f64 {
     q + 2.0 * p * phi.cos()
 }
 
+/// Gershgorin bound: no eigenvalue exceeds max_i (a_ii + Σ_{j≠i} |a_ij|). Lets the refresh
+/// skip the exact eigenvalue of nodes that cannot fail.
+#[inline]
+pub fn eigenvalue_bound(a: &Sym3) -> f64 {
+    let [xx, xy, xz, yy, yz, zz] = *a;
+    (xx + xy.abs() + xz.abs()).max(yy + xy.abs() + yz.abs()).max(zz + xz.abs() + yz.abs())
+}
+
 /// Largest eigenvalue and its unit eigenvector (used once per crack event).
 pub fn max_eigenpair(a: &Sym3) -> (f64, [f64; 3]) {
     let [xx, xy, xz, yy, yz, zz] = *a;
