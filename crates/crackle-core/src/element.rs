@@ -32,7 +32,9 @@ pub fn beta(p: &[[f64; 3]; 3], u: &[f64; 3], v: &[f64; 3]) -> Matrix3<f64> {
             [dot(&d, u), dot(&d, v)]
         })
         .collect();
-    let mm = Matrix3::new(m[0][0], m[1][0], m[2][0], m[0][1], m[1][1], m[2][1], 1.0, 1.0, 1.0);
+    let mm = Matrix3::new(
+        m[0][0], m[1][0], m[2][0], m[0][1], m[1][1], m[2][1], 1.0, 1.0, 1.0,
+    );
     mm.try_inverse().unwrap_or_else(Matrix3::zeros)
 }
 
@@ -70,7 +72,12 @@ pub fn build(p: &[[f64; 3]; 3], u: [f64; 3], v: [f64; 3], zeta: f64) -> Element 
             bj[l] -= mean;
         }
     }
-    Element { u, v, area: tri_area(&p[0], &p[1], &p[2]), b }
+    Element {
+        u,
+        v,
+        area: tri_area(&p[0], &p[1], &p[2]),
+        b,
+    }
 }
 
 /// ζ = m · mean over triangles of β's largest singular value (eq. 5.4).

@@ -56,7 +56,10 @@ fn branches(mesh: &Mesh, n: u32, d: &[f64; 3], c: &[f64; 3], s: &CrackSettings) 
     let pn = mesh.pos[n as usize];
     let ring: Vec<u32> = mesh.outgoing(n).collect();
     // Spokes: (ring vertex, edge is boundary).
-    let mut spokes: Vec<(u32, bool)> = ring.iter().map(|&h| (mesh.head(h), mesh.is_boundary(h))).collect();
+    let mut spokes: Vec<(u32, bool)> = ring
+        .iter()
+        .map(|&h| (mesh.head(h), mesh.is_boundary(h)))
+        .collect();
     if mesh.is_boundary(ring[0]) {
         let last = *ring.last().unwrap();
         spokes.push((mesh.vert(prev(last)), true));

@@ -27,7 +27,10 @@ pub struct CrackTag {
 }
 
 impl CrackTag {
-    pub const NONE: CrackTag = CrackTag { set: NONE, iteration: NONE };
+    pub const NONE: CrackTag = CrackTag {
+        set: NONE,
+        iteration: NONE,
+    };
     pub fn is_some(&self) -> bool {
         self.set != NONE
     }
@@ -52,19 +55,40 @@ impl MeshObserver for NoObserver {}
 #[derive(Clone, Debug, PartialEq)]
 pub enum MeshError {
     Empty,
-    BadIndex { face: usize, index: i64, vertices: usize },
-    NonFinite { vertex: usize },
-    DegenerateFace { face: usize },
-    NonManifoldEdge { a: usize, b: usize, faces: usize },
-    InconsistentOrientation { a: usize, b: usize },
-    NonManifoldVertex { vertex: usize },
+    BadIndex {
+        face: usize,
+        index: i64,
+        vertices: usize,
+    },
+    NonFinite {
+        vertex: usize,
+    },
+    DegenerateFace {
+        face: usize,
+    },
+    NonManifoldEdge {
+        a: usize,
+        b: usize,
+        faces: usize,
+    },
+    InconsistentOrientation {
+        a: usize,
+        b: usize,
+    },
+    NonManifoldVertex {
+        vertex: usize,
+    },
 }
 
 impl fmt::Display for MeshError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
             MeshError::Empty => write!(f, "the mesh has no triangles"),
-            MeshError::BadIndex { face, index, vertices } => write!(
+            MeshError::BadIndex {
+                face,
+                index,
+                vertices,
+            } => write!(
                 f,
                 "face {face} refers to vertex {index}, but the mesh has {vertices} vertices \
                  (indices must be in 0..{vertices}); check the file's face list"
@@ -172,7 +196,11 @@ impl Mesh {
         for (fi, f) in faces.iter().enumerate() {
             for &i in f {
                 if i < 0 || i as usize >= nv {
-                    return Err(MeshError::BadIndex { face: fi, index: i, vertices: nv });
+                    return Err(MeshError::BadIndex {
+                        face: fi,
+                        index: i,
+                        vertices: nv,
+                    });
                 }
             }
         }
@@ -214,7 +242,9 @@ impl Mesh {
                 return Err(MeshError::DegenerateFace { face: fi });
             }
             let [p0, p1, p2] = v.map(|i| pos[i as usize]);
-            let longest = norm2(&sub(&p1, &p0)).max(norm2(&sub(&p2, &p1))).max(norm2(&sub(&p0, &p2)));
+            let longest = norm2(&sub(&p1, &p0))
+                .max(norm2(&sub(&p2, &p1)))
+                .max(norm2(&sub(&p0, &p2)));
             if !(tri_area(&p0, &p1, &p2) > 1e-12 * longest) {
                 return Err(MeshError::DegenerateFace { face: fi });
             }
@@ -234,7 +264,11 @@ impl Mesh {
             let cnt = undirected.entry((a.min(b), a.max(b))).or_insert(0);
             *cnt += 1;
             if *cnt > 2 {
-                return Err(MeshError::NonManifoldEdge { a: ia, b: ib, faces: *cnt as usize });
+                return Err(MeshError::NonManifoldEdge {
+                    a: ia,
+                    b: ib,
+                    faces: *cnt as usize,
+                });
             }
             if directed.insert((a, b), h).is_some() {
                 return Err(MeshError::InconsistentOrientation { a: ia, b: ib });
@@ -271,7 +305,9 @@ impl Mesh {
         for v in 0..n as u32 {
             let walked = mesh.outgoing(v).count() as u32;
             if walked != corners[v as usize] {
-                return Err(MeshError::NonManifoldVertex { vertex: input_id[v as usize] });
+                return Err(MeshError::NonManifoldVertex {
+                    vertex: input_id[v as usize],
+                });
             }
         }
         Ok((mesh, report))
@@ -330,7 +366,11 @@ impl Mesh {
     }
     pub fn face_pos(&self, f: u32) -> [[f64; 3]; 3] {
         let h = 3 * f;
-        [self.corner_pos(h), self.corner_pos(h + 1), self.corner_pos(h + 2)]
+        [
+            self.corner_pos(h),
+            self.corner_pos(h + 1),
+            self.corner_pos(h + 2),
+        ]
     }
     pub fn face_area(&self, f: u32) -> f64 {
         let p = self.face_pos(f);
@@ -352,7 +392,11 @@ impl Mesh {
     /// the outgoing boundary half-edge, so the walk ends at the incoming boundary one).
     pub fn outgoing(&self, v: u32) -> Outgoing<'_> {
         let start = self.out[v as usize];
-        Outgoing { mesh: self, start, cur: start }
+        Outgoing {
+            mesh: self,
+            start,
+            cur: start,
+        }
     }
 
     /// Half-edge from a to b, if any (a local search around a).
@@ -436,7 +480,12 @@ impl Mesh {
         self.tag.extend_from_slice(&[CrackTag::NONE; 3]);
         self.marked.extend_from_slice(&[false; 3]);
         // g1 = b→c takes over hn's links.
-        let (tw, mt, tg, mk) = (self.twin(hn), self.mate(hn), self.tag(hn), self.marked[hn as usize]);
+        let (tw, mt, tg, mk) = (
+            self.twin(hn),
+            self.mate(hn),
+            self.tag(hn),
+            self.marked[hn as usize],
+        );
         if tw != NONE {
             self.link_twins(g1, tw);
         }
@@ -553,7 +602,12 @@ impl Mesh {
     ///
     /// Postconditions: each edge is a pair of mated boundary half-edges with the tag; every
     /// vertex is manifold (one fan); areas and positions are unchanged.
-    pub fn crack_edges(&mut self, edges: &[u32], tag: CrackTag, obs: &mut dyn MeshObserver) -> Vec<u32> {
+    pub fn crack_edges(
+        &mut self,
+        edges: &[u32],
+        tag: CrackTag,
+        obs: &mut dyn MeshObserver,
+    ) -> Vec<u32> {
         let mut ends = Vec::with_capacity(edges.len() * 2);
         for &h in edges {
             self.mark_crack(h);
@@ -703,7 +757,10 @@ impl Mesh {
             let p = self.pos[v];
             if let Some(q) = opos.insert(self.origin[v], p) {
                 if q != p {
-                    return Err(format!("copies of origin {} at different places", self.origin[v]));
+                    return Err(format!(
+                        "copies of origin {} at different places",
+                        self.origin[v]
+                    ));
                 }
             }
         }
@@ -726,7 +783,11 @@ impl Iterator for Outgoing<'_> {
         }
         let h = self.cur;
         let t = self.mesh.twin(prev(h));
-        self.cur = if t == NONE || t == self.start { NONE } else { t };
+        self.cur = if t == NONE || t == self.start {
+            NONE
+        } else {
+            t
+        };
         Some(h)
     }
 }
@@ -751,7 +812,11 @@ pub fn dot(a: &[f64; 3], b: &[f64; 3]) -> f64 {
 }
 #[inline]
 pub fn cross(a: &[f64; 3], b: &[f64; 3]) -> [f64; 3] {
-    [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
+    [
+        a[1] * b[2] - a[2] * b[1],
+        a[2] * b[0] - a[0] * b[2],
+        a[0] * b[1] - a[1] * b[0],
+    ]
 }
 #[inline]
 pub fn norm(a: &[f64; 3]) -> f64 {
@@ -772,7 +837,11 @@ pub fn normalize(a: &[f64; 3]) -> [f64; 3] {
 }
 #[inline]
 pub fn lerp(a: &[f64; 3], b: &[f64; 3], t: f64) -> [f64; 3] {
-    [a[0] + t * (b[0] - a[0]), a[1] + t * (b[1] - a[1]), a[2] + t * (b[2] - a[2])]
+    [
+        a[0] + t * (b[0] - a[0]),
+        a[1] + t * (b[1] - a[1]),
+        a[2] + t * (b[2] - a[2]),
+    ]
 }
 #[inline]
 pub fn tri_area(a: &[f64; 3], b: &[f64; 3], c: &[f64; 3]) -> f64 {

@@ -89,18 +89,33 @@ params! {
 
 #[derive(Clone, Debug, PartialEq)]
 pub enum ParamError {
-    Unknown { name: String, nearest: Option<&'static str> },
-    Invalid { name: String, why: String },
+    Unknown {
+        name: String,
+        nearest: Option<&'static str>,
+    },
+    Invalid {
+        name: String,
+        why: String,
+    },
 }
 
 impl fmt::Display for ParamError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
-            ParamError::Unknown { name, nearest: Some(n) } => {
+            ParamError::Unknown {
+                name,
+                nearest: Some(n),
+            } => {
                 write!(f, "unknown parameter '{name}'; did you mean '{n}'? (`crackle presets --keys` lists them)")
             }
-            ParamError::Unknown { name, nearest: None } => {
-                write!(f, "unknown parameter '{name}' (`crackle presets --keys` lists them)")
+            ParamError::Unknown {
+                name,
+                nearest: None,
+            } => {
+                write!(
+                    f,
+                    "unknown parameter '{name}' (`crackle presets --keys` lists them)"
+                )
             }
             ParamError::Invalid { name, why } => write!(f, "parameter '{name}' {why}"),
         }
@@ -128,7 +143,9 @@ fn edit_distance(a: &str, b: &str) -> usize {
         row[0] = i;
         for j in 1..=b.len() {
             let cur = row[j];
-            row[j] = (row[j] + 1).min(row[j - 1] + 1).min(prev + usize::from(a[i - 1] != b[j - 1]));
+            row[j] = (row[j] + 1)
+                .min(row[j - 1] + 1)
+                .min(prev + usize::from(a[i - 1] != b[j - 1]));
             prev = cur;
         }
     }
@@ -139,9 +156,17 @@ impl Params {
     /// Range checks across parameters: α outside [0, 1] (ρ then grows without bound, §5.1),
     /// Δt ≤ 0, negative amounts that must be non-negative.
     pub fn validate(&self) -> Result<(), ParamError> {
-        let bad = |name: &str, why: &str| Err(ParamError::Invalid { name: name.into(), why: why.into() });
+        let bad = |name: &str, why: &str| {
+            Err(ParamError::Invalid {
+                name: name.into(),
+                why: why.into(),
+            })
+        };
         if !(0.0..=1.0).contains(&self.propagation) {
-            return bad("propagation", "(α) must lie in [0, 1]: above 1 the residual grows without bound (§5.1)");
+            return bad(
+                "propagation",
+                "(α) must lie in [0, 1]: above 1 the residual grows without bound (§5.1)",
+            );
         }
         if !(self.relax_rate > 0.0) {
             return bad("relax_rate", "(Δt) must be > 0");
@@ -149,15 +174,23 @@ impl Params {
         if !(self.toughness >= 0.0) {
             return bad("toughness", "(τ) must be ≥ 0");
         }
-        for (n, v) in [("shrinkage_noise", self.shrinkage_noise), ("stress_noise", self.stress_noise),
-                       ("displacement_gain", self.displacement_gain), ("crack_width", self.crack_width),
-                       ("crack_depth", self.crack_depth), ("glaze_width", self.glaze_width)] {
+        for (n, v) in [
+            ("shrinkage_noise", self.shrinkage_noise),
+            ("stress_noise", self.stress_noise),
+            ("displacement_gain", self.displacement_gain),
+            ("crack_width", self.crack_width),
+            ("crack_depth", self.crack_depth),
+            ("glaze_width", self.glaze_width),
+        ] {
             if v < 0.0 {
                 return bad(n, "must be ≥ 0");
             }
         }
         if !(0.0..90.0).contains(&self.snap_angle) || !(0.0..90.0).contains(&self.backcrack_angle) {
-            return bad("snap_angle", "and backcrack_angle must be in [0, 90) degrees");
+            return bad(
+                "snap_angle",
+                "and backcrack_angle must be in [0, 90) degrees",
+            );
         }
         if !(0.0..0.5).contains(&self.edge_snap) {
             return bad("edge_snap", "must be in [0, 0.5)");
@@ -176,8 +209,24 @@ mod tests {
     #[test]
     fn defaults_follow_table_8_1() {
         let p = Params::default();
-        assert_eq!((p.toughness, p.iterations, p.cracks_per_iteration, p.relax_steps), (0.5, 200, 3, 5));
-        assert_eq!((p.relax_rate, p.initial_shrinkage, p.shrinkage_rate, p.propagation), (0.01, 0.1, 0.0, 0.5));
+        assert_eq!(
+            (
+                p.toughness,
+                p.iterations,
+                p.cracks_per_iteration,
+                p.relax_steps
+            ),
+            (0.5, 200, 3, 5)
+        );
+        assert_eq!(
+            (
+                p.relax_rate,
+                p.initial_shrinkage,
+                p.shrinkage_rate,
+                p.propagation
+            ),
+            (0.01, 0.1, 0.0, 0.5)
+        );
         assert_eq!((p.shrinkage_noise, p.stress_noise), (0.0, 0.0));
     }
 
@@ -185,7 +234,10 @@ mod tests {
     fn unknown_and_invalid_are_refused() {
         let mut p = Params::default();
         match p.set("tougness", 1.0) {
-            Err(ParamError::Unknown { nearest: Some("toughness"), .. }) => {}
+            Err(ParamError::Unknown {
+                nearest: Some("toughness"),
+                ..
+            }) => {}
             other => panic!("{other:?}"),
         }
         assert!(p.set("iterations", -1.0).is_err());

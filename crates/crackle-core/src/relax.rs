@@ -47,16 +47,18 @@ const CHUNK: usize = 1024;
 
 /// Corner forces of every triangle (eq. 3.1), three per face.
 pub fn corner_forces(el: &[Element], sigma: &[Sym2], out: &mut [[f64; 3]]) {
-    out.par_chunks_mut(3 * CHUNK).enumerate().for_each(|(ci, chunk)| {
-        let f0 = ci * CHUNK;
-        for (k, fc) in chunk.chunks_mut(3).enumerate() {
-            let e = &el[f0 + k];
-            let s = &sigma[f0 + k];
-            for j in 0..3 {
-                fc[j] = crate::stress::corner_force(e, s, j);
+    out.par_chunks_mut(3 * CHUNK)
+        .enumerate()
+        .for_each(|(ci, chunk)| {
+            let f0 = ci * CHUNK;
+            for (k, fc) in chunk.chunks_mut(3).enumerate() {
+                let e = &el[f0 + k];
+                let s = &sigma[f0 + k];
+                for j in 0..3 {
+                    fc[j] = crate::stress::corner_force(e, s, j);
+                }
             }
-        }
-    });
+        });
 }
 
 /// Node forces F_n = Σ corners, then Δp_n = Δt F_n (zero where fixed); also accumulates
@@ -83,15 +85,19 @@ pub fn gather(
         f
     };
     match disp {
-        Some(disp) => dp.par_chunks_mut(CHUNK).zip(disp.par_chunks_mut(CHUNK)).enumerate().for_each(|(ci, (dc, pc))| {
-            for (k, (d, p)) in dc.iter_mut().zip(pc.iter_mut()).enumerate() {
-                let f = node_force(ci * CHUNK + k);
-                for i in 0..3 {
-                    p[i] += gamma * f[i];
-                    d[i] = dt * f[i];
+        Some(disp) => dp
+            .par_chunks_mut(CHUNK)
+            .zip(disp.par_chunks_mut(CHUNK))
+            .enumerate()
+            .for_each(|(ci, (dc, pc))| {
+                for (k, (d, p)) in dc.iter_mut().zip(pc.iter_mut()).enumerate() {
+                    let f = node_force(ci * CHUNK + k);
+                    for i in 0..3 {
+                        p[i] += gamma * f[i];
+                        d[i] = dt * f[i];
+                    }
                 }
-            }
-        }),
+            }),
         None => dp.par_chunks_mut(CHUNK).enumerate().for_each(|(ci, dc)| {
             for (k, d) in dc.iter_mut().enumerate() {
                 let f = node_force(ci * CHUNK + k);
@@ -103,7 +109,13 @@ pub fn gather(
 
 /// σ += ½(L + Lᵀ), L = Σ_j (Eᵀ Δp_j) b_jᵀ (eqs. 4.5–4.7, linearised); then, if `forces`
 /// is given, the new corner forces of the face (fused, to read each face once per step).
-pub fn apply_strain(el: &[Element], face_vertices: &[u32], dp: &[[f64; 3]], sigma: &mut [Sym2], forces: Option<&mut [[f64; 3]]>) {
+pub fn apply_strain(
+    el: &[Element],
+    face_vertices: &[u32],
+    dp: &[[f64; 3]],
+    sigma: &mut [Sym2],
+    forces: Option<&mut [[f64; 3]]>,
+) {
     let update = |f: usize, s: &mut Sym2| {
         let e = &el[f];
         let (mut lxx, mut lxy, mut lyx, mut lyy) = (0.0, 0.0, 0.0, 0.0);
@@ -122,20 +134,27 @@ pub fn apply_strain(el: &[Element], face_vertices: &[u32], dp: &[[f64; 3]], sigm
         s[2] += lyy;
     };
     match forces {
-        Some(out) => sigma.par_chunks_mut(CHUNK).zip(out.par_chunks_mut(3 * CHUNK)).enumerate().for_each(|(ci, (chunk, fc))| {
-            for (k, s) in chunk.iter_mut().enumerate() {
-                let f = ci * CHUNK + k;
-                update(f, s);
-                for j in 0..3 {
-                    fc[3 * k + j] = crate::stress::corner_force(&el[f], s, j);
+        Some(out) => sigma
+            .par_chunks_mut(CHUNK)
+            .zip(out.par_chunks_mut(3 * CHUNK))
+            .enumerate()
+            .for_each(|(ci, (chunk, fc))| {
+                for (k, s) in chunk.iter_mut().enumerate() {
+                    let f = ci * CHUNK + k;
+                    update(f, s);
+                    for j in 0..3 {
+                        fc[3 * k + j] = crate::stress::corner_force(&el[f], s, j);
+                    }
                 }
-            }
-        }),
-        None => sigma.par_chunks_mut(CHUNK).enumerate().for_each(|(ci, chunk)| {
-            for (k, s) in chunk.iter_mut().enumerate() {
-                update(ci * CHUNK + k, s);
-            }
-        }),
+            }),
+        None => sigma
+            .par_chunks_mut(CHUNK)
+            .enumerate()
+            .for_each(|(ci, chunk)| {
+                for (k, s) in chunk.iter_mut().enumerate() {
+                    update(ci * CHUNK + k, s);
+                }
+            }),
     }
 }
 
@@ -185,7 +204,15 @@ impl Relaxer {
         self.dp.resize(csr.n_vertices(), [0.0; 3]);
         corner_forces(el, sigma, &mut self.corner_f);
         for k in 0..steps {
-            gather(csr, &self.corner_f, fixed, dt, gamma, &mut self.dp, disp.as_deref_mut());
+            gather(
+                csr,
+                &self.corner_f,
+                fixed,
+                dt,
+                gamma,
+                &mut self.dp,
+                disp.as_deref_mut(),
+            );
             let next = (k + 1 < steps).then_some(&mut self.corner_f[..]);
             apply_strain(el, face_vertices, &self.dp, sigma, next);
         }
@@ -206,9 +233,21 @@ impl Relaxer {
         use rand::{Rng, SeedableRng};
         let nf = el.len();
         let mut rng = rand_pcg::Pcg64::seed_from_u64(seed);
-        let mut x: Vec<Sym2> = (0..nf).map(|_| [rng.gen::<f64>() - 0.5, rng.gen::<f64>() - 0.5, rng.gen::<f64>() - 0.5]).collect();
+        let mut x: Vec<Sym2> = (0..nf)
+            .map(|_| {
+                [
+                    rng.gen::<f64>() - 0.5,
+                    rng.gen::<f64>() - 0.5,
+                    rng.gen::<f64>() - 0.5,
+                ]
+            })
+            .collect();
         let norm = |s: &[Sym2]| -> f64 {
-            s.iter().zip(el).map(|(s, e)| e.area * (s[0] * s[0] + 2.0 * s[1] * s[1] + s[2] * s[2])).sum::<f64>().sqrt()
+            s.iter()
+                .zip(el)
+                .map(|(s, e)| e.area * (s[0] * s[0] + 2.0 * s[1] * s[1] + s[2] * s[2]))
+                .sum::<f64>()
+                .sqrt()
         };
         let mut lambda = 0.0;
         for _ in 0..iterations {

@@ -62,7 +62,8 @@ impl Simulation {
                 continue;
             }
             let t = m.tag(h);
-            r.crack_sides.push([m.vert(h), m.head(h), t.set, t.iteration]);
+            r.crack_sides
+                .push([m.vert(h), m.head(h), t.set, t.iteration]);
             if h < m.mate(h) {
                 let (a, b) = (m.origin[m.vert(h) as usize], m.origin[m.head(h) as usize]);
                 r.edges.push([a, b, t.set, t.iteration]);
@@ -72,7 +73,9 @@ impl Simulation {
         }
         r.outline = m.outline_loops();
         let on_outline: HashSet<u32> = r.outline.iter().flatten().copied().collect();
-        r.tips = (0..no as u32).filter(|&o| degree[o as usize] == 1 && !on_outline.contains(&o)).collect();
+        r.tips = (0..no as u32)
+            .filter(|&o| degree[o as usize] == 1 && !on_outline.contains(&o))
+            .collect();
         let c = &mut r.counts;
         c.insert("triangles_in", self.triangles_in as u64);
         c.insert("triangles_out", nf as u64);

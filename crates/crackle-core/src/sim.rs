@@ -57,7 +57,8 @@ impl MeshObserver for Attrs {
         self.rho.push([0.0; 6]);
         self.disp.push(lerp(&self.disp[a], &self.disp[b], t));
         self.fixed.push(self.fixed[a] && self.fixed[b]);
-        self.sep_scale.push(self.sep_scale[a] + t * (self.sep_scale[b] - self.sep_scale[a]));
+        self.sep_scale
+            .push(self.sep_scale[a] + t * (self.sep_scale[b] - self.sep_scale[a]));
         self.touched.push(new);
     }
     fn vertex_copied(&mut self, src: u32, copy: u32) {
@@ -150,7 +151,17 @@ impl Simulation {
         fixed: Option<&[bool]>,
         threads: usize,
     ) -> Result<Simulation, Error> {
-        Self::with_inputs(positions, faces, params, seed, Inputs { fixed, sep_scale: None }, threads)
+        Self::with_inputs(
+            positions,
+            faces,
+            params,
+            seed,
+            Inputs {
+                fixed,
+                sep_scale: None,
+            },
+            threads,
+        )
     }
 
     /// As `new`, with every per-vertex input (indexed like `positions`).
@@ -165,7 +176,10 @@ impl Simulation {
         let t0 = Instant::now();
         params.validate()?;
         let Inputs { fixed, sep_scale } = inputs;
-        for (name, len) in [("fixed", fixed.map(<[bool]>::len)), ("sep_scale", sep_scale.map(<[f64]>::len))] {
+        for (name, len) in [
+            ("fixed", fixed.map(<[bool]>::len)),
+            ("sep_scale", sep_scale.map(<[f64]>::len)),
+        ] {
             if let Some(l) = len {
                 if l != positions.len() {
                     return Err(Error::Input(format!(
@@ -177,7 +191,10 @@ impl Simulation {
         }
         if let Some(s) = sep_scale {
             if let Some(i) = s.iter().position(|x| !(x.is_finite() && *x >= 0.0)) {
-                return Err(Error::Input(format!("sep_scale[{i}] = {} must be finite and ≥ 0", s[i])));
+                return Err(Error::Input(format!(
+                    "sep_scale[{i}] = {} must be finite and ≥ 0",
+                    s[i]
+                )));
             }
         }
         // Vertices and faces in Morton order: neighbours sit close in memory, which the
@@ -217,7 +234,10 @@ impl Simulation {
             el.push((p, u, v));
         }
         let zeta = element::clamp_threshold(&sing, params.beta_clamp);
-        let el: Vec<Element> = el.into_iter().map(|(p, u, v)| element::build(&p, u, v, zeta)).collect();
+        let el: Vec<Element> = el
+            .into_iter()
+            .map(|(p, u, v)| element::build(&p, u, v, zeta))
+            .collect();
         let at = Attrs {
             sigma: vec![[0.0; 3]; nf],
             el,
@@ -259,9 +279,14 @@ impl Simulation {
         sim.ensure_csr();
         let lambda = sim.pool.install(|| {
             let fv = sim.mesh.face_vertices().to_vec();
-            sim.relaxer.lambda_max(&sim.csr, &sim.at.el, &fv, &sim.at.fixed, 60, seed ^ 0x5eed)
+            sim.relaxer
+                .lambda_max(&sim.csr, &sim.at.el, &fv, &sim.at.fixed, 60, seed ^ 0x5eed)
         });
-        sim.stability_dt = if lambda > 0.0 { 2.0 / lambda } else { f64::INFINITY };
+        sim.stability_dt = if lambda > 0.0 {
+            2.0 / lambda
+        } else {
+            f64::INFINITY
+        };
         if sim.params.relax_rate > sim.stability_dt {
             sim.warnings.push(format!(
                 "relax_rate Δt = {} is above the stability limit ≈ {:.4} (2/λ_max of the relaxation \
@@ -351,7 +376,9 @@ impl Simulation {
                     let s = &at.sigma[f];
                     *ch = f >= snap_len || {
                         let o = &snap[f];
-                        (s[0] - o[0]).abs() > SIGMA_EPS || (s[1] - o[1]).abs() > SIGMA_EPS || (s[2] - o[2]).abs() > SIGMA_EPS
+                        (s[0] - o[0]).abs() > SIGMA_EPS
+                            || (s[1] - o[1]).abs() > SIGMA_EPS
+                            || (s[2] - o[2]).abs() > SIGMA_EPS
                     };
                     if *ch {
                         *sp = crate::stress::split(s);
@@ -375,11 +402,19 @@ impl Simulation {
                 add3(&mut t, &at.rho[v], 1.0);
                 // Below τ the exact value is never used (only nodes above τ are queued).
                 let bound = eigenvalue_bound(&t);
-                *out = if bound <= tau { bound } else { max_eigenvalue(&t) };
+                *out = if bound <= tau {
+                    bound
+                } else {
+                    max_eigenvalue(&t)
+                };
             });
         });
         if std::env::var_os("CRACKLE_DEBUG").is_some() {
-            eprintln!("refresh: {} of {} faces changed", changed.iter().filter(|c| **c).count(), nf);
+            eprintln!(
+                "refresh: {} of {} faces changed",
+                changed.iter().filter(|c| **c).count(),
+                nf
+            );
         }
         snap.resize(nf, [0.0; 3]);
         for (f, ch) in changed.iter().enumerate() {
@@ -430,10 +465,15 @@ impl Simulation {
         let eta = self.params.cracks_per_iteration;
         let cap = 4 * eta + 16;
         let settings = self.settings();
-        let tag = CrackTag { set: 0, iteration: self.iteration };
+        let tag = CrackTag {
+            set: 0,
+            iteration: self.iteration,
+        };
         let (mut events, mut attempts) = (0, 0);
         while events < eta && attempts < cap {
-            let Some(Key(val, Reverse(v))) = self.heap.pop() else { break };
+            let Some(Key(val, Reverse(v))) = self.heap.pop() else {
+                break;
+            };
             if val != self.vplus[v as usize] {
                 continue; // stale entry
             }
@@ -467,9 +507,28 @@ impl Simulation {
         self.ensure_csr();
         let (dt, gamma) = (self.params.relax_rate, self.params.displacement_gain);
         let steps = self.params.relax_steps;
-        let Simulation { relaxer, csr, at, mesh, pool, .. } = self;
+        let Simulation {
+            relaxer,
+            csr,
+            at,
+            mesh,
+            pool,
+            ..
+        } = self;
         let fv = mesh.face_vertices();
-        pool.install(|| relaxer.run(steps, csr, &at.el, fv, &at.fixed, dt, gamma, &mut at.sigma, Some(&mut at.disp)));
+        pool.install(|| {
+            relaxer.run(
+                steps,
+                csr,
+                &at.el,
+                fv,
+                &at.fixed,
+                dt,
+                gamma,
+                &mut at.sigma,
+                Some(&mut at.disp),
+            )
+        });
         self.timings.relax += t0.elapsed().as_secs_f64();
     }
 
@@ -536,13 +595,15 @@ pub fn mean_edge_length(mesh: &Mesh) -> f64 {
     for h in 0..mesh.n_halfedges() as u32 {
         let t = mesh.twin(h);
         if t == crate::mesh::NONE || h < t {
-            sum += norm(&sub(&mesh.pos[mesh.head(h) as usize], &mesh.pos[mesh.vert(h) as usize]));
+            sum += norm(&sub(
+                &mesh.pos[mesh.head(h) as usize],
+                &mesh.pos[mesh.vert(h) as usize],
+            ));
             n += 1;
         }
     }
     sum / n as f64
 }
-
 
 /// 3 × 21-bit Morton code of a point in a bounding box.
 fn morton(p: &[f64; 3], lo: &[f64; 3], inv: &[f64; 3]) -> u64 {
@@ -561,10 +622,15 @@ fn morton(p: &[f64; 3], lo: &[f64; 3], inv: &[f64; 3]) -> u64 {
 /// Vertices and faces sorted along a Morton curve. Returns, per input vertex, its index in
 /// the sorted soup, and the sorted soup (faces refer to sorted vertices). Inputs that are
 /// not finite or out of range are passed through for `Mesh::from_triangles` to refuse.
-fn spatial_order(positions: &[[f64; 3]], faces: &[[i64; 3]]) -> (Vec<u32>, Vec<[f64; 3]>, Vec<[i64; 3]>) {
+fn spatial_order(
+    positions: &[[f64; 3]],
+    faces: &[[i64; 3]],
+) -> (Vec<u32>, Vec<[f64; 3]>, Vec<[i64; 3]>) {
     let n = positions.len();
     let ok = positions.iter().all(|p| p.iter().all(|x| x.is_finite()))
-        && faces.iter().all(|f| f.iter().all(|&i| i >= 0 && (i as usize) < n));
+        && faces
+            .iter()
+            .all(|f| f.iter().all(|&i| i >= 0 && (i as usize) < n));
     if !ok {
         return ((0..n as u32).collect(), positions.to_vec(), faces.to_vec());
     }
@@ -576,8 +642,18 @@ fn spatial_order(positions: &[[f64; 3]], faces: &[[i64; 3]]) -> (Vec<u32>, Vec<[
             hi[i] = hi[i].max(p[i]);
         }
     }
-    let inv = [0, 1, 2].map(|i| if hi[i] > lo[i] { 1.0 / (hi[i] - lo[i]) } else { 0.0 });
-    let mut vs: Vec<(u64, u32)> = positions.iter().enumerate().map(|(i, p)| (morton(p, &lo, &inv), i as u32)).collect();
+    let inv = [0, 1, 2].map(|i| {
+        if hi[i] > lo[i] {
+            1.0 / (hi[i] - lo[i])
+        } else {
+            0.0
+        }
+    });
+    let mut vs: Vec<(u64, u32)> = positions
+        .iter()
+        .enumerate()
+        .map(|(i, p)| (morton(p, &lo, &inv), i as u32))
+        .collect();
     vs.sort_unstable();
     let mut order = vec![0u32; n];
     for (k, &(_, i)) in vs.iter().enumerate() {
@@ -588,11 +664,15 @@ fn spatial_order(positions: &[[f64; 3]], faces: &[[i64; 3]]) -> (Vec<u32>, Vec<[
         .iter()
         .enumerate()
         .map(|(fi, f)| {
-            let c = [0, 1, 2].map(|a| f.iter().map(|&i| positions[i as usize][a]).sum::<f64>() / 3.0);
+            let c =
+                [0, 1, 2].map(|a| f.iter().map(|&i| positions[i as usize][a]).sum::<f64>() / 3.0);
             (morton(&c, &lo, &inv), fi)
         })
         .collect();
     fs.sort_unstable();
-    let sfaces = fs.iter().map(|&(_, fi)| faces[fi].map(|i| order[i as usize] as i64)).collect();
+    let sfaces = fs
+        .iter()
+        .map(|&(_, fi)| faces[fi].map(|i| order[i as usize] as i64))
+        .collect();
     (order, spos, sfaces)
 }

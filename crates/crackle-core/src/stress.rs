@@ -11,7 +11,11 @@ pub fn corner_force(e: &Element, s: &Sym2, j: usize) -> [f64; 3] {
     let a = -(e.area);
     let x = a * (s[0] * b[0] + s[1] * b[1]);
     let y = a * (s[1] * b[0] + s[2] * b[1]);
-    [e.u[0] * x + e.v[0] * y, e.u[1] * x + e.v[1] * y, e.u[2] * x + e.v[2] * y]
+    [
+        e.u[0] * x + e.v[0] * y,
+        e.u[1] * x + e.v[1] * y,
+        e.u[2] * x + e.v[2] * y,
+    ]
 }
 
 /// σ⁺ = Σ max(0, λ_k) n_k n_kᵀ and σ⁻ = Σ min(0, λ_k) n_k n_kᵀ (eqs. 3.4–3.5).
@@ -89,7 +93,13 @@ mod tests {
 
     #[test]
     fn split_recombines_and_separates_signs() {
-        for s in [[1.0, 0.0, 2.0], [-1.0, 0.2, -3.0], [1.0, 0.5, -1.0], [0.2, 0.9, 0.1], [-0.5, 0.3, 2.0]] {
+        for s in [
+            [1.0, 0.0, 2.0],
+            [-1.0, 0.2, -3.0],
+            [1.0, 0.5, -1.0],
+            [0.2, 0.9, 0.1],
+            [-0.5, 0.3, 2.0],
+        ] {
             let (p, m) = split(&s);
             for i in 0..3 {
                 assert!((p[i] + m[i] - s[i]).abs() < 1e-12);

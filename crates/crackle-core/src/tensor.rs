@@ -47,7 +47,14 @@ pub fn add3(a: &mut Sym3, b: &Sym3, s: f64) {
 
 /// Outer product n nᵀ of a 3-vector.
 pub fn outer(n: &[f64; 3]) -> Sym3 {
-    [n[0] * n[0], n[0] * n[1], n[0] * n[2], n[1] * n[1], n[1] * n[2], n[2] * n[2]]
+    [
+        n[0] * n[0],
+        n[0] * n[1],
+        n[0] * n[2],
+        n[1] * n[1],
+        n[1] * n[2],
+        n[2] * n[2],
+    ]
 }
 
 /// Largest eigenvalue of a symmetric 3×3, closed form (trigonometric method).
@@ -63,7 +70,8 @@ pub fn max_eigenvalue(a: &Sym3) -> f64 {
     let inv = 1.0 / p;
     let (b00, b11, b22) = ((xx - q) * inv, (yy - q) * inv, (zz - q) * inv);
     let (b01, b02, b12) = (xy * inv, xz * inv, yz * inv);
-    let det = b00 * (b11 * b22 - b12 * b12) - b01 * (b01 * b22 - b12 * b02) + b02 * (b01 * b12 - b11 * b02);
+    let det = b00 * (b11 * b22 - b12 * b12) - b01 * (b01 * b22 - b12 * b02)
+        + b02 * (b01 * b12 - b11 * b02);
     let r = (0.5 * det).clamp(-1.0, 1.0);
     let phi = r.acos() / 3.0;
     q + 2.0 * p * phi.cos()
@@ -74,7 +82,9 @@ pub fn max_eigenvalue(a: &Sym3) -> f64 {
 #[inline]
 pub fn eigenvalue_bound(a: &Sym3) -> f64 {
     let [xx, xy, xz, yy, yz, zz] = *a;
-    (xx + xy.abs() + xz.abs()).max(yy + xy.abs() + yz.abs()).max(zz + xz.abs() + yz.abs())
+    (xx + xy.abs() + xz.abs())
+        .max(yy + xy.abs() + yz.abs())
+        .max(zz + xz.abs() + yz.abs())
 }
 
 /// Largest eigenvalue and its unit eigenvector (used once per crack event).
@@ -95,7 +105,9 @@ pub fn max_eigenpair(a: &Sym3) -> (f64, [f64; 3]) {
 /// Quadratic form nᵀ A n.
 pub fn quad(a: &Sym3, n: &[f64; 3]) -> f64 {
     let [xx, xy, xz, yy, yz, zz] = *a;
-    xx * n[0] * n[0] + yy * n[1] * n[1] + zz * n[2] * n[2]
+    xx * n[0] * n[0]
+        + yy * n[1] * n[1]
+        + zz * n[2] * n[2]
         + 2.0 * (xy * n[0] * n[1] + xz * n[0] * n[2] + yz * n[1] * n[2])
 }
 
@@ -130,7 +142,11 @@ mod tests {
         for c in cases {
             let (l, v) = max_eigenpair(&c);
             // acos near ±1 costs ~√ε: fine for queue priorities (the crack uses the pair).
-            assert!((max_eigenvalue(&c) - l).abs() < 1e-7, "{c:?} {} {l}", max_eigenvalue(&c));
+            assert!(
+                (max_eigenvalue(&c) - l).abs() < 1e-7,
+                "{c:?} {} {l}",
+                max_eigenvalue(&c)
+            );
             assert!((quad(&c, &v) - l).abs() < 1e-9);
         }
     }

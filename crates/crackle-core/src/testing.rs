@@ -42,14 +42,40 @@ pub fn grid_plane(n: usize, jitter: f64, seed: u64) -> Soup {
 pub fn icosphere(levels: usize) -> Soup {
     let t = (1.0 + 5f64.sqrt()) / 2.0;
     let mut v: Vec<[f64; 3]> = vec![
-        [-1.0, t, 0.0], [1.0, t, 0.0], [-1.0, -t, 0.0], [1.0, -t, 0.0],
-        [0.0, -1.0, t], [0.0, 1.0, t], [0.0, -1.0, -t], [0.0, 1.0, -t],
-        [t, 0.0, -1.0], [t, 0.0, 1.0], [-t, 0.0, -1.0], [-t, 0.0, 1.0],
+        [-1.0, t, 0.0],
+        [1.0, t, 0.0],
+        [-1.0, -t, 0.0],
+        [1.0, -t, 0.0],
+        [0.0, -1.0, t],
+        [0.0, 1.0, t],
+        [0.0, -1.0, -t],
+        [0.0, 1.0, -t],
+        [t, 0.0, -1.0],
+        [t, 0.0, 1.0],
+        [-t, 0.0, -1.0],
+        [-t, 0.0, 1.0],
     ];
     let mut f: Vec<[i64; 3]> = vec![
-        [0, 11, 5], [0, 5, 1], [0, 1, 7], [0, 7, 10], [0, 10, 11], [1, 5, 9], [5, 11, 4],
-        [11, 10, 2], [10, 7, 6], [7, 1, 8], [3, 9, 4], [3, 4, 2], [3, 2, 6], [3, 6, 8],
-        [3, 8, 9], [4, 9, 5], [2, 4, 11], [6, 2, 10], [8, 6, 7], [9, 8, 1],
+        [0, 11, 5],
+        [0, 5, 1],
+        [0, 1, 7],
+        [0, 7, 10],
+        [0, 10, 11],
+        [1, 5, 9],
+        [5, 11, 4],
+        [11, 10, 2],
+        [10, 7, 6],
+        [7, 1, 8],
+        [3, 9, 4],
+        [3, 4, 2],
+        [3, 2, 6],
+        [3, 6, 8],
+        [3, 8, 9],
+        [4, 9, 5],
+        [2, 4, 11],
+        [6, 2, 10],
+        [8, 6, 7],
+        [9, 8, 1],
     ];
     for _ in 0..levels {
         let mut mid = std::collections::HashMap::new();
@@ -57,7 +83,11 @@ pub fn icosphere(levels: usize) -> Soup {
         let mut midpoint = |a: i64, b: i64, v: &mut Vec<[f64; 3]>| -> i64 {
             *mid.entry((a.min(b), a.max(b))).or_insert_with(|| {
                 let (p, q) = (v[a as usize], v[b as usize]);
-                v.push([(p[0] + q[0]) / 2.0, (p[1] + q[1]) / 2.0, (p[2] + q[2]) / 2.0]);
+                v.push([
+                    (p[0] + q[0]) / 2.0,
+                    (p[1] + q[1]) / 2.0,
+                    (p[2] + q[2]) / 2.0,
+                ]);
                 (v.len() - 1) as i64
             })
         };
@@ -108,7 +138,9 @@ pub fn regular_fan(k: usize) -> Soup {
         let a = std::f64::consts::TAU * i as f64 / k as f64;
         v.push([a.cos(), a.sin(), 0.0]);
     }
-    let f = (0..k).map(|i| [0, 1 + i as i64, 1 + ((i + 1) % k) as i64]).collect();
+    let f = (0..k)
+        .map(|i| [0, 1 + i as i64, 1 + ((i + 1) % k) as i64])
+        .collect();
     (v, f)
 }
 
@@ -124,7 +156,9 @@ pub fn read_obj(path: &std::path::Path) -> std::io::Result<Soup> {
                 v.push([c[0], c[1], c[2]]);
             }
             Some("f") => {
-                let idx: Vec<i64> = it.map(|t| t.split('/').next().unwrap().parse::<i64>().unwrap() - 1).collect();
+                let idx: Vec<i64> = it
+                    .map(|t| t.split('/').next().unwrap().parse::<i64>().unwrap() - 1)
+                    .collect();
                 for k in 1..idx.len() - 1 {
                     f.push([idx[0], idx[k], idx[k + 1]]);
                 }

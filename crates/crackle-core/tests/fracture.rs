@@ -5,7 +5,14 @@ use crackle_core::mesh::CrackTag;
 use crackle_core::{testing, Params, Simulation};
 
 fn settings() -> CrackSettings {
-    CrackSettings { tau: 0.1, alpha: 0.5, boost: 0.0, cos_snap: 15f64.to_radians().cos(), cos_back: 25f64.to_radians().cos(), edge_snap: 0.2 }
+    CrackSettings {
+        tau: 0.1,
+        alpha: 0.5,
+        boost: 0.0,
+        cos_snap: 15f64.to_radians().cos(),
+        cos_back: 25f64.to_radians().cos(),
+        edge_snap: 0.2,
+    }
 }
 
 /// Regular hexagonal fan with a second ring so the centre's neighbours are interior.
@@ -30,6 +37,13 @@ fn two_ring_fan() -> Simulation {
     Simulation::new(&v, &f, Params::default(), 0, None, 1).unwrap()
 }
 
+/// The fan's centre (vertex ids follow the core's spatial order, not the input's).
+fn centre(sim: &Simulation) -> u32 {
+    (0..sim.mesh.n_vertices() as u32)
+        .find(|&v| sim.mesh.pos[v as usize] == [0.0; 3])
+        .unwrap()
+}
+
 /// Crack-plane normal whose crack line makes angle `deg` with the x axis.
 fn plane_normal(deg: f64) -> [f64; 3] {
     let a = (deg + 90.0).to_radians();
@@ -40,14 +54,43 @@ fn plane_normal(deg: f64) -> [f64; 3] {
 fn branch_within_snap_angle_follows_the_edge() {
     let mut sim = two_ring_fan();
     let (nv, no) = (sim.mesh.n_vertices(), sim.mesh.n_origins);
-    let ev = crack_node(&mut sim.mesh, &mut sim.at, 0, 1.0, plane_normal(8.0), &settings(), CrackTag { set: 0, iteration: 0 });
+    let c = centre(&sim);
+    let ev = crack_node(
+        &mut sim.mesh,
+        &mut sim.at,
+        c,
+        1.0,
+        plane_normal(8.0),
+        &settings(),
+        CrackTag {
+            set: 0,
+            iteration: 0,
+        },
+    );
     sim.mesh.validate().unwrap();
-    assert!(matches!(ev, Event::Cracked { ref tips, .. } if tips.len() == 2), "{ev:?}");
-    assert_eq!(sim.mesh.n_origins, no, "no split: both branches follow spokes (8° < θ₁)");
-    assert_eq!(sim.mesh.n_vertices(), nv + 1, "only the centre splits in two");
+    assert!(
+        matches!(ev, Event::Cracked { ref tips, .. } if tips.len() == 2),
+        "{ev:?}"
+    );
+    assert_eq!(
+        sim.mesh.n_origins, no,
+        "no split: both branches follow spokes (8° < θ₁)"
+    );
+    assert_eq!(
+        sim.mesh.n_vertices(),
+        nv + 1,
+        "only the centre splits in two"
+    );
     // The crack edges are the spokes to (1,0) and (−1,0) (scaled to simulation units).
-    let ends: Vec<[f64; 3]> = (0..sim.mesh.n_halfedges() as u32).filter(|&h| sim.mesh.is_crack(h)).map(|h| sim.mesh.pos[sim.mesh.head(h) as usize]).collect();
-    assert!(ends.iter().any(|p| p[0] > 0.1 && p[1].abs() < 1e-12) && ends.iter().any(|p| p[0] < -0.1 && p[1].abs() < 1e-12), "{ends:?}");
+    let ends: Vec<[f64; 3]> = (0..sim.mesh.n_halfedges() as u32)
+        .filter(|&h| sim.mesh.is_crack(h))
+        .map(|h| sim.mesh.pos[sim.mesh.head(h) as usize])
+        .collect();
+    assert!(
+        ends.iter().any(|p| p[0] > 0.1 && p[1].abs() < 1e-12)
+            && ends.iter().any(|p| p[0] < -0.1 && p[1].abs() < 1e-12),
+        "{ends:?}"
+    );
 }
 
 #[test]
@@ -56,38 +99,90 @@ fn branch_between_edges_splits_the_opposite_edge_and_hands_on_residual() {
     let no = sim.mesh.n_origins;
     // 30°: midway between spokes at 0° and 60°: crosses the link edges at their middles.
     let n = plane_normal(30.0);
-    let ev = crack_node(&mut sim.mesh, &mut sim.at, 0, 0.5, n, &settings(), CrackTag { set: 0, iteration: 0 });
+    let c = centre(&sim);
+    let ev = crack_node(
+        &mut sim.mesh,
+        &mut sim.at,
+        c,
+        0.5,
+        n,
+        &settings(),
+        CrackTag {
+            set: 0,
+            iteration: 0,
+        },
+    );
     sim.mesh.validate().unwrap();
-    let Event::Cracked { tips, junctions } = ev else { panic!("no-op") };
+    let Event::Cracked { tips, junctions } = ev else {
+        panic!("no-op")
+    };
     assert_eq!(sim.mesh.n_origins, no + 2, "two split points");
     assert!(junctions.is_empty());
     // Each tip gets ρ = α (v⁺ − τ) n̂⁺n̂⁺ᵀ (eq. 5.3): α = .5, v* = .4.
     for t in tips {
         let r = sim.at.rho[t as usize];
         let want = 0.5 * 0.4;
-        assert!((r[0] - want * n[0] * n[0]).abs() < 1e-12 && (r[3] - want * n[1] * n[1]).abs() < 1e-12, "{r:?}");
+        assert!(
+            (r[0] - want * n[0] * n[0]).abs() < 1e-12 && (r[3] - want * n[1] * n[1]).abs() < 1e-12,
+            "{r:?}"
+        );
     }
-    assert!(sim.at.rho[0].iter().all(|&x| x == 0.0), "the cracked node's residual is consumed");
+    assert!(
+        sim.at.rho[c as usize].iter().all(|&x| x == 0.0),
+        "the cracked node's residual is consumed"
+    );
 }
 
 #[test]
 fn no_back_cracking_within_theta_2_of_a_crack() {
     let mut sim = two_ring_fan();
     let s = settings();
-    let tag = CrackTag { set: 0, iteration: 0 };
-    crack_node(&mut sim.mesh, &mut sim.at, 0, 1.0, plane_normal(30.0), &s, tag);
+    let tag = CrackTag {
+        set: 0,
+        iteration: 0,
+    };
+    let c = centre(&sim);
+    crack_node(
+        &mut sim.mesh,
+        &mut sim.at,
+        c,
+        1.0,
+        plane_normal(30.0),
+        &s,
+        tag,
+    );
     // Crack again at the tip on the +30° side, in nearly the same direction (10° off):
     // the branch pointing back along the crack is dropped, the other extends it.
     let tip = (0..sim.mesh.n_vertices() as u32)
-        .filter(|&v| sim.mesh.is_boundary_vertex(v) && sim.mesh.pos[v as usize][0] > 0.5 && sim.mesh.pos[v as usize][1] > 0.3)
+        .filter(|&v| {
+            sim.mesh.is_boundary_vertex(v)
+                && sim.mesh.pos[v as usize][0] > 0.5
+                && sim.mesh.pos[v as usize][1] > 0.3
+        })
         .next()
         .unwrap();
-    let cracks_before = (0..sim.mesh.n_halfedges() as u32).filter(|&h| sim.mesh.is_crack(h)).count();
-    let ev = crack_node(&mut sim.mesh, &mut sim.at, tip, 1.0, plane_normal(40.0), &s, tag);
+    let cracks_before = (0..sim.mesh.n_halfedges() as u32)
+        .filter(|&h| sim.mesh.is_crack(h))
+        .count();
+    let ev = crack_node(
+        &mut sim.mesh,
+        &mut sim.at,
+        tip,
+        1.0,
+        plane_normal(40.0),
+        &s,
+        tag,
+    );
     sim.mesh.validate().unwrap();
     assert!(matches!(ev, Event::Cracked { .. }), "{ev:?}");
-    let cracks_after = (0..sim.mesh.n_halfedges() as u32).filter(|&h| sim.mesh.is_crack(h)).count();
-    assert_eq!(cracks_after - cracks_before, 2, "exactly one new crack edge (two sides)");
+    let cracks_after = (0..sim.mesh.n_halfedges() as u32)
+        .filter(|&h| sim.mesh.is_crack(h))
+        .count();
+    assert_eq!(
+        cracks_after - cracks_before,
+        2,
+        "exactly one new crack edge (two sides)"
+    );
 }
 
 #[test]
@@ -106,7 +201,15 @@ fn same_seed_same_result_with_one_and_two_threads() {
         let mut s = Simulation::new(&v, &f, p.clone(), seed, None, threads).unwrap();
         s.run(|_, _| {}).unwrap();
         let r = s.result();
-        (r.vertices, r.faces, r.face_stress.iter().map(|s| s.map(f64::to_bits)).collect::<Vec<_>>(), r.edges)
+        (
+            r.vertices,
+            r.faces,
+            r.face_stress
+                .iter()
+                .map(|s| s.map(f64::to_bits))
+                .collect::<Vec<_>>(),
+            r.edges,
+        )
     };
     let a = run(1, 5);
     assert!(a.3.len() > 50);
@@ -124,7 +227,18 @@ fn separation_scale_multiplies_the_failure_test() {
     p.iterations = 5;
     let events = |scale: f64| {
         let s = vec![scale; v.len()];
-        let mut sim = Simulation::with_inputs(&v, &f, p.clone(), 0, Inputs { fixed: None, sep_scale: Some(&s) }, 1).unwrap();
+        let mut sim = Simulation::with_inputs(
+            &v,
+            &f,
+            p.clone(),
+            0,
+            Inputs {
+                fixed: None,
+                sep_scale: Some(&s),
+            },
+            1,
+        )
+        .unwrap();
         sim.run(|_, _| {}).unwrap();
         sim.crack_events
     };
@@ -132,5 +246,16 @@ fn separation_scale_multiplies_the_failure_test() {
     assert_eq!(events(0.0), 0, "s_n = 0 switches failure off");
     assert_eq!(events(0.1), 0, "0.1·v⁺ stays below τ");
     let bad = vec![-1.0; v.len()];
-    assert!(Simulation::with_inputs(&v, &f, p, 0, Inputs { fixed: None, sep_scale: Some(&bad) }, 1).is_err());
+    assert!(Simulation::with_inputs(
+        &v,
+        &f,
+        p,
+        0,
+        Inputs {
+            fixed: None,
+            sep_scale: Some(&bad)
+        },
+        1
+    )
+    .is_err());
 }

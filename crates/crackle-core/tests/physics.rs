@@ -19,7 +19,10 @@ fn elements(mesh: &Mesh) -> Vec<Element> {
 /// World tensor S (2×2 in the xy-plane) expressed in an element's basis: Eᵀ S E.
 fn local(e: &Element, s: [[f64; 2]; 2]) -> Sym2 {
     let proj = |a: &[f64; 3], b: &[f64; 3]| {
-        let sa = [s[0][0] * a[0] + s[0][1] * a[1], s[1][0] * a[0] + s[1][1] * a[1]];
+        let sa = [
+            s[0][0] * a[0] + s[0][1] * a[1],
+            s[1][0] * a[0] + s[1][1] * a[1],
+        ];
         sa[0] * b[0] + sa[1] * b[1]
     };
     [proj(&e.u, &e.u), proj(&e.u, &e.v), proj(&e.v, &e.v)]
@@ -104,12 +107,18 @@ fn forces_sum_to_zero_per_triangle_and_vanish_inside_under_uniform_stress() {
     for vtx in 0..mesh.n_vertices() as u32 {
         if !mesh.is_boundary_vertex(vtx) {
             interior += 1;
-            assert!(net[vtx as usize].iter().all(|x| x.abs() < 1e-12), "vertex {vtx}: {:?}", net[vtx as usize]);
+            assert!(
+                net[vtx as usize].iter().all(|x| x.abs() < 1e-12),
+                "vertex {vtx}: {:?}",
+                net[vtx as usize]
+            );
         }
     }
     assert!(interior > 50);
     // …while boundary nodes feel a net force (pulled inward under tension).
-    assert!((0..mesh.n_vertices()).any(|i| mesh.is_boundary_vertex(i as u32) && net[i][0].abs() > 1e-3));
+    assert!(
+        (0..mesh.n_vertices()).any(|i| mesh.is_boundary_vertex(i as u32) && net[i][0].abs() > 1e-3)
+    );
 }
 
 #[test]
@@ -127,7 +136,10 @@ fn separation_tensor_on_a_regular_hexagonal_fan_by_hand() {
         assert!((s[i] - want[i]).abs() < 1e-12, "{s:?}");
     }
     // σ = diag(1, −1): Σ m(f⁺) = √3 x̂x̂ᵀ, Σ m(f⁻) = 2 ŷŷᵀ, F± = 0 → ς = ½(√3 x̂x̂ᵀ − 2 ŷŷᵀ).
-    let sigma: Vec<Sym2> = el.iter().map(|e| local(e, [[1.0, 0.0], [0.0, -1.0]])).collect();
+    let sigma: Vec<Sym2> = el
+        .iter()
+        .map(|e| local(e, [[1.0, 0.0], [0.0, -1.0]]))
+        .collect();
     let s = separation_at(&mesh, &el, &sigma, 0);
     let want = [0.5 * 3f64.sqrt(), 0.0, 0.0, -1.0, 0.0, 0.0];
     for i in 0..6 {
@@ -159,7 +171,10 @@ fn isotropic_tension_is_isotropic_only_on_regular_fans() {
         let s = separation_at(&mesh, &el, &sigma, 0);
         let m = nalgebra::Matrix2::new(s[0], s[1], s[1], s[3]);
         let e = m.symmetric_eigenvalues();
-        assert!(s[2].abs() < 1e-12 && s[4].abs() < 1e-12 && s[5].abs() < 1e-12, "in-plane");
+        assert!(
+            s[2].abs() < 1e-12 && s[4].abs() < 1e-12 && s[5].abs() < 1e-12,
+            "in-plane"
+        );
         e.min() / e.max()
     };
     for k in [5, 6, 7, 8] {
@@ -180,11 +195,22 @@ fn relax_plane(fixed_boundary: bool) -> (Mesh, Vec<Element>, Vec<Sym2>) {
     let (mesh, _) = Mesh::from_triangles(&v, &f).unwrap();
     let el = elements(&mesh);
     let mut sigma: Vec<Sym2> = el.iter().map(|_| [0.5, 0.0, 0.5]).collect();
-    let fixed: Vec<bool> = (0..mesh.n_vertices()).map(|i| fixed_boundary && mesh.is_boundary_vertex(i as u32)).collect();
+    let fixed: Vec<bool> = (0..mesh.n_vertices())
+        .map(|i| fixed_boundary && mesh.is_boundary_vertex(i as u32))
+        .collect();
     let csr = Csr::build(mesh.face_vertices(), mesh.n_vertices());
     let mut r = Relaxer::default();
     for _ in 0..400 {
-        r.step(&csr, &el, mesh.face_vertices(), &fixed, 0.002, 1.0, &mut sigma, None);
+        r.step(
+            &csr,
+            &el,
+            mesh.face_vertices(),
+            &fixed,
+            0.002,
+            1.0,
+            &mut sigma,
+            None,
+        );
     }
     (mesh, el, sigma)
 }
@@ -195,7 +221,11 @@ fn left_edge_stress(mesh: &Mesh, el: &[Element], sigma: &[Sym2]) -> (f64, f64) {
     for f in 0..mesh.n_faces() {
         if mesh.face_pos(f as u32).iter().any(|p| p[0] < -1.0 + 1e-9) {
             let (e, s) = (&el[f], sigma[f]);
-            let w = |a: usize, b: usize| s[0] * e.u[a] * e.u[b] + s[1] * (e.u[a] * e.v[b] + e.v[a] * e.u[b]) + s[2] * e.v[a] * e.v[b];
+            let w = |a: usize, b: usize| {
+                s[0] * e.u[a] * e.u[b]
+                    + s[1] * (e.u[a] * e.v[b] + e.v[a] * e.u[b])
+                    + s[2] * e.v[a] * e.v[b]
+            };
             sxx += w(0, 0);
             syy += w(1, 1);
             n += 1.0;
@@ -208,11 +238,20 @@ fn left_edge_stress(mesh: &Mesh, el: &[Element], sigma: &[Sym2]) -> (f64, f64) {
 fn free_boundary_relieves_normal_stress_fixed_does_not() {
     let (mesh, el, sigma) = relax_plane(false);
     let (sxx, syy) = left_edge_stress(&mesh, &el, &sigma);
-    assert!(sxx < 0.5 * 0.7, "normal stress at a free edge should drop: {sxx}");
-    assert!(syy > sxx + 0.05, "tangential stress stays higher: {syy} vs {sxx}");
+    assert!(
+        sxx < 0.5 * 0.7,
+        "normal stress at a free edge should drop: {sxx}"
+    );
+    assert!(
+        syy > sxx + 0.05,
+        "tangential stress stays higher: {syy} vs {sxx}"
+    );
     let (mesh, el, sigma) = relax_plane(true);
     let (sxx, syy) = left_edge_stress(&mesh, &el, &sigma);
-    assert!((sxx - 0.5).abs() < 1e-9 && (syy - 0.5).abs() < 1e-9, "fixed edge keeps its stress: {sxx} {syy}");
+    assert!(
+        (sxx - 0.5).abs() < 1e-9 && (syy - 0.5).abs() < 1e-9,
+        "fixed edge keeps its stress: {sxx} {syy}"
+    );
 }
 
 #[test]
@@ -228,21 +267,40 @@ fn explicit_steps_diverge_above_the_stability_bound_only() {
     let csr = Csr::build(mesh.face_vertices(), mesh.n_vertices());
     let fixed = vec![false; mesh.n_vertices()];
     let growth = |dt: f64| {
-        let mut sigma: Vec<Sym2> = (0..el.len()).map(|i| {
-            let x = (i as f64 * 0.7548776662).fract() - 0.5;
-            let y = (i as f64 * 0.5698402910).fract() - 0.5;
-            [x, 0.3 * y, y]
-        }).collect();
-        let norm = |s: &[Sym2]| s.iter().map(|s| s[0] * s[0] + 2.0 * s[1] * s[1] + s[2] * s[2]).sum::<f64>().sqrt();
+        let mut sigma: Vec<Sym2> = (0..el.len())
+            .map(|i| {
+                let x = (i as f64 * 0.7548776662).fract() - 0.5;
+                let y = (i as f64 * 0.5698402910).fract() - 0.5;
+                [x, 0.3 * y, y]
+            })
+            .collect();
+        let norm = |s: &[Sym2]| {
+            s.iter()
+                .map(|s| s[0] * s[0] + 2.0 * s[1] * s[1] + s[2] * s[2])
+                .sum::<f64>()
+                .sqrt()
+        };
         let n0 = norm(&sigma);
         let mut r = Relaxer::default();
         for _ in 0..400 {
-            r.step(&csr, el, mesh.face_vertices(), &fixed, dt, 1.0, &mut sigma, None);
+            r.step(
+                &csr,
+                el,
+                mesh.face_vertices(),
+                &fixed,
+                dt,
+                1.0,
+                &mut sigma,
+                None,
+            );
         }
         norm(&sigma) / n0
     };
     assert!(growth(1.1 * bound) > 10.0, "should diverge above the bound");
-    assert!(growth(0.95 * bound) <= 1.0, "should not grow below the bound");
+    assert!(
+        growth(0.95 * bound) <= 1.0,
+        "should not grow below the bound"
+    );
     // A warning names the limit when Δt exceeds it.
     let mut p = Params::default();
     p.relax_rate = 2.0 * bound;

@@ -8,42 +8,85 @@ use proptest::prelude::*;
 use rand::{Rng, SeedableRng};
 
 fn data(name: &str) -> std::path::PathBuf {
-    std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data").join(name)
+    std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../../../shared/data")
+        .join(name)
 }
 
 #[test]
 fn bad_inputs_are_refused_naming_the_element() {
-    let v = vec![[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [1.0, 1.0, 0.0], [0.5, 0.5, 1.0]];
+    let v = vec![
+        [0.0, 0.0, 0.0],
+        [1.0, 0.0, 0.0],
+        [0.0, 1.0, 0.0],
+        [1.0, 1.0, 0.0],
+        [0.5, 0.5, 1.0],
+    ];
     assert_eq!(Mesh::from_triangles(&v, &[]).unwrap_err(), MeshError::Empty);
     assert_eq!(
         Mesh::from_triangles(&v, &[[0, 1, 7]]).unwrap_err(),
-        MeshError::BadIndex { face: 0, index: 7, vertices: 5 }
+        MeshError::BadIndex {
+            face: 0,
+            index: 7,
+            vertices: 5
+        }
     );
     let mut w = v.clone();
     w[2][1] = f64::NAN;
-    assert_eq!(Mesh::from_triangles(&w, &[[0, 1, 2]]).unwrap_err(), MeshError::NonFinite { vertex: 2 });
+    assert_eq!(
+        Mesh::from_triangles(&w, &[[0, 1, 2]]).unwrap_err(),
+        MeshError::NonFinite { vertex: 2 }
+    );
     // Collinear (0,0),(1,0),(2,0).
     let c = vec![[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [2.0, 0.0, 0.0]];
-    assert_eq!(Mesh::from_triangles(&c, &[[0, 1, 2]]).unwrap_err(), MeshError::DegenerateFace { face: 0 });
+    assert_eq!(
+        Mesh::from_triangles(&c, &[[0, 1, 2]]).unwrap_err(),
+        MeshError::DegenerateFace { face: 0 }
+    );
     // Three faces on edge (0,1).
     let e = Mesh::from_triangles(&v, &[[0, 1, 2], [1, 0, 3], [0, 1, 4]]).unwrap_err();
-    assert!(matches!(e, MeshError::NonManifoldEdge { a: 0, b: 1, .. } | MeshError::InconsistentOrientation { .. }), "{e:?}");
+    assert!(
+        matches!(
+            e,
+            MeshError::NonManifoldEdge { a: 0, b: 1, .. }
+                | MeshError::InconsistentOrientation { .. }
+        ),
+        "{e:?}"
+    );
     // Flipped neighbour.
     assert_eq!(
         Mesh::from_triangles(&v, &[[0, 1, 2], [0, 1, 3]]).unwrap_err(),
         MeshError::InconsistentOrientation { a: 0, b: 1 }
     );
     // Bow-tie: two triangles sharing only vertex 0.
-    let b = vec![[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [1.0, 1.0, 0.0], [-1.0, 0.0, 0.0], [-1.0, -1.0, 0.0]];
-    assert_eq!(Mesh::from_triangles(&b, &[[0, 1, 2], [0, 3, 4]]).unwrap_err(), MeshError::NonManifoldVertex { vertex: 0 });
+    let b = vec![
+        [0.0, 0.0, 0.0],
+        [1.0, 0.0, 0.0],
+        [1.0, 1.0, 0.0],
+        [-1.0, 0.0, 0.0],
+        [-1.0, -1.0, 0.0],
+    ];
+    assert_eq!(
+        Mesh::from_triangles(&b, &[[0, 1, 2], [0, 3, 4]]).unwrap_err(),
+        MeshError::NonManifoldVertex { vertex: 0 }
+    );
     // Messages say what to do.
-    assert!(MeshError::NonManifoldVertex { vertex: 0 }.to_string().contains("remesh"));
+    assert!(MeshError::NonManifoldVertex { vertex: 0 }
+        .to_string()
+        .contains("remesh"));
 }
 
 #[test]
 fn duplicated_vertices_are_merged() {
     // Two triangles of a square given as a soup with duplicated corners.
-    let v = vec![[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [1.0, 1.0, 0.0], [0.0, 0.0, 0.0], [1.0, 1.0, 0.0], [0.0, 1.0, 0.0]];
+    let v = vec![
+        [0.0, 0.0, 0.0],
+        [1.0, 0.0, 0.0],
+        [1.0, 1.0, 0.0],
+        [0.0, 0.0, 0.0],
+        [1.0, 1.0, 0.0],
+        [0.0, 1.0, 0.0],
+    ];
     let (m, rep) = Mesh::from_triangles(&v, &[[0, 1, 2], [3, 4, 5]]).unwrap();
     assert_eq!(rep.merged_vertices, 2);
     assert_eq!(m.n_vertices(), 4);
@@ -62,30 +105,45 @@ fn split_edge_interior_outline_and_crack_side() {
     let mut m = square();
     let (nv, nf, a0) = (m.n_vertices(), m.n_faces(), m.total_area());
     // Interior edge: one vertex, two faces.
-    let h = (0..m.n_halfedges() as u32).find(|&h| !m.is_boundary(h)).unwrap();
+    let h = (0..m.n_halfedges() as u32)
+        .find(|&h| !m.is_boundary(h))
+        .unwrap();
     m.split_edge(h, 0.4, &mut NoObserver);
     m.validate().unwrap();
     assert_eq!((m.n_vertices(), m.n_faces()), (nv + 1, nf + 2));
     // Outline edge: one vertex, one face.
-    let b = (0..m.n_halfedges() as u32).find(|&h| m.is_boundary(h)).unwrap();
+    let b = (0..m.n_halfedges() as u32)
+        .find(|&h| m.is_boundary(h))
+        .unwrap();
     let v = m.split_edge(b, 0.5, &mut NoObserver);
     m.validate().unwrap();
     assert_eq!((m.n_vertices(), m.n_faces()), (nv + 2, nf + 3));
     assert!(m.is_boundary_vertex(v));
     assert!(((m.total_area() - a0) / a0).abs() < 1e-12);
     // Crack an interior edge, then split one of its sides: the mate splits too.
-    let h = (0..m.n_halfedges() as u32).find(|&h| !m.is_boundary(h) && !m.is_boundary_vertex(m.vert(h))).unwrap();
-    let tag = CrackTag { set: 0, iteration: 5 };
+    let h = (0..m.n_halfedges() as u32)
+        .find(|&h| !m.is_boundary(h) && !m.is_boundary_vertex(m.vert(h)))
+        .unwrap();
+    let tag = CrackTag {
+        set: 0,
+        iteration: 5,
+    };
     m.crack_edges(&[h], tag, &mut NoObserver);
     m.validate().unwrap();
-    let side = (0..m.n_halfedges() as u32).find(|&h| m.is_crack(h)).unwrap();
+    let side = (0..m.n_halfedges() as u32)
+        .find(|&h| m.is_crack(h))
+        .unwrap();
     let before = m.n_vertices();
     let p = m.split_edge(side, 0.3, &mut NoObserver);
     m.validate().unwrap();
     assert_eq!(m.n_vertices(), before + 2, "two copies of the new origin");
-    let copies = (0..m.n_vertices()).filter(|&v| m.origin[v] == m.origin[p as usize]).count();
+    let copies = (0..m.n_vertices())
+        .filter(|&v| m.origin[v] == m.origin[p as usize])
+        .count();
     assert_eq!(copies, 2);
-    let sides = (0..m.n_halfedges() as u32).filter(|&h| m.is_crack(h)).collect::<Vec<_>>();
+    let sides = (0..m.n_halfedges() as u32)
+        .filter(|&h| m.is_crack(h))
+        .collect::<Vec<_>>();
     assert_eq!(sides.len(), 4);
     assert!(sides.iter().all(|&h| m.tag(h) == tag));
     assert!(((m.total_area() - a0) / a0).abs() < 1e-12);
@@ -95,31 +153,73 @@ fn split_edge_interior_outline_and_crack_side() {
 fn crack_through_the_middle_reaching_the_outline_splits_the_boundary_vertex() {
     // 2×2 grid: the centre vertex and the midpoint of the left edge; crack the edge between.
     let mut m = square();
-    let centre = (0..m.n_vertices() as u32).find(|&v| m.pos[v as usize] == [0.0, 0.0, 0.0]).unwrap();
-    let left = (0..m.n_vertices() as u32).find(|&v| m.pos[v as usize] == [-1.0, 0.0, 0.0]).unwrap();
+    let centre = (0..m.n_vertices() as u32)
+        .find(|&v| m.pos[v as usize] == [0.0, 0.0, 0.0])
+        .unwrap();
+    let left = (0..m.n_vertices() as u32)
+        .find(|&v| m.pos[v as usize] == [-1.0, 0.0, 0.0])
+        .unwrap();
     let h = m.find_halfedge(centre, left).unwrap();
-    let copies = m.crack_edges(&[h], CrackTag { set: 0, iteration: 0 }, &mut NoObserver);
+    let copies = m.crack_edges(
+        &[h],
+        CrackTag {
+            set: 0,
+            iteration: 0,
+        },
+        &mut NoObserver,
+    );
     m.validate().unwrap();
-    assert_eq!(copies.len(), 1, "the outline vertex splits in two; the tip does not");
+    assert_eq!(
+        copies.len(),
+        1,
+        "the outline vertex splits in two; the tip does not"
+    );
     assert!(m.is_boundary_vertex(centre));
     // Outline in origin terms is unchanged: still one loop through 8 origins.
     assert_eq!(m.outline_loops().len(), 1);
     assert_eq!(m.outline_loops()[0].len(), 8);
     // Continue the crack to the right edge: the plane is cut in two.
-    let right = (0..m.n_vertices() as u32).find(|&v| m.pos[v as usize] == [1.0, 0.0, 0.0]).unwrap();
+    let right = (0..m.n_vertices() as u32)
+        .find(|&v| m.pos[v as usize] == [1.0, 0.0, 0.0])
+        .unwrap();
     let h = m.find_halfedge(centre, right).unwrap();
-    m.crack_edges(&[h], CrackTag { set: 0, iteration: 1 }, &mut NoObserver);
+    m.crack_edges(
+        &[h],
+        CrackTag {
+            set: 0,
+            iteration: 1,
+        },
+        &mut NoObserver,
+    );
     m.validate().unwrap();
-    assert_eq!((0..m.n_vertices()).filter(|&v| m.origin[v] == m.origin[centre as usize]).count(), 2);
+    assert_eq!(
+        (0..m.n_vertices())
+            .filter(|&v| m.origin[v] == m.origin[centre as usize])
+            .count(),
+        2
+    );
     assert_eq!(m.outline_loops()[0].len(), 8);
 }
 
 /// Random crack events at random nodes in random tangent directions, validating after each.
-fn random_cracks(v: &[[f64; 3]], f: &[[i64; 3]], events: usize, seed: u64, validate_every: usize) -> (usize, usize) {
+fn random_cracks(
+    v: &[[f64; 3]],
+    f: &[[i64; 3]],
+    events: usize,
+    seed: u64,
+    validate_every: usize,
+) -> (usize, usize) {
     let mut sim = Simulation::new(v, f, Params::default(), seed, None, 1).unwrap();
     let a0 = sim.mesh.total_area();
     let mut rng = rand_pcg::Pcg64::seed_from_u64(seed);
-    let s = CrackSettings { tau: 0.0, alpha: 0.5, boost: 0.0, cos_snap: 15f64.to_radians().cos(), cos_back: 25f64.to_radians().cos(), edge_snap: 0.2 };
+    let s = CrackSettings {
+        tau: 0.0,
+        alpha: 0.5,
+        boost: 0.0,
+        cos_snap: 15f64.to_radians().cos(),
+        cos_back: 25f64.to_radians().cos(),
+        edge_snap: 0.2,
+    };
     let (mut cracked, mut noop) = (0, 0);
     for i in 0..events {
         let n = rng.gen_range(0..sim.mesh.n_vertices()) as u32;
@@ -127,9 +227,16 @@ fn random_cracks(v: &[[f64; 3]], f: &[[i64; 3]], events: usize, seed: u64, valid
         let a = normalize(&cross(&normal, &[0.577, 0.577, 0.577]));
         let b = cross(&normal, &a);
         let th: f64 = rng.gen_range(0.0..std::f64::consts::PI);
-        let d = [a[0] * th.cos() + b[0] * th.sin(), a[1] * th.cos() + b[1] * th.sin(), a[2] * th.cos() + b[2] * th.sin()];
+        let d = [
+            a[0] * th.cos() + b[0] * th.sin(),
+            a[1] * th.cos() + b[1] * th.sin(),
+            a[2] * th.cos() + b[2] * th.sin(),
+        ];
         assert!(dot(&d, &normal).abs() < 1e-9);
-        let tag = CrackTag { set: 0, iteration: i as u32 };
+        let tag = CrackTag {
+            set: 0,
+            iteration: i as u32,
+        };
         match crack_node(&mut sim.mesh, &mut sim.at, n, 1.0, d, &s, tag) {
             Event::Cracked { .. } => cracked += 1,
             Event::NoOp => noop += 1,

@@ -22,13 +22,16 @@ fn read_mesh(
 ) -> PyResult<(Vec<[f64; 3]>, Vec<[i64; 3]>)> {
     let v = vertices.as_array();
     if v.ncols() != 3 {
-        return Err(PyValueError::new_err(format!("vertices must have shape (n, 3), got {:?}", v.shape())));
+        return Err(PyValueError::new_err(format!(
+            "vertices must have shape (n, 3), got {:?}",
+            v.shape()
+        )));
     }
     let np = faces.py().import_bound("numpy")?;
     let f = np.call_method1("asarray", (faces, "int64"))?;
-    let f: PyReadonlyArray2<'_, i64> = f.extract().map_err(|_| {
-        PyValueError::new_err("faces must be a 2-D integer array of shape (m, 3)")
-    })?;
+    let f: PyReadonlyArray2<'_, i64> = f
+        .extract()
+        .map_err(|_| PyValueError::new_err("faces must be a 2-D integer array of shape (m, 3)"))?;
     let f = f.as_array();
     if f.ncols() != 3 {
         return Err(PyValueError::new_err(format!(
@@ -43,7 +46,11 @@ fn read_mesh(
 
 fn rows<const N: usize, T: Copy + numpy::Element>(py: Python<'_>, data: &[[T; N]]) -> PyObject {
     let flat: Vec<T> = data.iter().flat_map(|r| r.iter().copied()).collect();
-    Array2::from_shape_vec((data.len(), N), flat).unwrap().into_pyarray_bound(py).into_any().unbind()
+    Array2::from_shape_vec((data.len(), N), flat)
+        .unwrap()
+        .into_pyarray_bound(py)
+        .into_any()
+        .unbind()
 }
 
 /// Every parameter with its symbol, default, equation and doc (Table 8.1 + extras).
@@ -65,7 +72,11 @@ fn param_specs(py: Python<'_>) -> PyResult<PyObject> {
 
 /// Validates a triangle soup as the core would (raises ValueError naming the problem).
 #[pyfunction]
-fn check_mesh(py: Python<'_>, vertices: PyReadonlyArray2<'_, f64>, faces: &Bound<'_, PyAny>) -> PyResult<PyObject> {
+fn check_mesh(
+    py: Python<'_>,
+    vertices: PyReadonlyArray2<'_, f64>,
+    faces: &Bound<'_, PyAny>,
+) -> PyResult<PyObject> {
     let (pos, tri) = read_mesh(&vertices, faces)?;
     let (mesh, report) = Mesh::from_triangles(&pos, &tri).map_err(|e| to_py(e.into()))?;
     let d = PyDict::new_bound(py);
@@ -83,7 +94,8 @@ fn check_mesh(py: Python<'_>, vertices: PyReadonlyArray2<'_, f64>, faces: &Bound
         for k in 0..3 {
             let a = crackle_core::mesh::sub(&p[(k + 1) % 3], &p[k]);
             let b = crackle_core::mesh::sub(&p[(k + 2) % 3], &p[k]);
-            let c = crackle_core::mesh::dot(&a, &b) / (crackle_core::mesh::norm(&a) * crackle_core::mesh::norm(&b));
+            let c = crackle_core::mesh::dot(&a, &b)
+                / (crackle_core::mesh::norm(&a) * crackle_core::mesh::norm(&b));
             min_angle = min_angle.min(c.clamp(-1.0, 1.0).acos().to_degrees());
         }
     }
@@ -119,12 +131,16 @@ impl Simulation {
                 let value: f64 = v.extract().map_err(|_| {
                     PyValueError::new_err(format!("parameter '{name}' must be a number, got {v}"))
                 })?;
-                p.set(&name, value).map_err(|e| PyValueError::new_err(e.to_string()))?;
+                p.set(&name, value)
+                    .map_err(|e| PyValueError::new_err(e.to_string()))?;
             }
         }
         let fixed: Option<Vec<bool>> = fixed.map(|f| f.as_array().to_vec());
         let sep_scale: Option<Vec<f64>> = sep_scale.map(|s| s.as_array().to_vec());
-        let inputs = Inputs { fixed: fixed.as_deref(), sep_scale: sep_scale.as_deref() };
+        let inputs = Inputs {
+            fixed: fixed.as_deref(),
+            sep_scale: sep_scale.as_deref(),
+        };
         let inner = py
             .allow_threads(|| CoreSim::with_inputs(&pos, &tri, p, seed, inputs, threads))
             .map_err(to_py)?;
@@ -175,7 +191,11 @@ impl Simulation {
         d.set_item("faces", rows(py, &r.faces))?;
         d.set_item("origin", r.origin.clone().into_pyarray_bound(py))?;
         d.set_item("face_stress", rows(py, &r.face_stress))?;
-        let sides = if r.crack_sides.is_empty() { rows::<4, u32>(py, &[]) } else { rows(py, &r.crack_sides) };
+        let sides = if r.crack_sides.is_empty() {
+            rows::<4, u32>(py, &[])
+        } else {
+            rows(py, &r.crack_sides)
+        };
         d.set_item("crack_sides", sides)?;
         d.set_item("nodes", rows(py, &r.nodes))?;
         d.set_item("normals", rows(py, &r.normals))?;
