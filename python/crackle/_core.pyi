@@ -85,6 +85,25 @@ class Simulation:
         Returns False once the run is over (N_T reached or early stop)."""
     def run(self, callback: Optional[Callable[[int, int], None]] = None) -> None:
         """Steps until done; callback(iteration, total_iterations) after each iteration."""
+    @property
+    def n_faces(self) -> int: ...
+    @property
+    def n_vertices(self) -> int: ...
+    def add_stress(self, tensors: npt.NDArray[np.float64]) -> None:
+        """σ_f += Eᵀ T_f E for world-space symmetric tensors T, shape (n_faces, 6) in the order
+        xx xy xz yy yz zz: how every heuristic (§4.2) enters. Faces are the *current* ones
+        (cracks split faces; query face_frames() first)."""
+    def scale_stress(self, factors: npt.NDArray[np.float64]) -> None:
+        """σ_f *= k_f per current face (stages: 0 reinitialises, < 1 reduces)."""
+    def set_fixed(self, mask: npt.NDArray[np.bool_]) -> None: ...  # per current vertex
+    def set_sep_scale(self, scale: npt.NDArray[np.float64]) -> None: ...  # per current vertex
+    def face_frames(self) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]]:
+        """(centroids, unit normals) of the current faces, input units."""
+    def vertex_positions(self) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.uint32]]:
+        """(positions in input units, origin) of the current vertices."""
+    def finish(self, max_rounds: int = 1000) -> int:
+        """Finishing (§6.4): every crack tip continues in its last direction (τ bypassed,
+        relaxation on) until it ends on a crack or the boundary; returns the rounds taken."""
     def result(self) -> Result: ...
     def validate(self) -> None:
         """Full topology check of the current mesh; raises RuntimeError naming the problem."""

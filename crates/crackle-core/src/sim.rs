@@ -136,6 +136,8 @@ pub struct Simulation {
     split: Vec<(Sym2, Sym2)>,
     changed: Vec<bool>,
     quiet: u32,
+    /// Stress was changed from outside (heuristics) since the last refresh.
+    external_stress: bool,
     pool: rayon::ThreadPool,
 }
 
@@ -273,6 +275,7 @@ impl Simulation {
             split: Vec::new(),
             changed: Vec::new(),
             quiet: 0,
+            external_stress: false,
             params,
             pool,
         };
@@ -541,10 +544,14 @@ impl Simulation {
             self.done = true;
             return Ok(false);
         }
+        let external = std::mem::take(&mut self.external_stress);
+        if external {
+            self.refresh_all();
+        }
         let events = self.crack_phase();
         self.relax_phase();
         let c = self.params.shrinkage_rate;
-        let adds_stress = c > 0.0;
+        let adds_stress = c > 0.0 || external;
         if adds_stress {
             self.add_shrinkage(c);
         }
@@ -575,6 +582,172 @@ impl Simulation {
         }
         cb(self.iteration, self.params.iterations);
         Ok(())
+    }
+
+    /// σ_f += Eᵀ T_f E for a world-space symmetric tensor T_f per current face: every stress
+    /// field a heuristic defines in world space enters this way (directional d dᵀ, eq. 4.9;
+    /// impact, eqs. 4.10–4.12; curvature, §4.2.4; image weights, §4.2.5). The queue is
+    /// refreshed before the next iteration, and the run does not stop early meanwhile.
+    pub fn add_world_stress(&mut self, t: &[Sym3]) -> Result<(), Error> {
+        self.check_len("stress tensors", t.len(), self.mesh.n_faces(), "faces")?;
+        if let Some(i) = t.iter().position(|x| !x.iter().all(|v| v.is_finite())) {
+            return Err(Error::Input(format!(
+                "stress tensor of face {i} is not finite"
+            )));
+        }
+        for (f, tf) in t.iter().enumerate() {
+            let e = &self.at.el[f];
+            let q = |a: &[f64; 3], b: &[f64; 3]| crate::tensor::bilinear(tf, a, b);
+            let s = &mut self.at.sigma[f];
+            s[0] += q(&e.u, &e.u);
+            s[1] += q(&e.u, &e.v);
+            s[2] += q(&e.v, &e.v);
+        }
+        self.external_stress = true;
+        Ok(())
+    }
+
+    /// σ_f *= k_f per current face (stages: k = 0 reinitialises, 0 < k < 1 reduces).
+    pub fn scale_stress(&mut self, k: &[f64]) -> Result<(), Error> {
+        self.check_len("stress factors", k.len(), self.mesh.n_faces(), "faces")?;
+        if let Some(i) = k.iter().position(|x| !x.is_finite()) {
+            return Err(Error::Input(format!(
+                "stress factor of face {i} is not finite"
+            )));
+        }
+        for (s, &kf) in self.at.sigma.iter_mut().zip(k) {
+            for x in s.iter_mut() {
+                *x *= kf;
+            }
+        }
+        self.external_stress = true;
+        Ok(())
+    }
+
+    /// Replaces the fixed mask (per current vertex).
+    pub fn set_fixed(&mut self, mask: &[bool]) -> Result<(), Error> {
+        self.check_len("fixed mask", mask.len(), self.mesh.n_vertices(), "vertices")?;
+        self.at.fixed.copy_from_slice(mask);
+        Ok(())
+    }
+
+    /// Replaces the separation-tensor scale s_n (per current vertex, §4.2.4).
+    pub fn set_sep_scale(&mut self, s: &[f64]) -> Result<(), Error> {
+        self.check_len(
+            "separation scale",
+            s.len(),
+            self.mesh.n_vertices(),
+            "vertices",
+        )?;
+        if let Some(i) = s.iter().position(|x| !(x.is_finite() && *x >= 0.0)) {
+            return Err(Error::Input(format!(
+                "sep_scale[{i}] = {} must be finite and ≥ 0",
+                s[i]
+            )));
+        }
+        self.at.sep_scale.copy_from_slice(s);
+        self.at.touched.extend(0..s.len() as u32);
+        self.refresh_local();
+        Ok(())
+    }
+
+    fn check_len(&self, what: &str, got: usize, want: usize, of: &str) -> Result<(), Error> {
+        if got != want {
+            return Err(Error::Input(format!(
+                "{what}: got {got} entries, the mesh has {want} {of} now"
+            )));
+        }
+        Ok(())
+    }
+
+    /// Current face centroids and unit normals, in input units.
+    pub fn face_frames(&self) -> (Vec<[f64; 3]>, Vec<[f64; 3]>) {
+        let inv = 1.0 / self.scale;
+        (0..self.mesh.n_faces() as u32)
+            .map(|f| {
+                let p = self.mesh.face_pos(f);
+                let c = [0, 1, 2].map(|i| (p[0][i] + p[1][i] + p[2][i]) / 3.0 * inv);
+                let e = &self.at.el[f as usize];
+                (c, crate::mesh::cross(&e.u, &e.v))
+            })
+            .unzip()
+    }
+
+    /// True if v is a crack tip inside the surface: its one fan is bounded by the two sides
+    /// of a single crack edge.
+    pub fn is_tip(&self, v: u32) -> bool {
+        let h = self.mesh.out_halfedge(v);
+        let m = self.mesh.mate(h);
+        self.mesh.is_boundary(h) && m != crate::mesh::NONE && self.mesh.head(m) == v
+    }
+
+    /// Finishing (§6.4): every crack tip keeps cracking in its last direction — the residual
+    /// tensor's, or perpendicular to its last crack edge where it has none — with the τ test
+    /// bypassed and relaxation between rounds (so widening data stays right), until no tip
+    /// ends inside the surface or `max_rounds` rounds have passed. Returns the rounds taken.
+    pub fn finish(&mut self, max_rounds: u32) -> Result<u32, Error> {
+        let mut settings = self.settings();
+        settings.boost = 0.0;
+        let mut stuck = vec![false; self.mesh.n_vertices()];
+        let mut rounds = 0;
+        while rounds < max_rounds {
+            let t0 = Instant::now();
+            let tips: Vec<u32> = (0..self.mesh.n_vertices() as u32)
+                .filter(|&v| self.is_tip(v))
+                .collect();
+            let tag = CrackTag {
+                set: 0,
+                iteration: self.iteration,
+            };
+            let mut progressed = false;
+            for t in tips {
+                stuck.resize(self.mesh.n_vertices(), false);
+                if stuck[t as usize] || !self.is_tip(t) {
+                    continue;
+                }
+                let dir = self.tip_direction(t);
+                // v⁺ = τ + 1 hands each new tip a unit residual along the same direction.
+                match fracture::crack_node(
+                    &mut self.mesh,
+                    &mut self.at,
+                    t,
+                    settings.tau + 1.0,
+                    dir,
+                    &settings,
+                    tag,
+                ) {
+                    Event::Cracked { .. } => {
+                        progressed = true;
+                        self.crack_events += 1;
+                        self.refresh_local();
+                    }
+                    Event::NoOp => stuck[t as usize] = true,
+                }
+            }
+            if !progressed {
+                break;
+            }
+            self.timings.crack += t0.elapsed().as_secs_f64();
+            self.relax_phase();
+            self.iteration += 1;
+            rounds += 1;
+        }
+        self.refresh_all();
+        Ok(rounds)
+    }
+
+    /// Crack-plane normal that continues tip t straight on: the residual's direction if it
+    /// has one, else perpendicular (in the tangent plane) to the tip's crack edge.
+    fn tip_direction(&self, t: u32) -> [f64; 3] {
+        let rho = self.at.rho[t as usize];
+        if rho[0] + rho[3] + rho[5] > 1e-12 {
+            return max_eigenpair(&rho).1;
+        }
+        let h = self.mesh.out_halfedge(t);
+        let other = self.mesh.pos[self.mesh.head(h) as usize];
+        let c = crate::mesh::normalize(&sub(&self.mesh.pos[t as usize], &other));
+        let n = fracture::vertex_normal(&self.mesh, t);
+        crate::mesh::normalize(&crate::mesh::cross(&n, &c))
     }
 
     /// World-space stress E σ Eᵀ of face f.

@@ -102,6 +102,14 @@ pub fn max_eigenpair(a: &Sym3) -> (f64, [f64; 3]) {
     (e.eigenvalues[best], [v[0], v[1], v[2]])
 }
 
+/// Bilinear form aᵀ T b.
+pub fn bilinear(t: &Sym3, a: &[f64; 3], b: &[f64; 3]) -> f64 {
+    let [xx, xy, xz, yy, yz, zz] = *t;
+    a[0] * (xx * b[0] + xy * b[1] + xz * b[2])
+        + a[1] * (xy * b[0] + yy * b[1] + yz * b[2])
+        + a[2] * (xz * b[0] + yz * b[1] + zz * b[2])
+}
+
 /// Quadratic form nᵀ A n.
 pub fn quad(a: &Sym3, n: &[f64; 3]) -> f64 {
     let [xx, xy, xz, yy, yz, zz] = *a;

@@ -259,3 +259,57 @@ fn separation_scale_multiplies_the_failure_test() {
     )
     .is_err());
 }
+
+#[test]
+fn world_stress_enters_each_face_in_its_own_frame() {
+    // σ += s d dᵀ with d = x̂ (eq. 4.9): on a planar mesh every face's world stress is s x̂x̂ᵀ.
+    let (v, f) = testing::grid_plane(6, 0.4, 1);
+    let mut p = Params::default();
+    p.initial_shrinkage = 0.0;
+    let mut sim = Simulation::new(&v, &f, p, 0, None, 1).unwrap();
+    let t = vec![[0.7, 0.0, 0.0, 0.0, 0.0, 0.0]; sim.mesh.n_faces()];
+    sim.add_world_stress(&t).unwrap();
+    for fi in 0..sim.mesh.n_faces() {
+        let w = sim.world_stress(fi);
+        let want = [0.7, 0.0, 0.0, 0.0, 0.0, 0.0];
+        assert!(
+            w.iter().zip(want).all(|(a, b)| (a - b).abs() < 1e-12),
+            "{w:?}"
+        );
+    }
+    // The out-of-plane part of a tensor is dropped (stress lives in the surface).
+    let t = vec![[0.0, 0.0, 0.0, 0.0, 0.0, 5.0]; sim.mesh.n_faces()];
+    sim.add_world_stress(&t).unwrap();
+    assert!((sim.world_stress(0)[0] - 0.7).abs() < 1e-12 && sim.world_stress(0)[5].abs() < 1e-12);
+    let k = vec![0.5; sim.mesh.n_faces()];
+    sim.scale_stress(&k).unwrap();
+    assert!((sim.world_stress(3)[0] - 0.35).abs() < 1e-12);
+    assert!(
+        sim.add_world_stress(&t[..3]).is_err(),
+        "wrong length is refused"
+    );
+}
+
+#[test]
+fn finishing_leaves_no_tip_inside_the_surface() {
+    let (v, f) = testing::grid_plane(40, 0.4, 4);
+    let mut p = Params::default();
+    p.toughness = 0.1;
+    p.initial_shrinkage = 0.5;
+    p.iterations = 25;
+    p.cracks_per_iteration = 6;
+    p.relax_rate = 0.05;
+    p.propagation = 0.85;
+    let mut sim = Simulation::new(&v, &f, p, 1, None, 1).unwrap();
+    sim.run(|_, _| {}).unwrap();
+    let tips_before = sim.result().tips.len();
+    assert!(tips_before > 0, "an unfinished run has tips");
+    let rounds = sim.finish(2000).unwrap();
+    sim.mesh.validate().unwrap();
+    assert!(rounds > 0);
+    assert_eq!(
+        sim.result().tips.len(),
+        0,
+        "every tip ends on a crack or the outline"
+    );
+}

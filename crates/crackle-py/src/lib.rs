@@ -180,6 +180,85 @@ impl Simulation {
         }
     }
 
+    #[getter]
+    fn n_faces(&self) -> usize {
+        self.inner.mesh.n_faces()
+    }
+    #[getter]
+    fn n_vertices(&self) -> usize {
+        self.inner.mesh.n_vertices()
+    }
+
+    /// σ_f += Eᵀ T_f E for world-space symmetric tensors T (n_faces, 6): xx xy xz yy yz zz.
+    fn add_stress(&mut self, tensors: PyReadonlyArray2<'_, f64>) -> PyResult<()> {
+        let a = tensors.as_array();
+        if a.ncols() != 6 {
+            return Err(PyValueError::new_err(format!(
+                "stress tensors must have shape (n_faces, 6), got {:?}",
+                a.shape()
+            )));
+        }
+        let t: Vec<[f64; 6]> = a
+            .rows()
+            .into_iter()
+            .map(|r| [r[0], r[1], r[2], r[3], r[4], r[5]])
+            .collect();
+        self.inner.add_world_stress(&t).map_err(to_py)
+    }
+
+    /// σ_f *= k_f per current face.
+    fn scale_stress(&mut self, factors: PyReadonlyArray1<'_, f64>) -> PyResult<()> {
+        let k = factors.as_array().to_vec();
+        self.inner.scale_stress(&k).map_err(to_py)
+    }
+
+    /// Replaces the fixed mask (per current vertex).
+    fn set_fixed(&mut self, mask: PyReadonlyArray1<'_, bool>) -> PyResult<()> {
+        let m = mask.as_array().to_vec();
+        self.inner.set_fixed(&m).map_err(to_py)
+    }
+
+    /// Replaces the separation-tensor scale s_n (per current vertex).
+    fn set_sep_scale(&mut self, scale: PyReadonlyArray1<'_, f64>) -> PyResult<()> {
+        let s = scale.as_array().to_vec();
+        self.inner.set_sep_scale(&s).map_err(to_py)
+    }
+
+    /// Current face centroids and unit normals (input units): (centroids, normals).
+    fn face_frames(&self, py: Python<'_>) -> (PyObject, PyObject) {
+        let (c, n) = self.inner.face_frames();
+        (rows(py, &c), rows(py, &n))
+    }
+
+    /// Current vertex positions (input units) and their origins.
+    fn vertex_positions(&self, py: Python<'_>) -> (PyObject, PyObject) {
+        let inv = 1.0 / self.inner.scale;
+        let p: Vec<[f64; 3]> = self
+            .inner
+            .mesh
+            .pos
+            .iter()
+            .map(|p| p.map(|x| x * inv))
+            .collect();
+        (
+            rows(py, &p),
+            self.inner
+                .mesh
+                .origin
+                .clone()
+                .into_pyarray_bound(py)
+                .into_any()
+                .unbind(),
+        )
+    }
+
+    /// Finishing (§6.4): continues every crack tip until it ends on a crack or boundary.
+    #[pyo3(signature = (max_rounds=1000))]
+    fn finish(&mut self, py: Python<'_>, max_rounds: u32) -> PyResult<u32> {
+        let inner = &mut self.inner;
+        py.allow_threads(|| inner.finish(max_rounds)).map_err(to_py)
+    }
+
     fn validate(&self) -> PyResult<()> {
         self.inner.mesh.validate().map_err(PyRuntimeError::new_err)
     }
