@@ -5,6 +5,13 @@
     sim.run(); sim.result().save("out")
 """
 
+import os as _os
+
+# numpy's OpenBLAS threads spin after each call and steal the cores the Rust core's threads
+# need (measured: ~6% of a mud run's samples in blas_thread_server); crackle's numpy work is
+# light. Effective only if numpy is not imported yet; an explicit setting wins.
+_os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
 __version__ = "0.1.0"
 
 

@@ -23,6 +23,12 @@ class ParamSpec(TypedDict):
 def param_specs() -> list[ParamSpec]:
     """Every simulation parameter (Table 8.1 and the extras of DESIGN §4), in a stable order."""
 
+def triad_bandwidth(n: int = 1 << 24, reps: int = 5, threads: int = 0) -> float:
+    """STREAM-like triad a = b + s·c over n doubles, best of reps: GB/s (24 bytes/element)."""
+
+#: bytes the relaxation kernel must move per triangle-step (the bench's byte model)
+RELAX_BYTES_PER_TRI_STEP: float
+
 class MeshReport(TypedDict):
     vertices_in: int
     faces_in: int
@@ -55,7 +61,7 @@ class Result(TypedDict):
     area: float  # surface area, input units
     scale: float  # simulation units per input unit
     counts: dict[str, int]  # triangles_in, triangles_out, vertices_out, crack_edges, crack_events,
-    #                         noops, iterations, tips
+    #                         noops, iterations, tips, relax_tri_steps
     seconds: dict[str, float]  # setup, relax, separation, crack, total (the core's phases)
     stability_dt: float  # estimated stability limit 2/lambda_max of the relaxation (sim units)
 

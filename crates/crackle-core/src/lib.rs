@@ -1,6 +1,7 @@
 //! crackle-core: surface crack patterns on triangle meshes, after Iben, *Generating Surface
 //! Crack Patterns* (UC Berkeley, 2007). Modules follow the thesis's chapters (DESIGN §2).
 
+pub mod bench;
 pub mod element;
 pub mod fracture;
 pub mod mesh;

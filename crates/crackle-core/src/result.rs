@@ -85,6 +85,7 @@ impl Simulation {
         c.insert("noops", self.noops);
         c.insert("iterations", self.iteration as u64);
         c.insert("tips", r.tips.len() as u64);
+        c.insert("relax_tri_steps", self.timings.relax_tri_steps);
         let t = &self.timings;
         let s = &mut r.seconds;
         s.insert("setup", t.setup);

@@ -22,6 +22,8 @@ const PATIENCE: u32 = 10;
 /// A face whose stress components all moved less than this since the last refresh keeps
 /// its nodes' cached v⁺ (the change in v⁺ is of the same order: far below any τ).
 const SIGMA_EPS: f64 = 1e-13;
+/// How many times an iteration's attempt cap of failing nodes the queue keeps.
+const QUEUE_KEEP: usize = 4;
 
 /// Per-face and per-vertex simulation data; grows with the mesh through `MeshObserver`.
 #[derive(Clone, Debug, Default)]
@@ -99,6 +101,8 @@ pub struct Inputs<'a> {
 /// Seconds spent per phase.
 #[derive(Clone, Debug, Default)]
 pub struct Timings {
+    /// Triangle-steps of relaxation done (faces × steps, summed): the work behind `relax`.
+    pub relax_tri_steps: u64,
     pub setup: f64,
     pub relax: f64,
     pub separation: f64,
@@ -131,6 +135,8 @@ pub struct Simulation {
     /// Per vertex: v⁺ at which a no-op happened (the node sleeps until it grows 5% past it).
     dormant: Vec<f64>,
     heap: BinaryHeap<Key>,
+    /// The heap holds only the top of the failing nodes (see `rebuild_queue`).
+    queue_truncated: bool,
     /// Per face: σ at the last full refresh, its split (3.4–3.5), and whether it moved.
     sigma_snap: Vec<Sym2>,
     split: Vec<(Sym2, Sym2)>,
@@ -271,6 +277,7 @@ impl Simulation {
             vplus: Vec::new(),
             dormant: vec![f64::NEG_INFINITY; nv],
             heap: BinaryHeap::new(),
+            queue_truncated: false,
             sigma_snap: Vec::new(),
             split: Vec::new(),
             changed: Vec::new(),
@@ -356,7 +363,7 @@ impl Simulation {
     /// Recomputes v⁺ where the stress changed since the last full refresh (CSR gather over
     /// faces whose σ moved by more than `SIGMA_EPS`; the rest cannot have changed) and
     /// rebuilds the queue.
-    fn refresh_all(&mut self) {
+    pub fn refresh_all(&mut self) {
         let t0 = Instant::now();
         self.ensure_csr();
         let nv = self.mesh.n_vertices();
@@ -425,13 +432,30 @@ impl Simulation {
                 snap[f] = at.sigma[f];
             }
         }
-        self.heap.clear();
-        for v in 0..nv {
-            if self.vplus[v] > tau && self.vplus[v] > 1.05 * self.dormant[v] {
-                self.heap.push(Key(self.vplus[v], Reverse(v as u32)));
-            }
-        }
+        self.rebuild_queue();
         self.timings.separation += t0.elapsed().as_secs_f64();
+    }
+
+    /// Queues the failing nodes. Only the most stressed `QUEUE_KEEP`·(attempt cap) enter the
+    /// heap (an iteration pops no more than its cap plus stale entries); if the heap runs dry
+    /// while more were failing, `crack_phase` rebuilds it.
+    fn rebuild_queue(&mut self) {
+        let tau = self.params.toughness;
+        let mut failing: Vec<Key> = (0..self.vplus.len())
+            .filter(|&v| self.vplus[v] > tau && self.vplus[v] > 1.05 * self.dormant[v])
+            .map(|v| Key(self.vplus[v], Reverse(v as u32)))
+            .collect();
+        let keep = QUEUE_KEEP * self.attempt_cap() as usize;
+        self.queue_truncated = failing.len() > keep;
+        if self.queue_truncated {
+            failing.select_nth_unstable_by(keep, |a, b| b.cmp(a));
+            failing.truncate(keep);
+        }
+        self.heap = BinaryHeap::from(failing);
+    }
+
+    fn attempt_cap(&self) -> u32 {
+        4 * self.params.cracks_per_iteration + 16
     }
 
     /// Rebuilds elements of dirty faces and refreshes v⁺ of touched vertices.
@@ -466,7 +490,7 @@ impl Simulation {
     fn crack_phase(&mut self) -> u32 {
         let t0 = Instant::now();
         let eta = self.params.cracks_per_iteration;
-        let cap = 4 * eta + 16;
+        let cap = self.attempt_cap();
         let settings = self.settings();
         let tag = CrackTag {
             set: 0,
@@ -474,6 +498,9 @@ impl Simulation {
         };
         let (mut events, mut attempts) = (0, 0);
         while events < eta && attempts < cap {
+            if self.heap.is_empty() && self.queue_truncated {
+                self.rebuild_queue();
+            }
             let Some(Key(val, Reverse(v))) = self.heap.pop() else {
                 break;
             };
@@ -484,24 +511,35 @@ impl Simulation {
                 break;
             }
             attempts += 1;
-            let t = self.effective_tensor(v);
-            let (vp, dir) = max_eigenpair(&t);
-            match fracture::crack_node(&mut self.mesh, &mut self.at, v, vp, dir, &settings, tag) {
-                Event::Cracked { .. } => {
-                    events += 1;
-                    self.crack_events += 1;
-                    self.refresh_local();
-                }
-                Event::NoOp => {
-                    self.noops += 1;
-                    self.at.rho[v as usize] = [0.0; 6];
-                    self.dormant[v as usize] = vp;
-                    self.vplus[v as usize] = max_eigenvalue(&self.effective_tensor(v));
-                }
+            match self.crack_vertex(v, tag) {
+                Event::Cracked { .. } => events += 1,
+                Event::NoOp => {}
             }
         }
         self.timings.crack += t0.elapsed().as_secs_f64();
         events
+    }
+
+    /// One crack event at node v in the direction of its effective separation tensor
+    /// (Chapter 5), with the local refresh that follows it; a no-op puts v to sleep.
+    pub fn crack_vertex(&mut self, v: u32, tag: CrackTag) -> Event {
+        let settings = self.settings();
+        let t = self.effective_tensor(v);
+        let (vp, dir) = max_eigenpair(&t);
+        let ev = fracture::crack_node(&mut self.mesh, &mut self.at, v, vp, dir, &settings, tag);
+        match ev {
+            Event::Cracked { .. } => {
+                self.crack_events += 1;
+                self.refresh_local();
+            }
+            Event::NoOp => {
+                self.noops += 1;
+                self.at.rho[v as usize] = [0.0; 6];
+                self.dormant[v as usize] = vp;
+                self.vplus[v as usize] = max_eigenvalue(&self.effective_tensor(v));
+            }
+        }
+        ev
     }
 
     /// R explicit relaxation steps (eqs. 4.1–4.7), accumulating D (eq. 6.2).
@@ -532,6 +570,7 @@ impl Simulation {
                 Some(&mut at.disp),
             )
         });
+        self.timings.relax_tri_steps += steps as u64 * self.mesh.n_faces() as u64;
         self.timings.relax += t0.elapsed().as_secs_f64();
     }
 

@@ -303,11 +303,23 @@ impl Simulation {
     }
 }
 
+/// STREAM-like triad bandwidth in GB/s (arrays of n doubles, best of reps).
+#[pyfunction]
+#[pyo3(signature = (n=1 << 24, reps=5, threads=0))]
+fn triad_bandwidth(py: Python<'_>, n: usize, reps: usize, threads: usize) -> f64 {
+    py.allow_threads(|| crackle_core::bench::triad_bandwidth(n, reps, threads))
+}
+
 #[pymodule]
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     m.add_function(wrap_pyfunction!(param_specs, m)?)?;
     m.add_function(wrap_pyfunction!(check_mesh, m)?)?;
+    m.add_function(wrap_pyfunction!(triad_bandwidth, m)?)?;
+    m.add(
+        "RELAX_BYTES_PER_TRI_STEP",
+        crackle_core::bench::RELAX_BYTES_PER_TRI_STEP,
+    )?;
     m.add_class::<Simulation>()?;
     Ok(())
 }

@@ -1,0 +1,51 @@
+//! Machine measurements for `crackle bench` (not part of a simulation).
+
+use rayon::prelude::*;
+use std::time::Instant;
+
+/// STREAM-like triad a = b + s·c over arrays of `n` doubles, best of `reps`, on `threads`
+/// threads (0: all). Returns GB/s counting 24 bytes per element (two reads, one write), as
+/// STREAM does.
+pub fn triad_bandwidth(n: usize, reps: usize, threads: usize) -> f64 {
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .expect("thread pool");
+    pool.install(|| {
+        let mut a = vec![0.0f64; n];
+        let b: Vec<f64> = (0..n).into_par_iter().map(|i| i as f64).collect();
+        let c: Vec<f64> = (0..n).into_par_iter().map(|i| (n - i) as f64).collect();
+        let s = 3.0;
+        let mut best = f64::INFINITY;
+        for _ in 0..reps.max(1) {
+            let t0 = Instant::now();
+            a.par_chunks_mut(1 << 16)
+                .zip(b.par_chunks(1 << 16).zip(c.par_chunks(1 << 16)))
+                .for_each(|(a, (b, c))| {
+                    for i in 0..a.len() {
+                        a[i] = b[i] + s * c[i];
+                    }
+                });
+            best = best.min(t0.elapsed().as_secs_f64());
+        }
+        assert!(a[n / 2].is_finite());
+        24.0 * n as f64 / best / 1e9
+    })
+}
+
+/// Bytes the relaxation kernel must move per triangle-step (the byte model of the bench):
+/// per face, its element (basis 6, area 1, gradients 6 doubles = 104 B), its stress read and
+/// written (2 × 24 B), its three corner forces written and read back by the gather
+/// (2 × 72 B), three corner indices (12 B); per vertex (≈ ½ per triangle on a surface), the
+/// CSR corner list (≈ 6 × 4 B), the displacement Δp written and read once (2 × 24 B) and the
+/// widening displacement D read and written (2 × 24 B).
+pub const RELAX_BYTES_PER_TRI_STEP: f64 = 104.0 + 48.0 + 144.0 + 12.0 + 0.5 * (24.0 + 48.0 + 48.0);
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn triad_reports_a_positive_finite_bandwidth() {
+        let g = super::triad_bandwidth(1 << 16, 2, 1);
+        assert!(g.is_finite() && g > 0.0);
+    }
+}
