@@ -313,6 +313,19 @@ impl Mesh {
         Ok((mesh, report))
     }
 
+    /// Reserves room for this many more faces and vertices, so that a run's growth does not
+    /// reallocate (and copy) the arrays in the middle of crack events.
+    pub fn reserve(&mut self, faces: usize, vertices: usize) {
+        for v in [&mut self.vert, &mut self.twin, &mut self.mate] {
+            v.reserve(3 * faces);
+        }
+        self.tag.reserve(3 * faces);
+        self.marked.reserve(3 * faces);
+        self.pos.reserve(vertices);
+        self.origin.reserve(vertices);
+        self.out.reserve(vertices);
+    }
+
     pub fn n_vertices(&self) -> usize {
         self.pos.len()
     }

@@ -45,6 +45,17 @@ pub struct Attrs {
     pub touched: Vec<u32>,
 }
 
+impl Attrs {
+    fn reserve(&mut self, faces: usize, vertices: usize) {
+        self.sigma.reserve(faces);
+        self.el.reserve(faces);
+        self.rho.reserve(vertices);
+        self.disp.reserve(vertices);
+        self.fixed.reserve(vertices);
+        self.sep_scale.reserve(vertices);
+    }
+}
+
 impl MeshObserver for Attrs {
     fn face_split(&mut self, parent: u32, child: u32) {
         debug_assert_eq!(child as usize, self.sigma.len());
@@ -246,7 +257,11 @@ impl Simulation {
             .into_iter()
             .map(|(p, u, v)| element::build(&p, u, v, zeta))
             .collect();
-        let at = Attrs {
+        // Cracking grows a mesh by some 10-25% (mud: 19,602 → 23,000 faces, 9,986 → 16,000
+        // vertices): reserve that up front.
+        let (grow_f, grow_v) = (nf / 4 + 64, nv * 3 / 4 + 64);
+        mesh.reserve(grow_f, grow_v);
+        let mut at = Attrs {
             sigma: vec![[0.0; 3]; nf],
             el,
             rho: vec![[0.0; 6]; nv],
@@ -256,6 +271,7 @@ impl Simulation {
             dirty: Vec::new(),
             touched: Vec::new(),
         };
+        at.reserve(grow_f, grow_v);
         let mut sim = Simulation {
             triangles_in: nf,
             mesh,
