@@ -149,6 +149,28 @@ def _root(version: Annotated[bool, typer.Option("--version", help="Print the ver
         raise typer.Exit(0)
 
 
+@app.command()
+@clean_errors
+def bench(
+    quick: Annotated[bool, typer.Option("--quick", help="Skip the 1M-triangle scene.")] = False,
+    json_out: Annotated[Optional[Path], typer.Option("--json", help="Write the report as JSON.")] = None,
+    scene: Annotated[Optional[list[str]], typer.Option("--scene", help="Run only these scenes.")] = None,
+):
+    """The benchmark suite: seconds per phase, relaxation throughput and bandwidth ratio,
+    crack events per second, peak memory per triangle, and the work each scene did."""
+    import json
+
+    from rich.console import Console
+
+    from crackle import bench as _bench
+    from crackle.io import atomic_write
+
+    report = _bench.run_suite(quick=quick, names=scene, echo=lambda m: typer.echo(m, err=True))
+    Console().print(_bench.table(report))
+    if json_out is not None:
+        atomic_write(json_out, json.dumps(report, indent=2))
+
+
 def _register_extras() -> None:
     """The analysis commands live in crackle.analyze (another module); if it is missing the
     rest of the CLI works without them, and if it is broken a one-line note says why."""
