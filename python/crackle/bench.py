@@ -35,7 +35,7 @@ GOALS = {
 BANDWIDTH_GOAL = 0.5  # relaxation at ≥ 50% of the measured bandwidth (meshes beyond cache)
 
 _MUD_TRIANGLES = 19602
-_MUD_ETA = 12
+_MUD_ETA = 18  # the mud preset's η on its 19,602-triangle plane
 
 
 def _data(name: str) -> Path:
