@@ -105,10 +105,15 @@ def test_save_writes_the_output_folder(result, tmp_path):
     paths = result.save(tmp_path / "o")
     assert sorted(p.name for p in (tmp_path / "o").iterdir()) == sorted(crackle.io.OUTPUT_FILES)
     ply = crackle.io.read_ply(paths["cracked.ply"])
-    assert np.array_equal(ply["face"]["vertex_indices"], result.faces)
+    from crackle import post
+
+    shaded = post.shaded(result, result.config)  # cracked.ply is the shading split (§6.1)
+    assert np.array_equal(ply["face"]["vertex_indices"], shaded["faces"])
     assert len(ply["crack_edge"]) == len(result.crack_sides)
     import json
 
     summary = json.loads(paths["summary.json"].read_text())
-    assert summary["counts"] == result.counts and summary["seed"] == 3
+    assert summary["counts"] == shaded["counts"] and summary["seed"] == 3
+    assert {k: v for k, v in summary["counts"].items() if k not in ("triangles_out", "vertices_out", "shading_splits")} \
+        == {k: v for k, v in result.counts.items() if k not in ("triangles_out", "vertices_out")}
     assert result.timings == summary["seconds"] and "output" in result.timings

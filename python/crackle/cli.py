@@ -1,7 +1,10 @@
 """The ``crackle`` command line (DESIGN §4).
 
     crackle run [MESH] [--preset NAME] [--params FILE] [--set KEY=VALUE]... [--seed N] [--out DIR]
+                [--finish] [--curl] [--frames K] [--obj]
     crackle demo [--out DIR]
+    crackle render DIR [--out FILE] [--size WxH] [--spp N] [--look mud|glaze|glass]
+    crackle textures DIR [--size N] [--bits 8|16] [--out DIR]
     crackle presets [--keys]
 
 Errors print one line on stderr and exit with status 2.
@@ -53,7 +56,8 @@ def clean_errors(fn):
 
 
 def run_job(mesh: Optional[str], preset: Optional[str], params_file: Optional[Path], sets: list[str],
-            seed: Optional[int], out: Optional[Path], default_out: Optional[str] = None) -> tuple[Any, Path]:
+            seed: Optional[int], out: Optional[Path], default_out: Optional[str] = None, finish: bool = False,
+            curl: bool = False, frames: Optional[int] = None, obj: bool = False) -> tuple[Any, Path]:
     """Resolves, runs and saves one simulation; prints warnings first and a summary after."""
     from crackle import params as _params
     from crackle.simulation import Simulation
@@ -70,9 +74,13 @@ def run_job(mesh: Optional[str], preset: Optional[str], params_file: Optional[Pa
     sim = Simulation(spec, config, seed=seed)
     for w in sim.warnings:
         typer.echo(f"crackle: warning: {w}", err=True)
-    sim.run()
+    if frames is not None and frames < 1:
+        raise CrackleError(f"--frames must be at least 1, got {frames}")
+    sim.run(frames=frames)
+    if finish:
+        sim.finish()
     result = sim.result()
-    result.save(out_dir)
+    result.save(out_dir, curl=curl, obj=obj)
     c = result.counts
     typer.echo(
         f"{config['name']} on {sim.mesh_source} (seed {seed}): "
@@ -99,20 +107,71 @@ def run(
         "--set", help="KEY=VALUE override, dotted paths allowed (toughness=0.1, stress.0.amount=0.6).")] = None,
     seed: Annotated[Optional[int], typer.Option("--seed", help="Random seed (default: the params file's, else 0).")] = None,
     out: OutOption = None,
+    finish: Annotated[bool, typer.Option("--finish", help="Finish cracks (§6.4): tips run on until they end on a crack or the boundary.")] = False,
+    curl: Annotated[bool, typer.Option("--curl", help="Also write the curled layer and the under-layer (§6.3).")] = False,
+    frames: Annotated[Optional[int], typer.Option("--frames", help="Animation: the crack state every K iterations (frames/, animation.gif).")] = None,
+    obj: Annotated[bool, typer.Option("--obj", help="Also write OBJ files of the meshes.")] = False,
 ):
     """Crack a mesh with a preset and overrides; writes the output folder."""
-    _, out_dir = run_job(mesh, preset, params_file, set_ or [], seed, out)
+    _, out_dir = run_job(mesh, preset, params_file, set_ or [], seed, out, finish=finish, curl=curl, frames=frames,
+                         obj=obj)
     typer.echo(f"files in {out_dir}/")
 
 
 @app.command()
 @clean_errors
 def demo(out: OutOption = None):
-    """Dried mud on the built-in plane (the mud preset), into crackle-out/demo."""
-    from crackle.io import OUTPUT_FILES
+    """Dried mud on the built-in plane (the mud preset): widened, animated and rendered, into crackle-out/demo."""
+    from crackle import render as _render
 
-    _, out_dir = run_job(None, "mud", None, [], None, out, default_out="demo")
-    typer.echo(f"files in {out_dir}/: {' '.join(OUTPUT_FILES)}")
+    _, out_dir = run_job(None, "mud", None, [], None, out, default_out="demo", frames=DEMO_FRAMES)
+    info = _render.render(out_dir, size=(512, 512), spp=16)
+    typer.echo(f"render.png: {info['triangles']} triangles, 512x512, 16 spp, {info['seconds']:.1f} s")
+    names = sorted(p.name + ("/" if p.is_dir() else "") for p in out_dir.iterdir() if not p.name.startswith("."))
+    typer.echo(f"files in {out_dir}/: {' '.join(names)}")
+
+
+DEMO_FRAMES = 10
+
+
+def _size(text: str) -> tuple[int, int]:
+    try:
+        w, h = (int(x) for x in text.lower().split("x"))
+    except ValueError:
+        raise CrackleError(f"--size must be WxH (e.g. 512x512), got {text!r}") from None
+    return w, h
+
+
+@app.command()
+@clean_errors
+def render(
+    folder: Annotated[Path, typer.Argument(help="An output folder of crackle run.")],
+    out: Annotated[Optional[Path], typer.Option("--out", "-o", help="Image file (default: FOLDER/render.png).")] = None,
+    size: Annotated[str, typer.Option("--size", help="Image size WxH.")] = "512x512",
+    spp: Annotated[int, typer.Option("--spp", help="Samples per pixel.")] = 16,
+    look: Annotated[Optional[str], typer.Option("--look", help="mud | glaze | glass (default: from the preset).")] = None,
+):
+    """Path-trace an output folder with Mitsuba 3 (CPU): render.png."""
+    from crackle import render as _render
+
+    info = _render.render(folder, out, _size(size), spp, look)
+    typer.echo(f"{info['path']}: {info['look']} look, {info['triangles']} triangles, "
+               f"{size}, {spp} spp, {info['seconds']:.1f} s")
+
+
+@app.command()
+@clean_errors
+def textures(
+    folder: Annotated[Path, typer.Argument(help="An output folder of crackle run.")],
+    size: Annotated[int, typer.Option("--size", help="Texture size in pixels (square).")] = 1024,
+    bits: Annotated[int, typer.Option("--bits", help="8 or 16 bits per channel.")] = 8,
+    out: Annotated[Optional[Path], typer.Option("--out", "-o", help="Folder for the maps (default: FOLDER).")] = None,
+):
+    """Bake crack mask, height and normal maps (PNG) through the mesh's UVs, or top-down for planar meshes."""
+    from crackle import textures as _textures
+
+    paths = _textures.bake(folder, size=size, bits=bits, out_dir=out)
+    typer.echo(f"{size}x{size}, {bits}-bit: " + " ".join(str(p) for p in paths.values()))
 
 
 @app.command()

@@ -10,6 +10,8 @@ and its bytes depend only on the result: no timestamps, no varying comments.
 | params.toml    | :func:`write_params_toml` |
 | summary.json   | :func:`write_summary_json` |
 | crackmap.png   | :func:`crackle.crackmap.write` |
+| cracked.glb widened.* curled.* underlayer.* *.obj | :func:`crackle.export.write_post` |
+| frames/ animation.gif animation.mp4 | :func:`crackle.animation.write` |
 """
 
 from __future__ import annotations
@@ -25,7 +27,10 @@ import numpy as np
 from crackle import CrackleError, __version__
 
 MESH_SUFFIXES = (".obj", ".ply", ".stl", ".off", ".glb")
-OUTPUT_FILES = ("cracked.ply", "cracks.json", "params.toml", "summary.json", "crackmap.png")
+OUTPUT_FILES = ("cracked.ply", "cracked.glb", "widened.ply", "widened.glb", "cracks.json", "params.toml",
+                "summary.json", "crackmap.png")
+#: written with --curl
+CURL_FILES = ("curled.ply", "curled.glb", "underlayer.ply", "underlayer.glb")
 
 
 # --------------------------------------------------------------------------- mesh loading
@@ -115,9 +120,14 @@ _PLY_TYPES = {
 }
 
 
+#: optional per-vertex properties of cracked.ply, written after origin where the result has them
+VERTEX_EXTRAS = ("crack_distance", "glaze")
+
+
 def ply_bytes(result: Mapping[str, Any]) -> bytes:
-    """The binary little-endian PLY of a result: vertex (x y z origin), face (vertex_indices,
-    world stress sxx sxy sxz syy syz szz), crack_edge (vertex1 vertex2 set iteration)."""
+    """The binary little-endian PLY of a result: vertex (x y z origin [crack_distance glaze]),
+    face (vertex_indices, world stress sxx sxy sxz syy syz szz), crack_edge (vertex1 vertex2
+    set iteration)."""
     v = np.asarray(result["vertices"], dtype="<f8").reshape(-1, 3)
     origin = np.asarray(result["origin"]).reshape(-1)
     f = np.asarray(result["faces"]).reshape(-1, 3)
@@ -127,9 +137,13 @@ def ply_bytes(result: Mapping[str, Any]) -> bytes:
         raise CrackleError(
             f"inconsistent result: {len(v)} vertices / {len(origin)} origins, {len(f)} faces / {len(stress)} stresses"
         )
-    vert = np.empty(len(v), dtype=[("x", "<f8"), ("y", "<f8"), ("z", "<f8"), ("origin", "<u4")])
+    extra = [k for k in VERTEX_EXTRAS if k in result]  # §6.1 shading, where computed
+    vert = np.empty(len(v), dtype=[("x", "<f8"), ("y", "<f8"), ("z", "<f8"), ("origin", "<u4")]
+                    + [(k, "<f8") for k in extra])
     vert["x"], vert["y"], vert["z"] = v[:, 0], v[:, 1], v[:, 2]
     vert["origin"] = origin
+    for k in extra:
+        vert[k] = np.asarray(result[k], dtype="<f8").reshape(-1)
     face = np.empty(len(f), dtype=[("n", "u1"), ("vertex_indices", "<u4", (3,))] + [(s, "<f8") for s in _STRESS])
     face["n"] = 3
     face["vertex_indices"] = f
@@ -148,6 +162,7 @@ def ply_bytes(result: Mapping[str, Any]) -> bytes:
             "property double y",
             "property double z",
             "property uint origin",
+            *[f"property double {k}" for k in extra],
             f"element face {len(f)}",
             "property list uchar uint vertex_indices",
             *[f"property double {s}" for s in _STRESS],
@@ -312,11 +327,14 @@ def write_params_toml(path, config, seed, mesh, scale=None) -> Path:
 
 
 def save(out_dir: str | os.PathLike, result: Mapping[str, Any], config: Mapping[str, Any], seed: int,
-         mesh: str, seconds: Mapping[str, float] | None = None) -> dict[str, Path]:
+         mesh: str, seconds: Mapping[str, float] | None = None, curl: bool = False,
+         obj: bool = False) -> dict[str, Path]:
     """Writes the output folder; returns {file name: path}. ``seconds`` are the timings known
     so far (phases and, if present, ``total`` so far); the time spent writing is added as
-    ``output`` and to ``total``."""
-    from crackle import crackmap
+    ``output`` and to ``total``. cracked.ply is the shading split of the result with its crack
+    distance and glaze falloff (crackle.post); ``curl`` adds curled.* and underlayer.*, ``obj``
+    an OBJ of each mesh; a result with ``frames`` (Simulation.run(frames=K)) adds the animation."""
+    from crackle import crackmap, export, post
 
     t0 = time.perf_counter()
     out = Path(out_dir)
@@ -326,12 +344,19 @@ def save(out_dir: str | os.PathLike, result: Mapping[str, Any], config: Mapping[
         raise CrackleError(f"cannot create output folder {out}: {exc.strerror or exc}") from None
     if not out.is_dir():
         raise CrackleError(f"output path {out} is not a folder")
+    shaded = post.shaded(result, config)
     paths = {
-        "cracked.ply": write_ply(out / "cracked.ply", result),
-        "cracks.json": write_cracks_json(out / "cracks.json", result),
+        "cracked.ply": write_ply(out / "cracked.ply", shaded),
+        "cracks.json": write_cracks_json(out / "cracks.json", shaded),
         "params.toml": write_params_toml(out / "params.toml", config, seed, mesh, result.get("scale")),
         "crackmap.png": crackmap.write(out / "crackmap.png", result),
     }
+    paths.update(export.write_post(out, shaded, config, z_up=str(mesh).startswith("builtin:"), curl=curl, obj=obj))
+    if getattr(result, "frames", None):
+        from crackle import animation
+
+        paths.update(animation.write(out, result.frames, config))
+    result = shaded  # summary counts describe the files
     secs = dict(seconds or {})
     spent = time.perf_counter() - t0
     secs["output"] = spent

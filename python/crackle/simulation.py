@@ -73,6 +73,8 @@ class Result(Mapping):
         self.mesh_source = mesh_source
         #: timings of the whole run so far: python phases (mesh) + the core's phases + total
         self.timings = dict(seconds if seconds is not None else self._data.get("seconds", {}))
+        #: [(iteration, state)] captured by Simulation.run(frames=K), for the animation
+        self.frames: list = []
 
     def __getitem__(self, key: str) -> Any:
         return self._data[key]
@@ -97,14 +99,15 @@ class Result(Mapping):
         return (f"<crackle.Result {c.get('triangles_out', '?')} triangles, {c.get('crack_edges', '?')} crack edges, "
                 f"{c.get('iterations', '?')} iterations>")
 
-    def save(self, out_dir: str | os.PathLike):
-        """Writes the output folder (cracked.ply, cracks.json, params.toml, summary.json,
-        crackmap.png); returns {file name: path}."""
+    def save(self, out_dir: str | os.PathLike, curl: bool = False, obj: bool = False):
+        """Writes the output folder (cracked.ply/.glb, widened.ply/.glb, cracks.json,
+        params.toml, summary.json, crackmap.png; with ``curl`` curled.* and underlayer.*, with
+        ``obj`` OBJ files, with ``frames`` the animation); returns {file name: path}."""
         import json
 
         from crackle import io
 
-        paths = io.save(out_dir, self, self.config, self.seed, self.mesh_source, self.timings)
+        paths = io.save(out_dir, self, self.config, self.seed, self.mesh_source, self.timings, curl=curl, obj=obj)
         # the timings now include writing the files (what summary.json says)
         self.timings = json.loads(paths["summary.json"].read_text())["seconds"]
         return paths
@@ -189,13 +192,36 @@ class Simulation:
         """One iteration; False once the run is over."""
         return self._sim.step()
 
-    def run(self, progress: bool | Callable[[int, int], None] | None = None) -> "Simulation":
+    def run(self, progress: bool | Callable[[int, int], None] | None = None,
+            frames: int | None = None) -> "Simulation":
         """Steps until done. ``progress``: None shows a rich progress bar when stderr is a
-        terminal, True always, False never; a callable gets (iteration, total) per iteration."""
+        terminal, True always, False never; a callable gets (iteration, total) per iteration.
+        ``frames=K`` captures the crack state every K iterations (and the last) for the
+        animation (Fig. 8.6) that ``result().save()`` writes."""
         cb, ctx = _progress_callback(progress)
         with ctx:
-            self._sim.run(cb)
+            if not frames:
+                self._sim.run(cb)
+            else:
+                from crackle.animation import capture
+
+                if int(frames) < 1:
+                    raise CrackleError(f"frames must be at least 1, got {frames}")
+                self._frames = capture(self._sim, int(frames), cb, total=int(self.config["params"]["iterations"]),
+                                       core=self._sim)
         return self
+
+    def finish(self, max_rounds: int = 1000) -> int:
+        """Finishing (§6.4): every crack tip continues in its last direction until it ends on
+        a crack or the boundary (at most ``max_rounds`` rounds); returns the rounds taken."""
+        if not hasattr(self._sim, "finish"):
+            raise CrackleError("this build of the core has no finishing phase (rebuild with `make build`)")
+        rounds = int(self._sim.finish(max_rounds=max_rounds))
+        if getattr(self, "_frames", None):
+            from crackle.animation import snapshot
+
+            self._frames.append((self._sim.iteration, snapshot(self._sim)))
+        return rounds
 
     def validate(self) -> None:
         self._sim.validate()
@@ -206,4 +232,6 @@ class Simulation:
         seconds = {"mesh": self._seconds_mesh}
         seconds.update({k: v for k, v in core_seconds.items() if k != "total"})
         seconds["total"] = time.perf_counter() - self._t0
-        return Result(data, self.config, self.seed, self.mesh_source, seconds)
+        res = Result(data, self.config, self.seed, self.mesh_source, seconds)
+        res.frames = list(getattr(self, "_frames", None) or [])
+        return res

@@ -1,0 +1,194 @@
+"""The cracking as an animation (Fig. 8.6): ``crackle run --frames K``.
+
+:func:`capture` steps a simulation and keeps the crack state every K iterations (and the first
+and last); :func:`write` draws each state into ``frames/frame_NNNN.png`` and assembles
+``animation.gif`` (and ``animation.mp4`` when imageio-ffmpeg, the ``[video]`` extra, is
+installed).
+
+Frames are drawn by a small painter's-algorithm rasteriser (Pillow polygons, far to near, flat
+Lambert shading), through the same camera as ``crackle render``, so a frame takes a fraction of
+a second. The look decides what is drawn: mud and glass show the widened mesh, gaps and walls
+(every frame uses the *final* state's widening scale, so gaps open as the run goes on instead of
+being renormalised per frame); glaze draws dark, blurred crack lines on ivory.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import Any, Callable, Mapping, Sequence
+
+import numpy as np
+
+#: the keys of a core result a frame needs
+FRAME_KEYS = ("vertices", "faces", "origin", "crack_sides", "displacement", "nodes", "normals", "edges",
+              "outline", "scale")
+FRAME_SIZE = 512  # pixels on the long side
+SUPERSAMPLE = 2
+FRAME_MS = 80
+LAST_FRAME_MS = 1500
+
+
+def snapshot(core_sim) -> dict[str, Any]:
+    """The state a frame needs, copied from a ``crackle._core.Simulation``."""
+    r = core_sim.result()
+    return {k: r[k] for k in FRAME_KEYS}
+
+
+def capture(stepper, every: int, callback: Callable[[int, int], None] | None = None,
+            total: int | None = None, core=None) -> list[tuple[int, dict[str, Any]]]:
+    """Steps ``stepper`` (a core simulation, or anything with ``step()`` over one) until done,
+    keeping [(iteration, state of ``core``)] at iteration 0, every ``every`` iterations, and
+    the last."""
+    core = stepper if core is None else core
+    frames = [(core.iteration, snapshot(core))]
+    while not core.done:
+        stepper.step()
+        i = core.iteration
+        if callback is not None:
+            callback(i, total if total is not None else i)
+        if (i % every == 0 or core.done) and frames[-1][0] != i:
+            frames.append((i, snapshot(core)))
+    return frames
+
+
+def _shade(normals: np.ndarray, light: np.ndarray, two_sided: bool = True) -> np.ndarray:
+    lam = normals @ light
+    lam = np.abs(lam) if two_sided else np.maximum(lam, 0.0)
+    return 0.45 + 0.55 * lam
+
+
+def draw_frame(state: Mapping[str, Any], look: str, cam, widen_scale: float, params: Mapping[str, Any] | None = None):
+    """One frame (a PIL RGB image of the camera's size) of a crack state."""
+    from PIL import Image, ImageDraw, ImageFilter
+
+    from crackle import looks, post
+
+    lk = looks.get(look)
+    w, h = cam.width * SUPERSAMPLE, cam.height * SUPERSAMPLE
+    bg = tuple(int(255 * c) for c in (0.12, 0.12, 0.13))
+    img = Image.new("RGB", (w, h), bg)
+    draw = ImageDraw.Draw(img)
+    if look == "glaze":
+        mesh = {"vertices": np.asarray(state["vertices"]), "faces": np.asarray(state["faces"], np.int64),
+                "part": np.zeros(len(state["faces"]), np.uint8)}
+    else:
+        offset = post.widening_offset(state, params, scale=widen_scale)
+        mesh = post.widen(state, params, offset=offset)
+    v = np.asarray(mesh["vertices"], dtype=np.float64)
+    f = np.asarray(mesh["faces"], dtype=np.int64)
+    part = np.asarray(mesh["part"])
+    px, z = cam.project(v)
+    px = px * SUPERSAMPLE
+    fn = post.face_normals(v, f)
+    left, up, d = cam.basis()
+    light = -(0.5 * d - 0.45 * left - 0.75 * up)
+    light /= np.linalg.norm(light)
+    shade = _shade(fn, light)
+    base = np.where(part[:, None] == 1, np.asarray(lk["wall"])[None, :], np.asarray(lk["surface"])[None, :])
+    col = np.clip(base * shade[:, None], 0, 1)
+    order = np.argsort(-z[f].mean(axis=1), kind="stable")  # far to near
+    pts = px[f[order]].reshape(len(order), 6).tolist()
+    cols = [tuple(c) for c in np.round(col[order] * 255).astype(int).tolist()]
+    for p, c in zip(pts, cols):
+        draw.polygon(p, fill=c, outline=c)
+    if look in ("glaze", "glass"):
+        edges = np.asarray(state["edges"], dtype=np.int64).reshape(-1, 4)
+        nodes = np.asarray(state["nodes"], dtype=np.float64).reshape(-1, 3)
+        if len(edges):
+            ep, _ = cam.project(nodes)
+            ep = ep * SUPERSAMPLE
+            mask = Image.new("L", (w, h), 0)
+            md = ImageDraw.Draw(mask)
+            lw = max(1, SUPERSAMPLE)
+            for i, j in edges[:, :2].tolist():
+                md.line([tuple(ep[i]), tuple(ep[j])], fill=255, width=lw)
+            halo = mask.filter(ImageFilter.GaussianBlur(2.5 * SUPERSAMPLE))
+            alpha = np.maximum(np.asarray(mask, np.float64) / 255.0, np.minimum(1.0, 2.0 * np.asarray(halo, np.float64) / 255.0) * 0.6)
+            colour = np.asarray(lk["crack"]) * 255.0
+            arr = np.asarray(img, np.float64)
+            arr = arr * (1 - alpha[..., None]) + colour[None, None, :] * alpha[..., None]
+            img = Image.fromarray(np.round(arr).astype(np.uint8), "RGB")
+    return img.resize((cam.width, cam.height), Image.LANCZOS)
+
+
+def _png(img) -> bytes:
+    import io as _io
+
+    buf = _io.BytesIO()
+    img.save(buf, format="PNG")
+    return buf.getvalue()
+
+
+def write(out_dir: str | os.PathLike, frames: Sequence[tuple[int, Mapping[str, Any]]], config: Mapping[str, Any],
+          size: int = FRAME_SIZE) -> dict[str, Path]:
+    """Writes frames/frame_NNNN.png, animation.gif and (with imageio-ffmpeg) animation.mp4;
+    returns {name: path}. Stale frames of an earlier, longer animation are removed."""
+    from crackle import looks, post, render
+    from crackle.io import atomic_write
+
+    out = Path(out_dir)
+    if not frames:
+        return {}
+    look = looks.look_for(config)
+    params = config.get("params", {})
+    final = frames[-1][1]
+    scale = post.widening_scale(final, params)
+    fv = np.asarray(final["vertices"], dtype=np.float64)
+    w = h = size
+    cam = render.camera(fv, (w - w % 16, h - h % 16))
+    fdir = out / "frames"
+    fdir.mkdir(exist_ok=True)
+    images = []
+    paths: dict[str, Path] = {}
+    for k, (_, state) in enumerate(frames):
+        img = draw_frame(state, look, cam, scale, params)
+        images.append(img)
+        atomic_write(fdir / f"frame_{k:04d}.png", _png(img))
+    for stale in fdir.glob("frame_*.png"):
+        try:
+            if int(stale.stem.split("_")[1]) >= len(frames):
+                stale.unlink()
+        except (ValueError, IndexError):
+            pass
+    paths["frames/"] = fdir
+    import io as _io
+
+    buf = _io.BytesIO()
+    durations = [FRAME_MS] * (len(images) - 1) + [LAST_FRAME_MS]
+    images[0].save(buf, format="GIF", save_all=True, append_images=images[1:], duration=durations, loop=0,
+                   optimize=False)
+    paths["animation.gif"] = atomic_write(out / "animation.gif", buf.getvalue())
+    mp4 = write_mp4(out / "animation.mp4", images)
+    if mp4 is not None:
+        paths["animation.mp4"] = mp4
+    return paths
+
+
+def write_mp4(path: Path, images: Sequence[Any], fps: int = 12) -> Path | None:
+    """animation.mp4 through imageio-ffmpeg (None when it is not installed), atomically."""
+    try:
+        import imageio.v2 as imageio
+        import imageio_ffmpeg  # noqa: F401
+    except ImportError:
+        return None
+    tmp = path.with_name(f".{path.stem}.{os.getpid()}.tmp.mp4")
+    try:
+        writer = imageio.get_writer(tmp, fps=fps, codec="libx264", quality=8, macro_block_size=16,
+                                    ffmpeg_log_level="error", output_params=["-pix_fmt", "yuv420p"])
+        try:
+            for img in images:
+                writer.append_data(np.asarray(img))
+            hold = max(1, fps * LAST_FRAME_MS // 1000)
+            for _ in range(hold):
+                writer.append_data(np.asarray(images[-1]))
+        finally:
+            writer.close()
+        os.replace(tmp, path)
+    except BaseException:
+        try:
+            os.unlink(tmp)
+        except FileNotFoundError:
+            pass
+        raise
+    return path
