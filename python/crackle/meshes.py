@@ -47,6 +47,8 @@ __all__ = [
     "sphere",
     "cylinder",
     "torus",
+    "vase",
+    "teacup",
     "grid48",
     "quality",
     "from_spec",
@@ -79,10 +81,18 @@ class Mesh:
     vertices: np.ndarray  # (n, 3) float64
     faces: np.ndarray  # (m, 3) int64, counter-clockwise seen from the outside / +z
     source: str
+    #: optional texture coordinates per face corner, (m, 3, 2): they survive the merging of
+    #: vertices that UV seams had split (image-defined stress, §4.2.5, reads them)
+    corner_uv: np.ndarray | None = None
+    #: what loading changed (repairs, remeshing), one line each, for the user to read
+    notes: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
         self.vertices = np.ascontiguousarray(self.vertices, dtype=np.float64)
         self.faces = np.ascontiguousarray(self.faces, dtype=np.int64)
+        if self.corner_uv is not None:
+            self.corner_uv = np.ascontiguousarray(self.corner_uv, dtype=np.float64).reshape(len(self.faces), 3, 2)
+        self.notes = tuple(self.notes)
 
 
 # --------------------------------------------------------------------------------------------
@@ -241,6 +251,146 @@ class _Torus(_Surface):
     def normal(self, P):
         d = P - self._tube_centre(P)
         return d / np.linalg.norm(d, axis=1, keepdims=True)
+
+
+class _Revolution(_Surface):
+    """A surface of revolution about the z axis, given by a smooth profile (r(s), z(s)) sampled
+    densely by arc length s from a pole on the axis (r(0) = 0) to the one rim (the boundary).
+
+    ``outward`` is +1 when the outward normal is the profile tangent turned clockwise in the
+    (r, z) half-plane (a vase traced from the bottom centre up the outside), -1 for the other
+    side (a cup traced from the inside floor over the lip and down the outside).
+    """
+
+    def __init__(self, r: np.ndarray, z: np.ndarray, outward: int):
+        from scipy.spatial import cKDTree
+
+        self.r, self.z = r, z
+        d = np.hypot(np.diff(r), np.diff(z))
+        self.s = np.concatenate([[0.0], np.cumsum(d)])
+        tr = np.gradient(r, self.s)
+        tz = np.gradient(z, self.s)
+        t = np.hypot(tr, tz)
+        self.nr, self.nz = outward * tz / t, -outward * tr / t
+        self._tree = cKDTree(np.c_[r, z])
+
+    def _closest(self, P):
+        """(index of the profile segment start, its parameter in [0, 1]) closest to each point."""
+        rho = np.hypot(P[:, 0], P[:, 1])
+        q = np.c_[rho, P[:, 2]]
+        _, i = self._tree.query(q)
+        best_i = np.zeros(len(P), dtype=np.int64)
+        best_t = np.zeros(len(P))
+        best_d = np.full(len(P), np.inf)
+        n = len(self.r)
+        for j in (i - 1, i):
+            j = np.clip(j, 0, n - 2)
+            a = np.c_[self.r[j], self.z[j]]
+            b = np.c_[self.r[j + 1], self.z[j + 1]]
+            ab = b - a
+            t = np.clip(np.einsum("ij,ij->i", q - a, ab) / np.einsum("ij,ij->i", ab, ab), 0.0, 1.0)
+            d = np.linalg.norm(a + t[:, None] * ab - q, axis=1)
+            better = d < best_d
+            best_i[better], best_t[better], best_d[better] = j[better], t[better], d[better]
+        return best_i, best_t
+
+    def _at(self, P, i, t, fr, fz):
+        phi = np.arctan2(P[:, 1], P[:, 0])
+        rr = (1 - t) * fr[i] + t * fr[i + 1]
+        zz = (1 - t) * fz[i] + t * fz[i + 1]
+        return np.c_[rr * np.cos(phi), rr * np.sin(phi), zz]
+
+    def project(self, P):
+        i, t = self._closest(P)
+        return self._at(P, i, t, self.r, self.z)
+
+    def normal(self, P):
+        i, t = self._closest(P)
+        N = self._at(P, i, t, self.nr, self.nz)
+        return N / np.linalg.norm(N, axis=1, keepdims=True)
+
+
+def _smooth_profile(points: np.ndarray, radius: float, samples: int = 6000) -> tuple[np.ndarray, np.ndarray]:
+    """A polyline profile (r, z) from the pole to the rim, resampled densely by arc length and
+    smoothed with a Gaussian of width ``radius`` (so its corners become fillets of about that
+    radius). Mirrored across the axis at the pole (the surface stays smooth there) and at the rim
+    (the rim keeps its position)."""
+    from scipy.ndimage import gaussian_filter1d
+
+    P = np.asarray(points, dtype=np.float64)
+    d = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(P, axis=0), axis=1))])
+    s = np.linspace(0.0, d[-1], samples)
+    r = np.interp(s, d, P[:, 0])
+    z = np.interp(s, d, P[:, 1])
+    sigma = radius / (s[1] - s[0])
+    pad = int(4 * sigma) + 2
+    # the pole: mirror r -> -r (odd), z even; the rim: point reflection (keeps the end point)
+    rp = np.concatenate([-r[pad:0:-1], r, 2 * r[-1] - r[-2:-pad - 2:-1]])
+    zp = np.concatenate([z[pad:0:-1], z, 2 * z[-1] - z[-2:-pad - 2:-1]])
+    rs = gaussian_filter1d(rp, sigma, mode="nearest")[pad:pad + samples]
+    zs = gaussian_filter1d(zp, sigma, mode="nearest")[pad:pad + samples]
+    rs[0] = 0.0
+    # resample by the smoothed curve's own arc length
+    d2 = np.concatenate([[0.0], np.cumsum(np.hypot(np.diff(rs), np.diff(zs)))])
+    s2 = np.linspace(0.0, d2[-1], samples)
+    return np.interp(s2, d2, rs), np.interp(s2, d2, zs)
+
+
+def _revolution_build(r: np.ndarray, z: np.ndarray, outward: int, triangles: int, seed: int):
+    """A remeshed surface of revolution (one boundary loop, the rim; topologically a disk).
+
+    Base triangulation: random points, area-uniform on the surface, mapped to the plane by the
+    conformal (log-polar) map of the surface of revolution, rho(s) = s exp(int_0^s (1/r - 1/s')
+    ds'), theta kept; so Delaunay triangles in that plane are well shaped on the surface too,
+    and the pole is an ordinary interior point. Then :func:`_build` as for the other built-ins.
+    """
+    surface = _Revolution(r, z, outward)
+    s = surface.s
+    seg = np.diff(s)
+    area = float(np.sum(np.pi * (r[1:] + r[:-1]) * seg))
+    h = _target_edge(area, triangles)
+    # conformal radial coordinate
+    with np.errstate(divide="ignore", invalid="ignore"):
+        g = np.where(s > 0, 1.0 / np.maximum(r, 1e-300) - 1.0 / np.maximum(s, 1e-300), 0.0)
+    g[0] = 0.0
+    g = np.clip(g, -1e6, 1e6)
+    G = np.concatenate([[0.0], np.cumsum(0.5 * (g[1:] + g[:-1]) * seg)])
+    rho = s * np.exp(G)
+    L = s[-1]
+    R_end = r[-1]
+    nb = _uniform_count(2 * math.pi * R_end, h, 8)
+    rng = np.random.default_rng(seed)
+    # a disk has F = 2V - B - 2 faces (V - E + F = 1, 3F + B = 2E): F has the parity of B
+    target = triangles - ((triangles - nb) % 2)
+    n0 = max(int(0.15 * (target + nb + 2) / 2), _points_for_edge(area, 0.5 * _min_radius(r, z, s)))
+    # area-uniform samples of s (density proportional to r), away from the rim
+    cdf = np.concatenate([[0.0], np.cumsum(0.5 * (r[1:] + r[:-1]) * seg)])
+    cdf /= cdf[-1]
+    smax = L - 0.5 * h
+    u = rng.uniform(0.0, np.interp(smax, s, cdf), n0)
+    si = np.interp(u, cdf, s)
+    th = rng.uniform(0.0, 2 * math.pi, n0)
+    tb = 2 * math.pi * np.arange(nb) / nb
+    S = np.concatenate([np.full(nb, L), si])
+    TH = np.concatenate([tb, th])
+    RHO = np.interp(S, s, rho)
+    P2 = np.c_[RHO * np.cos(TH), RHO * np.sin(TH)]
+    F0 = _delaunay_ccw(P2)
+    RR = np.interp(S, s, r)
+    ZZ = np.interp(S, s, z)
+    V0 = np.c_[RR * np.cos(TH), RR * np.sin(TH), ZZ]
+    # boundary points exactly on the rim circle
+    V0[:nb] = np.c_[R_end * np.cos(tb), R_end * np.sin(tb), np.full(nb, z[-1])]
+    return _build(V0, F0, surface, h, target)
+
+
+def _min_radius(r, z, s):
+    """Radius of curvature of the profile (its smallest value sets how dense the base mesh must
+    start so that chordal triangles do not fold)."""
+    dr, dz = np.gradient(r, s), np.gradient(z, s)
+    ddr, ddz = np.gradient(dr, s), np.gradient(dz, s)
+    k = np.abs(dr * ddz - dz * ddr) / np.maximum((dr**2 + dz**2) ** 1.5, 1e-300)
+    return 1.0 / max(float(np.max(k[5:-5])), 1e-6)
 
 
 # --------------------------------------------------------------------------------------------
@@ -947,6 +1097,61 @@ def torus(triangles: int = 16000, seed: int = 0, R: float = 1.0, r: float = 0.4)
     return _check(_cached(spec, build), "torus", 0, 0, triangles)
 
 
+def vase(triangles: int = 16000, seed: int = 0) -> Mesh:
+    """A vase, a surface of revolution about the z axis like the one of the thesis's parameter
+    study (Figs. 8.14-8.26): closed rounded bottom at z = 0, a body bulging to radius 0.72, a
+    neck of radius 0.28 at z = 1.6 and a flared lip at z = 2, open there (the one boundary
+    loop, exactly on the circle of radius 0.42). Outside surface only, outward normals."""
+    triangles = _check_count("vase", triangles)
+    seed = int(seed)
+    spec = _spec("vase", triangles=triangles, seed=seed)
+
+    def build():
+        from scipy.interpolate import PchipInterpolator
+
+        zk = [0.0, 0.25, 0.6, 1.0, 1.35, 1.6, 1.85, 2.0]
+        rk = [0.45, 0.63, 0.72, 0.6, 0.38, 0.28, 0.32, 0.42]
+        zw = np.linspace(0.0, 2.0, 400)
+        rw = PchipInterpolator(zk, rk)(zw)
+        pts = np.vstack([np.c_[np.linspace(0.0, 0.45, 50)[:-1], np.zeros(49)], np.c_[rw, zw]])
+        r, z = _smooth_profile(pts, 0.06)
+        return _revolution_build(r, z, +1, triangles, seed)
+
+    return _check(_cached(spec, build), "vase", 1, 1, triangles)
+
+
+def teacup(triangles: int = 24000, seed: int = 0) -> Mesh:
+    """An open teacup (no handle), a surface of revolution about the z axis: the glazed surface
+    of a thin-walled cup (wall 0.08), traced from the centre of the inside floor (z = 0.14) up
+    the inside wall, over the rounded lip (rim radius 0.8 at z = 1.15) and down the outside to
+    the foot ring, radius 0.4 at z = 0, where the glaze ends: that circle is the one boundary
+    loop, meant to be held fixed (Fig. 4.2: the glaze meets the base of the cup). Normals
+    point out of the ceramic (into the cup on the inside)."""
+    triangles = _check_count("teacup", triangles)
+    seed = int(seed)
+    spec = _spec("teacup", triangles=triangles, seed=seed)
+
+    def build():
+        t, top, floor = 0.08, 1.15, 0.14
+        # inside: floor, then a bowl-shaped wall up to the rim (radius 0.8 + t/2)
+        zi = np.linspace(floor, top, 200)
+        ri_wall = 0.42 + 0.34 * np.sin(0.5 * np.pi * (zi - floor) / (top - floor)) ** 0.7
+        inner = np.vstack([np.c_[np.linspace(0.0, 0.42, 60)[:-1], np.full(59, floor)], np.c_[ri_wall, zi]])
+        # the lip: a half circle from the inside rim to the outside rim
+        a = np.linspace(np.pi, 0.0, 40)[1:-1]
+        cx = ri_wall[-1] + t / 2
+        lip = np.c_[cx + (t / 2) * np.cos(a), top + (t / 2) * np.sin(a)]
+        # outside: down the wall (offset by the thickness) to the foot ring at z = 0
+        zo = np.linspace(top, 0.12, 200)
+        ro = 0.42 + t + 0.34 * np.sin(0.5 * np.pi * np.clip(zo - floor, 0, None) / (top - floor)) ** 0.7
+        foot = np.c_[np.linspace(ro[-1], 0.42, 10)[1:], np.linspace(0.12, 0.03, 10)[1:]]
+        outer = np.vstack([np.c_[ro, zo], foot, [[0.4, 0.0]]])
+        r, z = _smooth_profile(np.vstack([inner, lip, outer]), 0.025)
+        return _revolution_build(r, z, -1, triangles, seed)
+
+    return _check(_cached(spec, build), "teacup", 1, 1, triangles)
+
+
 def grid48(n: int = 99) -> Mesh:
     """The regular 4-8 mesh of thesis §4.3: [-1, 1]² in z = 0 cut into n × n squares, each
     split by a diagonal that alternates like a checkerboard, so interior vertices have valence
@@ -982,6 +1187,8 @@ BUILTINS: dict[str, Callable[..., Mesh]] = {
     "sphere": sphere,
     "cylinder": cylinder,
     "torus": torus,
+    "vase": vase,
+    "teacup": teacup,
     "grid48": grid48,
 }
 

@@ -177,7 +177,8 @@ def apply_set(data: dict[str, Any], assignment: str, specs_=None) -> dict[str, A
     """Applies one ``KEY=VALUE`` (dotted path) to a configuration, in place; returns it.
 
     ``toughness=0.1`` and ``params.toughness=0.1`` set a parameter; ``stress.0.amount=0.6``
-    sets a key of the first ``[[stress]]`` table (index = current length appends a table);
+    sets a key of the first ``[[stress]]`` table (index = current length appends a table),
+    ``stages=[]`` replaces a whole list;
     ``mesh=builtin:disk``, ``name=...`` set top-level strings."""
     if "=" not in assignment:
         raise CrackleError(f"--set expects KEY=VALUE, got {assignment!r}")
@@ -206,6 +207,9 @@ def apply_set(data: dict[str, Any], assignment: str, specs_=None) -> dict[str, A
         data.setdefault("params", {})[name] = check_value(name, value, sm[name], where)
         return data
     if head in LIST_KEYS:
+        if len(parts) == 1 and isinstance(value, list):  # stages=[] : the whole list
+            data.update(check_config({head: value}, f"--set {path}", specs_))
+            return data
         if len(parts) < 3:
             raise CrackleError(f"--set {path}: expected {head}.INDEX.KEY (e.g. {head}.0.amount=0.6)")
         node: Any = data.setdefault(head, [])

@@ -37,11 +37,24 @@ def evaluate(expr: str, vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
     names = {"x": v[:, 0], "y": v[:, 1], "z": v[:, 2]}
     if "boundary" in expr:
         names["boundary"] = boundary_vertices(faces, len(v))
+    return _evaluate(expr, names, len(v), "fixed selection", "x, y, z or boundary",
+                     "\"boundary\" or \"z < 0.02\"")
+
+
+def evaluate_points(expr: str, points: np.ndarray, extra: Mapping[str, np.ndarray] | None = None) -> np.ndarray:
+    """The boolean mask an expression selects among points (face centroids for the regions of
+    ``[[stress]] where = ...``): names x, y, z, plus ``extra`` per-point arrays."""
+    p = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    names = {"x": p[:, 0], "y": p[:, 1], "z": p[:, 2], **dict(extra or {})}
+    return _evaluate(expr, names, len(p), "region", ", ".join(names), "\"x > 0\" or \"dark > 0.5\"")
+
+
+def _evaluate(expr: str, names: Mapping[str, Any], count: int, label: str, known: str, example: str) -> np.ndarray:
     try:
         tree = ast.parse(expr.strip(), mode="eval")
     except SyntaxError as e:
-        raise CrackleError(f"fixed selection {expr!r} is not a valid expression ({e.msg}); "
-                           "write e.g. \"boundary\" or \"z < 0.02\"") from None
+        raise CrackleError(f"{label} {expr!r} is not a valid expression ({e.msg}); "
+                           f"write e.g. {example}") from None
 
     def ev(node: ast.AST) -> Any:
         if isinstance(node, ast.Expression):
@@ -50,8 +63,7 @@ def evaluate(expr: str, vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
             return float(node.value)
         if isinstance(node, ast.Name):
             if node.id not in names:
-                raise CrackleError(f"fixed selection {expr!r}: unknown name {node.id!r} "
-                                   "(use x, y, z or boundary)")
+                raise CrackleError(f"{label} {expr!r}: unknown name {node.id!r} (use {known})")
             return names[node.id]
         if isinstance(node, ast.BinOp) and type(node.op) in _BIN:
             return _BIN[type(node.op)](ev(node.left), ev(node.right))
@@ -68,7 +80,7 @@ def evaluate(expr: str, vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
             return out
         if isinstance(node, ast.Compare):
             left = ev(node.left)
-            out = np.ones(len(v), dtype=bool)
+            out = np.ones(count, dtype=bool)
             for op, right in zip(node.ops, node.comparators):
                 if type(op) not in _CMP:
                     break
@@ -79,11 +91,11 @@ def evaluate(expr: str, vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
                 return out
         if isinstance(node, ast.Call) and isinstance(node.func, ast.Name) and node.func.id in _FUNCS and not node.keywords:
             return _FUNCS[node.func.id](*[ev(a) for a in node.args])
-        raise CrackleError(f"fixed selection {expr!r}: {ast.unparse(node)!r} is not allowed "
-                           "(only x, y, z, boundary, numbers, + - * / **, comparisons, and/or/not, "
+        raise CrackleError(f"{label} {expr!r}: {ast.unparse(node)!r} is not allowed "
+                           f"(only {known}, numbers, + - * / **, comparisons, and/or/not, "
                            "abs sqrt hypot min max)")
 
-    out = np.broadcast_to(np.asarray(ev(tree), dtype=bool), (len(v),))
+    out = np.broadcast_to(np.asarray(ev(tree), dtype=bool), (count,))
     return np.array(out, dtype=bool)
 
 

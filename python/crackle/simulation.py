@@ -165,8 +165,20 @@ class Simulation:
             fixed = np.ascontiguousarray(fixed, dtype=bool).reshape(-1)
             if len(fixed) != len(vertices):
                 raise CrackleError(f"fixed has {len(fixed)} entries for {len(vertices)} vertices")
+        # heuristics (§4.2, crackle.heuristics): checked first, the scale goes in with the mesh
+        from crackle import heuristics
+
+        plan = heuristics.plan(self.config)
+        driver = None if plan.empty else heuristics.Driver(plan, self.mesh, self.config)
+        sep_scale = None if driver is None else driver.initial_sep_scale()
         self._sim = core.Simulation(vertices, faces, _params.as_core_params(self.config),
-                                    seed=self.seed, fixed=fixed, threads=threads)
+                                    seed=self.seed, fixed=fixed, threads=threads, sep_scale=sep_scale)
+        #: what steps: the core itself, or the core plus the heuristics between iterations
+        self._stepper = self._sim
+        if driver is not None:
+            driver.apply_initial(self._sim)
+            if plan.needs_hook:
+                self._stepper = heuristics.HookedCore(self._sim, driver, self.config["params"]["iterations"])
         self._t0 = t0
         self._seconds_mesh = t_mesh - t0
 
@@ -190,7 +202,7 @@ class Simulation:
 
     def step(self) -> bool:
         """One iteration; False once the run is over."""
-        return self._sim.step()
+        return self._stepper.step()
 
     def run(self, progress: bool | Callable[[int, int], None] | None = None,
             frames: int | None = None) -> "Simulation":
@@ -201,13 +213,13 @@ class Simulation:
         cb, ctx = _progress_callback(progress)
         with ctx:
             if not frames:
-                self._sim.run(cb)
+                self._stepper.run(cb)
             else:
                 from crackle.animation import capture
 
                 if int(frames) < 1:
                     raise CrackleError(f"frames must be at least 1, got {frames}")
-                self._frames = capture(self._sim, int(frames), cb, total=int(self.config["params"]["iterations"]),
+                self._frames = capture(self._stepper, int(frames), cb, total=int(self.config["params"]["iterations"]),
                                        core=self._sim)
         return self
 
