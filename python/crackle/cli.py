@@ -57,7 +57,8 @@ def clean_errors(fn):
 
 def run_job(mesh: Optional[str], preset: Optional[str], params_file: Optional[Path], sets: list[str],
             seed: Optional[int], out: Optional[Path], default_out: Optional[str] = None, finish: bool = False,
-            curl: bool = False, frames: Optional[int] = None, obj: bool = False) -> tuple[Any, Path]:
+            curl: bool = False, frames: Optional[int] = None, obj: bool = False,
+            remesh: Optional[str] = None) -> tuple[Any, Path]:
     """Resolves, runs and saves one simulation; prints warnings first and a summary after."""
     from crackle import params as _params
     from crackle.simulation import Simulation
@@ -71,7 +72,10 @@ def run_job(mesh: Optional[str], preset: Optional[str], params_file: Optional[Pa
     if not spec:
         raise CrackleError("no mesh: give MESH (a file or builtin:NAME) or use a preset that names one")
     out_dir = out if out is not None else Path("crackle-out") / (default_out or config["name"])
-    sim = Simulation(spec, config, seed=seed)
+    sim = Simulation(load_mesh(spec, remesh), config, seed=seed)
+    for note in getattr(sim.mesh, "notes", ()):
+        kind, _, text = note.partition("warning: ")
+        typer.echo(f"crackle: warning: {text}" if not kind else f"crackle: note: {note}", err=True)
     for w in sim.warnings:
         typer.echo(f"crackle: warning: {w}", err=True)
     if frames is not None and frames < 1:
@@ -89,6 +93,44 @@ def run_job(mesh: Optional[str], preset: Optional[str], params_file: Optional[Pa
         f"{c.get('iterations', '?')} iterations, {result.timings.get('total', 0.0):.2f} s"
     )
     return result, out_dir
+
+
+def load_mesh(spec: str, remesh: Optional[str] = None):
+    """The mesh of a run: a ``builtin:`` spec or a file, remeshed with ``--remesh [EDGE]``."""
+    from crackle.simulation import as_mesh
+
+    if remesh is None:
+        return as_mesh(spec)
+    edge: Any = True
+    if remesh != "auto":
+        try:
+            edge = float(remesh)
+        except ValueError:
+            raise CrackleError(f"--remesh takes an edge length (input units) or nothing, got {remesh!r}") from None
+    if str(spec).startswith("builtin:"):
+        raise CrackleError("--remesh is for mesh files; built-in meshes are remeshed already "
+                           "(set their size with ?triangles=N)")
+    from crackle.io import load
+
+    return load(spec, remesh=edge)
+
+
+def _normalize_argv(argv: list[str]) -> list[str]:
+    """``--remesh`` takes an optional value: a bare ``--remesh`` (last, or before another option
+    or a non-number) becomes ``--remesh auto``."""
+    out = []
+    for i, tok in enumerate(argv):
+        out.append(tok)
+        if tok == "--remesh":
+            nxt = argv[i + 1] if i + 1 < len(argv) else None
+            try:
+                float(nxt) if nxt is not None else None
+                is_number = nxt is not None
+            except ValueError:
+                is_number = False
+            if not is_number:
+                out.append("auto")
+    return out
 
 
 OutOption = Annotated[Optional[Path], typer.Option("--out", "-o", help="Output folder.")]
@@ -111,10 +153,13 @@ def run(
     curl: Annotated[bool, typer.Option("--curl", help="Also write the curled layer and the under-layer (§6.3).")] = False,
     frames: Annotated[Optional[int], typer.Option("--frames", help="Animation: the crack state every K iterations (frames/, animation.gif).")] = None,
     obj: Annotated[bool, typer.Option("--obj", help="Also write OBJ files of the meshes.")] = False,
+    remesh: Annotated[Optional[str], typer.Option(
+        "--remesh", metavar="[EDGE]", help="Remesh the file isotropically (remesh_botsch) to edge length EDGE "
+                                           "(input units; default: its mean edge), breaking regular triangulations (§4.3).")] = None,
 ):
     """Crack a mesh with a preset and overrides; writes the output folder."""
     _, out_dir = run_job(mesh, preset, params_file, set_ or [], seed, out, finish=finish, curl=curl, frames=frames,
-                         obj=obj)
+                         obj=obj, remesh=remesh)
     typer.echo(f"files in {out_dir}/")
 
 
@@ -201,6 +246,22 @@ def presets(keys: Annotated[bool, typer.Option("--keys", help="List every parame
         typer.echo("  ".join(c.ljust(w) for c, w in zip(r, widths)) + "  " + r[-1])
 
 
+@app.command()
+@clean_errors
+def gallery(
+    out: Annotated[Path, typer.Option("--out", "-o", help="Output folder: gallery.png and one folder per preset.")] = Path("crackle-out/gallery"),
+    preset: Annotated[Optional[list[str]], typer.Option("--preset", "-p", help="Only these presets.")] = None,
+    seed: Annotated[int, typer.Option("--seed", help="Random seed for every run.")] = 0,
+    size: Annotated[int, typer.Option("--size", help="Tile size in pixels.")] = 480,
+):
+    """Every preset on its own mesh, one contact sheet (gallery.png) of line drawings."""
+    from crackle.gallery import run_gallery
+
+    sheet = run_gallery(out, names=preset or None, seed=seed, size=size,
+                        log=lambda m: typer.echo(f"  {m}", err=True))
+    typer.echo(f"gallery: {sheet}")
+
+
 @app.callback(invoke_without_command=True)
 def _root(version: Annotated[bool, typer.Option("--version", help="Print the version and exit.")] = False):
     if version:
@@ -249,7 +310,7 @@ _register_extras()
 
 
 def main() -> None:
-    app(prog_name="crackle")
+    app(args=_normalize_argv(sys.argv[1:]), prog_name="crackle")
 
 
 if __name__ == "__main__":  # pragma: no cover

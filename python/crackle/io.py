@@ -36,16 +36,35 @@ CURL_FILES = ("curled.ply", "curled.glb", "underlayer.ply", "underlayer.glb")
 # --------------------------------------------------------------------------- mesh loading
 
 
-def load(path: str | os.PathLike):
+def load(path: str | os.PathLike, remesh: float | bool | None = None):
     """Loads a triangle mesh file (.obj .ply .stl .off .glb) with trimesh (``process=False``),
-    merges exact duplicate vertices (keeping first-occurrence order) and returns a
-    :class:`crackle.meshes.Mesh` whose ``source`` is the absolute path. Refuses files with no
-    triangles (point clouds, polylines, empty files) with a CrackleError."""
+    repairs what can be repaired (:func:`crackle.repair.repair`: duplicate vertices, degenerate
+    and duplicate faces, orientation, non-manifold vertices; each change is a line of the mesh's
+    ``notes``), warns in ``notes`` when the triangulation looks regular (thesis §4.3), and
+    returns a :class:`crackle.meshes.Mesh` whose ``source`` is the absolute path. Texture
+    coordinates, where the file has them, are kept per face corner (``corner_uv``).
+
+    ``remesh``: True (edge = the mean edge length) or an edge length in input units remeshes
+    isotropically with ``remesh_botsch``; the source then reads ``PATH?remesh=EDGE`` (or
+    ``?remesh``), which ``load`` also accepts as its path, so ``params.toml`` re-runs it.
+    Refuses files with no triangles and what cannot be repaired with a CrackleError naming the
+    problem."""
     import trimesh
 
     from crackle.meshes import Mesh
+    from crackle import repair as _repair
 
-    p = Path(path)
+    text = os.fspath(path)
+    base, q, query = text.rpartition("?")
+    if q and query.split("=")[0] == "remesh" and Path(base).suffix.lower() in MESH_SUFFIXES:
+        text = base
+        if remesh is None:
+            value = query.partition("=")[2]
+            try:
+                remesh = float(value) if value else True
+            except ValueError:
+                raise CrackleError(f"cannot load {path}: remesh={value!r} is not an edge length") from None
+    p = Path(text)
     if p.suffix.lower() not in MESH_SUFFIXES:
         raise CrackleError(
             f"cannot load {p}: unsupported mesh format '{p.suffix}' (use {' '.join(MESH_SUFFIXES)})"
@@ -71,8 +90,22 @@ def load(path: str | os.PathLike):
         raise CrackleError(f"cannot load {p}: the mesh is empty (no triangles)")
     if not np.isfinite(vertices).all():
         raise CrackleError(f"cannot load {p}: vertex coordinates contain NaN or infinity")
-    vertices, faces = merge_duplicate_vertices(vertices, faces)
-    return Mesh(vertices=vertices, faces=faces, source=str(p.resolve()))
+    uv = getattr(getattr(geom, "visual", None), "uv", None)
+    corner_uv = None
+    if uv is not None and len(uv) == len(vertices) and np.isfinite(uv).all():
+        corner_uv = np.asarray(uv, dtype=np.float64)[:, :2][faces]
+    vertices, faces, corner_uv, notes = _repair.repair(vertices, faces, corner_uv, name=p.name)
+    source = str(p.resolve())
+    if remesh is not None and remesh is not False:
+        edge = None if remesh is True else float(remesh)
+        vertices, faces, corner_uv, note = _repair.remesh(vertices, faces, edge, corner_uv)
+        notes.append(note)
+        source += "?remesh" if edge is None else f"?remesh={edge:g}"
+    else:
+        warning = _repair.regularity_warning(vertices, faces)
+        if warning:
+            notes.append("warning: " + warning)
+    return Mesh(vertices=vertices, faces=faces, source=source, corner_uv=corner_uv, notes=tuple(notes))
 
 
 def merge_duplicate_vertices(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
