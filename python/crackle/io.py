@@ -142,6 +142,28 @@ def atomic_write(path: str | os.PathLike, data: bytes | str) -> Path:
     return path
 
 
+def remove_stale_temporaries(folder: Path) -> None:
+    """Removes temporary files (``.NAME.PID.tmp*``) that a killed writer left in ``folder`` (and
+    its ``frames/``): those whose process no longer runs."""
+    for d in (folder, folder / "frames"):
+        if not d.is_dir():
+            continue
+        for p in d.glob(".*.tmp*"):
+            parts = p.name.split(".")
+            try:
+                pid = int(parts[parts.index("tmp") - 1])
+            except (ValueError, IndexError):
+                continue
+            if pid == os.getpid():
+                continue
+            try:
+                os.kill(pid, 0)
+            except ProcessLookupError:
+                p.unlink(missing_ok=True)
+            except OSError:
+                pass
+
+
 # --------------------------------------------------------------------------- PLY
 
 _STRESS = ("sxx", "sxy", "sxz", "syy", "syz", "szz")
@@ -377,6 +399,7 @@ def save(out_dir: str | os.PathLike, result: Mapping[str, Any], config: Mapping[
         raise CrackleError(f"cannot create output folder {out}: {exc.strerror or exc}") from None
     if not out.is_dir():
         raise CrackleError(f"output path {out} is not a folder")
+    remove_stale_temporaries(out)
     shaded = post.shaded(result, config)
     paths = {
         "cracked.ply": write_ply(out / "cracked.ply", shaded),

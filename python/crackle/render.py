@@ -110,7 +110,6 @@ def camera(vertices: np.ndarray, size: tuple[int, int] = (512, 512), normals: np
     fov_small = FOV
     fov_x = fov_small if w <= h else float(np.degrees(2 * np.arctan(np.tan(np.radians(FOV) / 2) * w / h)))
     sample = v[:: max(1, len(v) // 4000)]
-    sample = np.concatenate([sample, [lo, hi]])
 
     def fits(dist: float) -> float:
         cam = Camera(centre + dist * direction, centre, up, fov_x, w, h)
@@ -121,14 +120,27 @@ def camera(vertices: np.ndarray, size: tuple[int, int] = (512, 512), normals: np
         over = max((mx - px[:, 0]).max(), (px[:, 0] - (w - mx)).max(), (my - px[:, 1]).max(), (px[:, 1] - (h - my)).max())
         return over
 
-    lo_d, hi_d = radius * 0.5, radius * 20.0
-    for _ in range(40):  # smallest distance where everything fits
-        mid = 0.5 * (lo_d + hi_d)
-        if fits(mid) <= 0:
-            hi_d = mid
-        else:
-            lo_d = mid
-    return Camera(centre + hi_d * direction, centre, up, fov_x, w, h)
+    def fit() -> float:
+        lo_d, hi_d = radius * 0.05, radius * 40.0
+        for _ in range(40):  # the smallest distance at which everything fits
+            mid = 0.5 * (lo_d + hi_d)
+            if fits(mid) <= 0:
+                hi_d = mid
+            else:
+                lo_d = mid
+        return hi_d
+
+    for _ in range(4):  # fit, then centre the projected extent on the frame, and again
+        dist = fit()
+        cam = Camera(centre + dist * direction, centre, up, fov_x, w, h)
+        px, _ = cam.project(sample)
+        left, cup, _ = cam.basis()
+        t = np.tan(np.radians(fov_x) / 2.0) * dist / (w / 2.0)  # world units per pixel at the target
+        dx = 0.5 * (px[:, 0].min() + px[:, 0].max()) - w / 2.0
+        dy = 0.5 * (px[:, 1].min() + px[:, 1].max()) - h / 2.0
+        centre = centre - left * dx * t - cup * dy * t
+    dist = fit()
+    return Camera(centre + dist * direction, centre, up, fov_x, w, h)
 
 
 # --------------------------------------------------------------------------- the scene

@@ -1,0 +1,243 @@
+"""The output folder's meshes (cracked/widened/curled/underlayer as PLY, GLB, OBJ), their round
+trip through trimesh, atomic writes, and the run options --curl --obj --frames --finish."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+import trimesh
+
+from crackle import export, io, post
+
+core = pytest.importorskip("crackle._core")
+import crackle  # noqa: E402
+from crackle.cli import app  # noqa: E402
+
+SMALL = "builtin:plane?triangles=2000"
+FEW = {"iterations": 30, "cracks_per_iteration": 6, "toughness": 0.1, "initial_shrinkage": 0.5, "relax_rate": 0.05,
+       "relax_steps": 3, "stress_noise": 0.05, "propagation": 0.85}
+
+
+@pytest.fixture(scope="module")
+def saved(tmp_path_factory):
+    sim = crackle.Simulation(SMALL, FEW, seed=4)
+    sim.run(progress=False, frames=10)
+    res = sim.result()
+    out = tmp_path_factory.mktemp("out")
+    paths = res.save(out, curl=True, obj=True)
+    return res, out, paths
+
+
+def ply_raw(path):
+    m = trimesh.load(path, process=False)
+    return m, {k: v["data"] for k, v in m.metadata["_ply_raw"].items()}
+
+
+def test_all_files_are_written(saved):
+    _, out, paths = saved
+    names = set(os.listdir(out))
+    assert set(io.OUTPUT_FILES) | set(io.CURL_FILES) <= names
+    assert {"cracked.obj", "widened.obj", "curled.obj", "underlayer.obj", "animation.gif", "frames"} <= names
+    assert not [n for n in names if n.endswith(".tmp") or ".tmp." in n]
+
+
+def test_cracked_ply_round_trips_through_trimesh(saved):
+    res, out, _ = saved
+    sh = post.shaded(res, res.config)
+    m, raw = ply_raw(out / "cracked.ply")
+    assert np.array_equal(m.vertices, sh["vertices"]) and np.array_equal(m.faces, sh["faces"])
+    vx = raw["vertex"]
+    assert np.array_equal(vx["origin"], sh["origin"])
+    assert np.array_equal(vx["crack_distance"], sh["crack_distance"]) and np.array_equal(vx["glaze"], sh["glaze"])
+    fc = raw["face"]
+    assert np.array_equal(np.c_[[fc[k] for k in ("sxx", "sxy", "sxz", "syy", "syz", "szz")]].T, sh["face_stress"])
+    ce = raw["crack_edge"]
+    assert np.array_equal(np.c_[ce["vertex1"], ce["vertex2"], ce["set"], ce["iteration"]], sh["crack_sides"])
+    # cracks.json's nodes are indexed by origin, including the split points
+    cracks = json.loads((out / "cracks.json").read_text())
+    assert len(cracks["nodes"]) == len(sh["nodes"]) > vx["origin"].max()
+
+
+@pytest.mark.parametrize("stem", ["widened", "curled", "underlayer"])
+def test_layer_ply_round_trips_through_trimesh(saved, stem):
+    res, out, _ = saved
+    sh = post.shaded(res, res.config)
+    w = post.widen(sh, res.config)
+    layer = {"widened": w, "curled": post.curl(sh, w, res.config)[0], "underlayer": post.curl(sh, w, res.config)[1]}[stem]
+    m, raw = ply_raw(out / f"{stem}.ply")
+    assert np.array_equal(m.vertices, layer["vertices"]) and np.array_equal(m.faces, layer["faces"])
+    vx, fc = raw["vertex"], raw["face"]
+    assert np.array_equal(vx["origin"], layer["origin"]) and np.array_equal(fc["part"], layer["part"])
+    for key, names in (("offset", ("dx", "dy", "dz")), ("curl", ("cx", "cy", "cz"))):
+        if key in layer:
+            assert np.array_equal(np.c_[[vx[n] for n in names]].T, layer[key])
+    assert np.array_equal(vx["crack_distance"], layer["crack_distance"]) and np.array_equal(vx["glaze"], layer["glaze"])
+
+
+def test_glb_round_trips_through_trimesh(saved):
+    res, out, _ = saved
+    sh = post.shaded(res, res.config)
+    w = post.widen(sh, res.config)
+    parts = export.layer_parts(w, "mud", "widened")
+    scene = trimesh.load(out / "widened.glb", process=False)
+    assert set(scene.geometry) == {"widened-surface", "widened-walls"}
+    for p in parts:
+        g = scene.geometry[p["name"]]
+        assert np.array_equal(g.vertices, p["vertices"].astype(np.float32))
+        assert np.array_equal(g.faces, p["faces"])
+        for key, val in p["attributes"].items():
+            assert np.array_equal(np.asarray(g.vertex_attributes[key]).reshape(val.shape), val.astype(np.float32))
+        assert np.array_equal(np.asarray(g.visual.vertex_attributes["color"]), p["colors"])
+    # a builtin mesh (z up) is turned to glTF's y up by the root node
+    node = scene.graph.nodes_geometry[0]
+    m = scene.graph[node][0]
+    assert np.allclose(m[:3, :3] @ [0, 0, 1], [0, 1, 0])
+    # the surface's colours follow the glaze falloff: dark at cracks
+    surf = parts[0]
+    g = surf["attributes"]["_GLAZE"].ravel()
+    lum = surf["colors"][:, :3].astype(float).mean(axis=1)
+    assert lum[g > 0.99].mean() < lum[g < 0.01].mean() - 50
+
+
+def test_glb_of_a_user_file_keeps_its_frame():
+    v = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0]], float)
+    b = export.glb_bytes([export.part("t", v, np.array([[0, 1, 2]]))], z_up=False)
+    scene = trimesh.load(trimesh.util.wrap_as_stream(b), file_type="glb", process=False)
+    assert np.allclose(scene.to_geometry().vertices, v)
+
+
+def test_obj_is_exact(saved):
+    res, out, _ = saved
+    m = trimesh.load(out / "cracked.obj", process=False, force="mesh")
+    sh = post.shaded(res, res.config)
+    assert np.array_equal(m.vertices, sh["vertices"]) and np.array_equal(m.faces, sh["faces"])
+
+
+def test_outputs_are_in_input_units(tmp_path):
+    v = np.array([[x, y, 0.0] for y in np.linspace(0, 50, 31) for x in np.linspace(0, 50, 31)])
+    rng = np.random.default_rng(0)
+    v[:, :2] += rng.uniform(-0.3, 0.3, (len(v), 2)) * ((v[:, :2] > 0) & (v[:, :2] < 50))
+    f = []
+    for j in range(30):
+        for i in range(30):
+            a = j * 31 + i
+            f += [[a, a + 1, a + 32], [a, a + 32, a + 31]]
+    sim = crackle.Simulation((v, np.array(f)), FEW, seed=1)
+    sim.run(progress=False)
+    sim.result().save(tmp_path)
+    for stem in ("cracked", "widened"):
+        m = trimesh.load(tmp_path / f"{stem}.ply", process=False)
+        assert m.vertices[:, :2].min() > -1 and m.vertices[:, :2].max() < 51  # not simulation units
+        assert np.ptp(m.vertices[:, 0]) > 49
+
+
+# --- atomic writes --------------------------------------------------------------------------
+
+
+def folder_bytes(out):
+    return {p.name: p.read_bytes() for p in out.iterdir() if p.is_file()}
+
+
+def assert_complete(out):
+    for name in os.listdir(out):
+        p = out / name
+        if name.endswith(".ply"):
+            io.read_ply(p)
+        elif name.endswith(".json"):
+            json.loads(p.read_text())
+        elif name.endswith(".glb"):
+            trimesh.load(p, process=False)
+
+
+@pytest.mark.parametrize("nth", [1, 3, 5, 8])
+def test_an_interrupted_save_leaves_every_file_old_or_new(tmp_path, monkeypatch, nth):
+    sim = crackle.Simulation(SMALL, FEW, seed=1)
+    sim.run(progress=False)
+    old = sim.result()
+    old.save(tmp_path)
+    before = folder_bytes(tmp_path)
+    sim2 = crackle.Simulation(SMALL, FEW, seed=2)
+    sim2.run(progress=False)
+    new = sim2.result()
+    calls = {"n": 0}
+    real = os.replace
+
+    def flaky(src, dst):
+        calls["n"] += 1
+        if calls["n"] == nth:
+            raise KeyboardInterrupt  # killed between writing a temporary file and renaming it
+        return real(src, dst)
+
+    monkeypatch.setattr(io.os, "replace", flaky)
+    with pytest.raises(KeyboardInterrupt):
+        new.save(tmp_path)
+    monkeypatch.setattr(io.os, "replace", real)
+    after = folder_bytes(tmp_path)
+    assert set(after) == set(before)  # no temporary file left, nothing missing
+    assert sum(after[k] != before[k] for k in after) == nth - 1  # the files renamed before the kill
+    assert_complete(tmp_path)
+
+
+def test_killing_a_run_mid_write_leaves_the_previous_outputs_intact(tmp_path):
+    def cmd(seed, out):
+        return [sys.executable, "-m", "crackle", "run", SMALL, "--set", "iterations=30", "--seed", str(seed),
+                "--out", str(out)]
+
+    out, new_out = tmp_path / "o", tmp_path / "new"
+    for seed, where in ((1, out), (2, new_out)):
+        assert subprocess.run(cmd(seed, where), capture_output=True).returncode == 0
+    before, new = folder_bytes(out), folder_bytes(new_out)
+    killed = False
+    for _ in range(3):
+        proc = subprocess.Popen(cmd(2, out), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        while proc.poll() is None:
+            if any(".tmp" in n for n in os.listdir(out)):  # a file is being written: kill now
+                proc.send_signal(signal.SIGKILL)
+                killed = True
+                break
+            time.sleep(0.0005)
+        proc.wait()
+        after = {k: v for k, v in folder_bytes(out).items() if ".tmp" not in k}
+        assert set(after) == set(before)
+        for k, data in after.items():  # each file is the old one or the complete new one
+            assert k == "summary.json" or data in (before[k], new[k]), k
+        assert_complete(out)
+        if killed:
+            break
+        before = after
+    assert killed
+
+
+def test_stale_temporary_files_are_cleaned_on_the_next_save(tmp_path):
+    sim = crackle.Simulation(SMALL, FEW, seed=1)
+    sim.run(progress=False)
+    (tmp_path / ".cracked.ply.999999999.tmp").write_bytes(b"half")
+    sim.result().save(tmp_path)
+    assert not (tmp_path / ".cracked.ply.999999999.tmp").exists()
+
+
+# --- run options ------------------------------------------------------------------------------
+
+
+def invoke(*args):
+    from typer.testing import CliRunner
+
+    return CliRunner().invoke(app, [str(a) for a in args])
+
+
+def test_run_curl_obj_frames_and_finish(tmp_path):
+    r = invoke("run", SMALL, "--set", "iterations=20", "--curl", "--obj", "--frames", "5", "--out", tmp_path)
+    assert r.exit_code == 0, r.output
+    names = set(os.listdir(tmp_path))
+    assert {"curled.ply", "underlayer.glb", "widened.obj", "animation.gif"} <= names
+    assert sorted(os.listdir(tmp_path / "frames")) == [f"frame_{k:04d}.png" for k in range(5)]  # 0 5 10 15 20
+    assert invoke("run", SMALL, "--frames", "0", "--out", tmp_path / "x").exit_code == 2
+    if hasattr(core.Simulation, "finish"):
+        r = invoke("run", SMALL, "--set", "iterations=20", "--finish", "--out", tmp_path / "f")
+        assert r.exit_code == 0, r.output
+        assert json.loads((tmp_path / "f" / "cracks.json").read_text())["tips"] == []
