@@ -95,6 +95,8 @@ def draw_frame(state: Mapping[str, Any], look: str, cam, widen_scale: float, par
     if look in ("glaze", "glass"):
         edges = np.asarray(state["edges"], dtype=np.int64).reshape(-1, 4)
         nodes = np.asarray(state["nodes"], dtype=np.float64).reshape(-1, 3)
+        if len(edges) and look == "glaze":  # opaque: only the cracks in front
+            edges = edges[_visible(edges, nodes, v, f, z, px, order, cam, w, h)]
         if len(edges):
             ep, _ = cam.project(nodes)
             ep = ep * SUPERSAMPLE
@@ -110,6 +112,28 @@ def draw_frame(state: Mapping[str, Any], look: str, cam, widen_scale: float, par
             arr = arr * (1 - alpha[..., None]) + colour[None, None, :] * alpha[..., None]
             img = Image.fromarray(np.round(arr).astype(np.uint8), "RGB")
     return img.resize((cam.width, cam.height), Image.LANCZOS)
+
+
+def _visible(edges, nodes, v, f, z, px, order, cam, w, h) -> np.ndarray:
+    """Mask of the crack edges not hidden by the surface: the face the painter leaves on top at
+    an edge's midpoint lies at about the edge's depth (within two mean edge lengths)."""
+    from PIL import Image, ImageDraw
+
+    ids = Image.new("I", (w, h), -1)
+    d = ImageDraw.Draw(ids)
+    for k, p in zip(order.tolist(), px[f[order]].reshape(len(order), 6).tolist()):
+        d.polygon(p, fill=int(k), outline=int(k))
+    idbuf = np.asarray(ids, dtype=np.int64)
+    mid = 0.5 * (nodes[edges[:, 0]] + nodes[edges[:, 1]])
+    mp, mz = cam.project(mid)
+    mp = mp * SUPERSAMPLE
+    x = np.clip(mp[:, 0].astype(np.int64), 0, w - 1)
+    y = np.clip(mp[:, 1].astype(np.int64), 0, h - 1)
+    top = idbuf[y, x]
+    face_z = z[f].mean(axis=1)
+    seg = np.linalg.norm(nodes[edges[:, 0]] - nodes[edges[:, 1]], axis=1)
+    tol = 2.0 * max(float(np.median(seg)) if len(seg) else 0.0, 1e-12)
+    return (top < 0) | (np.abs(face_z[np.maximum(top, 0)] - mz) < tol)
 
 
 def _png(img) -> bytes:

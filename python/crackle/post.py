@@ -301,9 +301,11 @@ def untangle(v: np.ndarray, f: np.ndarray, offset: np.ndarray, rounds: int = 50)
             np.add.at(cnt, f[bad, k], 1.0)
         hit = cnt > 0
         off[hit] = acc[hit] / cnt[hit, None]
-    bad = inverted_faces(v, v + off, f)
-    off[np.unique(f[bad])] = 0.0
-    return off
+    while True:  # last resort: hold the corners of what is still inverted (all held: none is)
+        corners = np.unique(f[inverted_faces(v, v + off, f)])
+        if not off[corners].any():  # nothing left to hold (only degenerate input triangles)
+            return off
+        off[corners] = 0.0
 
 
 def _side_orientation(f: np.ndarray, sides: np.ndarray, nv: int) -> np.ndarray:

@@ -9,8 +9,8 @@ Writes into the output folder (or ``--out``):
 | ``crack_normal.png`` | RGB tangent-space normal map of that height (OpenGL convention: green = +v) |
 | ``textures.json``    | size, bits, texel size and crack depth in input units, UV source |
 
-The maps are baked through the input mesh's texture coordinates (read from the mesh file that
-``params.toml`` names; each cracked triangle takes the UVs of the input triangle under its
+The maps are baked through the input mesh's texture coordinates (the mesh that ``params.toml``
+names, loaded again; each cracked triangle takes the UVs of the input triangle under its
 centre), or top-down for planar meshes without UVs: u along x, v along y, the longer side of the
 bounding box spanning [0, 1] (the crackmap.png framing, without its margin).
 
@@ -70,23 +70,24 @@ def planar_uv(points: np.ndarray, frame_points: np.ndarray) -> np.ndarray:
     return (p - lo) / max(float((hi - lo).max()), 1e-300)
 
 
-def source_uv(path: str | os.PathLike, vertices: np.ndarray, faces: np.ndarray) -> np.ndarray | None:
-    """(F, 3, 2) per-corner UVs of the cracked faces from the mesh file's own UVs, or None when
-    the file has none. Each cracked face takes the input triangle nearest its centre and
-    interpolates that triangle's corner UVs barycentrically."""
-    import trimesh
+def source_uv(path: str, vertices: np.ndarray, faces: np.ndarray) -> np.ndarray | None:
+    """(F, 3, 2) per-corner UVs of the cracked faces from the input mesh's own UVs (loaded
+    again from its source, ``?remesh`` included, by :func:`crackle.io.load`), or None when it
+    has none. Each cracked face takes the input triangle nearest its centre and interpolates
+    that triangle's corner UVs barycentrically."""
     from scipy.spatial import cKDTree
 
+    from crackle.io import load
+
     try:
-        geom = trimesh.load(str(path), process=False, force="mesh")
-    except Exception:
+        mesh = load(path)
+    except (CrackleError, OSError):
         return None
-    uv = getattr(getattr(geom, "visual", None), "uv", None)
-    if uv is None or len(uv) != len(geom.vertices):
+    if getattr(mesh, "corner_uv", None) is None:
         return None
-    tv = np.asarray(geom.vertices, dtype=np.float64)
-    tf = np.asarray(geom.faces, dtype=np.int64)
-    tuv = np.asarray(uv, dtype=np.float64)[tf]  # (M, 3, 2)
+    tv = np.asarray(mesh.vertices, dtype=np.float64)
+    tf = np.asarray(mesh.faces, dtype=np.int64)
+    tuv = np.asarray(mesh.corner_uv, dtype=np.float64).reshape(len(tf), 3, 2)
     tri = tv[tf]  # (M, 3, 3)
     v = np.asarray(vertices, dtype=np.float64)
     f = np.asarray(faces, dtype=np.int64)
@@ -234,7 +235,7 @@ def bake(folder: str | os.PathLike, size: int = 1024, bits: int = 8, out_dir: st
         top = v
     mesh = str(config.get("mesh", ""))
     corner_uv, uv_source = None, ""
-    if mesh and not mesh.startswith("builtin:") and Path(mesh).is_file():
+    if mesh and not mesh.startswith("builtin:") and Path(mesh.split("?")[0]).is_file():
         corner_uv = source_uv(mesh, v, f)
         uv_source = f"uv of {mesh}" if corner_uv is not None else ""
     if corner_uv is None:
