@@ -51,17 +51,21 @@ class Result(TypedDict):
     origin: npt.NDArray[np.uint32]  # (V,) node id of each vertex copy
     face_stress: npt.NDArray[np.float64]  # (F, 6) world-space sxx sxy sxz syy syz szz
     crack_sides: npt.NDArray[np.uint32]  # (S, 4) vertex1 vertex2 set iteration: one row per side
+    #                                      (set: the lowest joint set that cracked the edge)
+    side_sets: npt.NDArray[np.uint32]  # (S,) bitmask of the joint sets that cracked each side's edge
     # the crack network, one node per origin, in INPUT units
     nodes: npt.NDArray[np.float64]  # (N, 3)
     normals: npt.NDArray[np.float64]  # (N, 3) unit normals per node
-    edges: npt.NDArray[np.uint32]  # (E, 4) node_i node_j set iteration
+    edges: npt.NDArray[np.uint32]  # (E, 4) node_i node_j set iteration (between the sets of a
+    #                                multi-set run this includes earlier sets' merged edges)
+    edge_sets: npt.NDArray[np.uint32]  # (E,) bitmask of the joint sets that cracked each edge (§7)
     tips: npt.NDArray[np.uint32]  # node ids of crack tips inside the surface
     outline: list[npt.NDArray[np.uint32]]  # the surface's own boundary loops, as node ids
     displacement: npt.NDArray[np.float64]  # (V, 3) accumulated relaxation displacement D (6.2)
     area: float  # surface area, input units
     scale: float  # simulation units per input unit
     counts: dict[str, int]  # triangles_in, triangles_out, vertices_out, crack_edges, crack_events,
-    #                         noops, iterations, tips, relax_tri_steps
+    #                         noops, iterations, joint_sets, tips, relax_tri_steps
     seconds: dict[str, float]  # setup, relax, separation, crack, total (the core's phases)
     stability_dt: float  # estimated stability limit 2/lambda_max of the relaxation (sim units)
 
@@ -110,6 +114,20 @@ class Simulation:
     def finish(self, max_rounds: int = 1000) -> int:
         """Finishing (§6.4): every crack tip continues in its last direction (τ bypassed,
         relaxation on) until it ends on a crack or the boundary; returns the rounds taken."""
+    # joint sets (thesis §7; crackle.joints drives them)
+    @property
+    def set(self) -> int: ...  # the joint set now running (0 for single-set runs)
+    def merge_sets(self) -> dict[str, int]:
+        """Merges every open crack (§7.3): crack edges become interior edges annotated with
+        their set, vertex copies of one origin are joined, each corner keeps its copy's
+        displacement. Returns {"edges": merged edges, "vertices_joined": copies removed}."""
+    def begin_set(self, params: Optional[dict[str, float]] = None) -> None:
+        """Starts the next joint set (§7.1 step 4) with these parameters (over the defaults):
+        stress and residuals zero, the set's initial shrinkage applied; the set runs its own
+        `iterations`. Heuristics are added after it (add_stress)."""
+    def reopen_sets(self) -> dict[str, float]:
+        """Re-opens the merged sets' edges (§7.4) and adds the saved per-corner displacement to
+        each vertex copy. Returns {"edges", "shared", "copies", "corner_spread"}."""
     def result(self) -> Result: ...
     def validate(self) -> None:
         """Full topology check of the current mesh; raises RuntimeError naming the problem."""

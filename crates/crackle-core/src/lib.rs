@@ -4,6 +4,7 @@
 pub mod bench;
 pub mod element;
 pub mod fracture;
+pub mod joints;
 pub mod mesh;
 pub mod params;
 pub mod relax;

@@ -36,15 +36,75 @@ impl CrackTag {
     }
 }
 
+/// Joint-set annotation of an edge (thesis §7, DESIGN §3 "Cross-cutting joint sets"): the sets
+/// whose cracks ran along it, as a bitmask (bit s = set s), and the iteration at which the
+/// lowest of them cracked it. It survives merging (the edge is interior again while a later
+/// set runs), passes to both halves when the edge is split, and stays on crack sides.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub struct JointMark {
+    pub mask: u32,
+    pub iteration: u32,
+}
+
+impl JointMark {
+    pub const NONE: JointMark = JointMark {
+        mask: 0,
+        iteration: 0,
+    };
+    pub fn is_some(&self) -> bool {
+        self.mask != 0
+    }
+    /// The lowest set in the mask (`NONE` if empty).
+    pub fn lowest_set(&self) -> u32 {
+        if self.mask == 0 {
+            NONE
+        } else {
+            self.mask.trailing_zeros()
+        }
+    }
+    /// The crack tag of the lowest set (`CrackTag::NONE` if empty).
+    pub fn tag(&self) -> CrackTag {
+        if self.mask == 0 {
+            CrackTag::NONE
+        } else {
+            CrackTag {
+                set: self.lowest_set(),
+                iteration: self.iteration,
+            }
+        }
+    }
+    /// This mark with a crack of `tag` added (the iteration follows the lowest set).
+    pub fn with(self, tag: CrackTag) -> JointMark {
+        if !tag.is_some() || tag.set >= 32 {
+            return self;
+        }
+        let mask = self.mask | 1 << tag.set;
+        let iteration = if self.mask == 0 || tag.set < self.lowest_set() {
+            tag.iteration
+        } else {
+            self.iteration
+        };
+        JointMark { mask, iteration }
+    }
+}
+
 /// Receives attribute events so that per-face and per-vertex data (stress, basis, residual,
 /// displacement, …) grow with the mesh and stay valid through mutation.
 pub trait MeshObserver {
     /// Face `child` was cut from `parent` (both now cover what `parent` covered).
     fn face_split(&mut self, _parent: u32, _child: u32) {}
+    /// Per-corner data (called right after `face_split`): the face of half-edge h, (a, b, c)
+    /// with a = vert(h), was cut at parameter t from a along h; its corner `next(h)` is now
+    /// the new vertex v, and `child` holds the corners (v, b, c) in that order.
+    fn corner_split(&mut self, _h: u32, _t: f64, _child: u32) {}
     /// Vertex `new` was inserted on edge (a, b) at parameter t from a.
     fn edge_split(&mut self, _a: u32, _b: u32, _t: f64, _new: u32) {}
     /// Vertex `copy` was split off `src` (same origin and position).
     fn vertex_copied(&mut self, _src: u32, _copy: u32) {}
+    /// Vertices were renumbered by `merge_cracks`: old vertex v is now `remap[v]` (copies of
+    /// one origin map to one vertex); new vertex i keeps the attributes of old vertex
+    /// `kept[i]` (the lowest-numbered copy).
+    fn vertices_merged(&mut self, _remap: &[u32], _kept: &[u32]) {}
 }
 
 /// An observer that ignores everything (for mesh-only tests).
@@ -171,6 +231,8 @@ pub struct Mesh {
     tag: Vec<CrackTag>,
     /// Per half-edge: marked to become a crack edge by the next `open_marked`.
     marked: Vec<bool>,
+    /// Per half-edge: joint-set annotation (§7), equal on twins and on mates.
+    joint: Vec<JointMark>,
     /// Per vertex: one outgoing half-edge; for boundary vertices the outgoing boundary one,
     /// so that a CCW walk from it visits the whole fan.
     out: Vec<u32>,
@@ -288,6 +350,7 @@ impl Mesh {
             mate: vec![NONE; nh],
             tag: vec![CrackTag::NONE; nh],
             marked: vec![false; nh],
+            joint: vec![JointMark::NONE; nh],
             out: vec![NONE; n],
         };
         // Outgoing half-edges: prefer boundary ones.
@@ -321,6 +384,7 @@ impl Mesh {
         }
         self.tag.reserve(3 * faces);
         self.marked.reserve(3 * faces);
+        self.joint.reserve(3 * faces);
         self.pos.reserve(vertices);
         self.origin.reserve(vertices);
         self.out.reserve(vertices);
@@ -363,6 +427,11 @@ impl Mesh {
     #[inline]
     pub fn tag(&self, h: u32) -> CrackTag {
         self.tag[h as usize]
+    }
+    /// Joint-set annotation of h's edge (§7).
+    #[inline]
+    pub fn joint(&self, h: u32) -> JointMark {
+        self.joint[h as usize]
     }
     #[inline]
     pub fn is_boundary(&self, h: u32) -> bool {
@@ -455,17 +524,17 @@ impl Mesh {
         let nv = self.new_vertex(p, origin);
         obs.edge_split(a, b, t, nv);
         let (tw, mt, tg) = (self.twin(h), self.mate(h), self.tag(h));
-        let g = self.split_face_at(h, nv, obs); // g = nv→b
+        let g = self.split_face_at(h, nv, t, obs); // g = nv→b
         if tw != NONE {
             // The other side shares the new vertex: h' = b→a becomes b→nv, g' starts nv→a.
-            let g2 = self.split_face_at(tw, nv, obs);
+            let g2 = self.split_face_at(tw, nv, 1.0 - t, obs);
             self.link_twins(h, g2);
             self.link_twins(g, tw);
         } else if mt != NONE {
             // Crack side: split the mate at the same place with a copy of the new vertex.
             let nv2 = self.new_vertex(p, origin);
             obs.vertex_copied(nv, nv2);
-            let g2 = self.split_face_at(mt, nv2, obs);
+            let g2 = self.split_face_at(mt, nv2, 1.0 - t, obs);
             self.link_mates(h, g2, tg);
             self.link_mates(g, mt, tg);
             self.out[nv2 as usize] = g2;
@@ -475,10 +544,11 @@ impl Mesh {
         nv
     }
 
-    /// Splits the face of h by a vertex v placed on h: the face (a, b, c) becomes (a, v, c)
-    /// and a new face (v, b, c) is appended; returns its half-edge v→b (unlinked: the caller
-    /// links h and the returned half-edge across the edge).
-    fn split_face_at(&mut self, h: u32, v: u32, obs: &mut dyn MeshObserver) -> u32 {
+    /// Splits the face of h by a vertex v placed on h at parameter t: the face (a, b, c)
+    /// becomes (a, v, c) and a new face (v, b, c) is appended; returns its half-edge v→b
+    /// (unlinked: the caller links h and the returned half-edge across the edge; both keep
+    /// h's joint mark).
+    fn split_face_at(&mut self, h: u32, v: u32, t: f64, obs: &mut dyn MeshObserver) -> u32 {
         let hn = next(h);
         let hp = prev(h);
         let b = self.vert(hn);
@@ -492,6 +562,9 @@ impl Mesh {
         self.mate.extend_from_slice(&[NONE, NONE, NONE]);
         self.tag.extend_from_slice(&[CrackTag::NONE; 3]);
         self.marked.extend_from_slice(&[false; 3]);
+        let jh = self.joint[h as usize];
+        self.joint
+            .extend_from_slice(&[jh, self.joint[hn as usize], JointMark::NONE]);
         // g1 = b→c takes over hn's links.
         let (tw, mt, tg, mk) = (
             self.twin(hn),
@@ -514,6 +587,7 @@ impl Mesh {
         self.mate[hn as usize] = NONE;
         self.tag[hn as usize] = CrackTag::NONE;
         self.marked[hn as usize] = false;
+        self.joint[hn as usize] = JointMark::NONE;
         self.link_twins(hn, g2);
         // h (a→v) and g0 (v→b) are left for the caller; clear h's old links.
         self.twin[h as usize] = NONE;
@@ -521,6 +595,7 @@ impl Mesh {
         self.tag[h as usize] = CrackTag::NONE;
         self.marked[h as usize] = false;
         obs.face_split(f, g);
+        obs.corner_split(h, t, g);
         g0
     }
 
@@ -637,6 +712,116 @@ impl Mesh {
         copies
     }
 
+    /// Merges every crack (thesis §7.3): each pair of mated crack sides becomes one interior
+    /// edge again, annotated with its crack's set (`JointMark::with`), and the vertex copies
+    /// of each origin are joined into one (corners rewritten to the lowest-numbered copy,
+    /// then the vertex arrays compacted). Returns the remap old vertex → new vertex; `obs`
+    /// gets it through `vertices_merged`.
+    ///
+    /// Postconditions: no crack sides; one vertex per origin; every vertex manifold; faces,
+    /// half-edge numbering, positions and areas unchanged; the genus and the outline are the
+    /// input's (cracks only ever opened interior edges); relative order of kept vertices kept.
+    pub fn merge_cracks(&mut self, obs: &mut dyn MeshObserver) -> Vec<u32> {
+        let nh = self.vert.len() as u32;
+        let nv = self.pos.len();
+        let mut touched = vec![false; nv];
+        for h in 0..nh {
+            let m = self.mate(h);
+            if m == NONE {
+                continue;
+            }
+            touched[self.vert(h) as usize] = true;
+            if h < m {
+                let j = self.joint(h).with(self.tag(h));
+                self.joint[h as usize] = j;
+                self.joint[m as usize] = j;
+                self.mate[h as usize] = NONE;
+                self.mate[m as usize] = NONE;
+                self.tag[h as usize] = CrackTag::NONE;
+                self.tag[m as usize] = CrackTag::NONE;
+                self.link_twins(h, m);
+            }
+        }
+        // Canonical copy per origin: the lowest vertex id.
+        let mut first = vec![NONE; self.n_origins as usize];
+        for v in 0..nv as u32 {
+            let o = self.origin[v as usize] as usize;
+            if first[o] == NONE {
+                first[o] = v;
+            }
+        }
+        let mut new_id = vec![NONE; nv];
+        let mut kept = Vec::with_capacity(nv);
+        for v in 0..nv as u32 {
+            if first[self.origin[v as usize] as usize] == v {
+                new_id[v as usize] = kept.len() as u32;
+                kept.push(v);
+            }
+        }
+        let remap: Vec<u32> = (0..nv)
+            .map(|v| new_id[first[self.origin[v] as usize] as usize])
+            .collect();
+        for x in self.vert.iter_mut() {
+            *x = remap[*x as usize];
+        }
+        self.pos = kept.iter().map(|&v| self.pos[v as usize]).collect();
+        self.origin = kept.iter().map(|&v| self.origin[v as usize]).collect();
+        let mut out: Vec<u32> = kept.iter().map(|&v| self.out[v as usize]).collect();
+        // Vertices that were crack vertices get a fresh outgoing half-edge (boundary first).
+        let mut redo = vec![false; kept.len()];
+        for v in 0..nv {
+            if touched[v] {
+                redo[remap[v] as usize] = true;
+            }
+        }
+        for (v, o) in out.iter_mut().enumerate() {
+            if redo[v] {
+                *o = NONE;
+            }
+        }
+        for h in 0..nh {
+            let v = self.vert(h) as usize;
+            if redo[v] && (out[v] == NONE || self.is_boundary(h)) {
+                out[v] = h;
+            }
+        }
+        self.out = out;
+        obs.vertices_merged(&remap, &kept);
+        remap
+    }
+
+    /// Interior edges carrying a joint-set annotation (one half-edge per edge): the merged
+    /// cracks of earlier sets, to be re-opened (§7.4).
+    pub fn joint_edges(&self) -> Vec<u32> {
+        (0..self.vert.len() as u32)
+            .filter(|&h| {
+                let t = self.twin(h);
+                t != NONE && h < t && self.joint(h).is_some()
+            })
+            .collect()
+    }
+
+    /// Sets the joint mark of h's edge (both half-edges: twin or mate).
+    pub fn set_joint(&mut self, h: u32, j: JointMark) {
+        self.joint[h as usize] = j;
+        let o = if self.twin(h) != NONE {
+            self.twin(h)
+        } else {
+            self.mate(h)
+        };
+        if o != NONE {
+            self.joint[o as usize] = j;
+        }
+    }
+
+    /// Re-tags the crack edge of crack side h (both sides).
+    pub fn set_crack_tag(&mut self, h: u32, tag: CrackTag) {
+        debug_assert!(self.is_crack(h) && tag.is_some());
+        let m = self.mate(h);
+        self.tag[h as usize] = tag;
+        self.tag[m as usize] = tag;
+    }
+
     /// The surface's own boundary loops (outline half-edges, i.e. boundary half-edges that
     /// are not crack sides), as loops of origins. Crack mouths on the outline split a loop's
     /// vertex into copies, but in origin terms each outline origin has one successor.
@@ -680,6 +865,9 @@ impl Mesh {
         if nh % 3 != 0 {
             return Err("half-edge count not a multiple of 3".into());
         }
+        if self.joint.len() != self.vert.len() {
+            return Err("per-half-edge arrays out of step".into());
+        }
         if self.origin.len() != nv || self.out.len() != nv {
             return Err("per-vertex arrays out of step".into());
         }
@@ -699,6 +887,9 @@ impl Mesh {
                 if t >= nh || self.twin(t) != h {
                     return Err(format!("twin of {h} is not symmetric"));
                 }
+                if self.joint(t) != self.joint(h) {
+                    return Err(format!("twins {h}/{t} carry different joint marks"));
+                }
                 if self.vert(t) != self.head(h) || self.head(t) != self.vert(h) {
                     return Err(format!("twins {h}/{t} do not run opposite ways"));
                 }
@@ -717,6 +908,9 @@ impl Mesh {
                 if o(self.vert(m)) != o(self.head(h)) || o(self.head(m)) != o(self.vert(h)) {
                     return Err(format!("crack sides {h}/{m} do not share origins"));
                 }
+                if self.joint(m) != self.joint(h) {
+                    return Err(format!("crack sides {h}/{m} carry different joint marks"));
+                }
                 if self.tag(h) != self.tag(m) || !self.tag(h).is_some() {
                     return Err(format!("crack sides {h}/{m} have different tags"));
                 }
@@ -725,6 +919,8 @@ impl Mesh {
                 }
             } else if self.tag(h).is_some() {
                 return Err(format!("half-edge {h} is tagged but not mated"));
+            } else if t == NONE && self.joint(h).is_some() {
+                return Err(format!("outline half-edge {h} carries a joint mark"));
             }
         }
         for f in 0..self.n_faces() as u32 {

@@ -15,8 +15,14 @@ pub struct SimResult {
     pub crack_sides: Vec<[u32; 4]>,
     pub nodes: Vec<[f64; 3]>,
     pub normals: Vec<[f64; 3]>,
-    /// Crack network edges between nodes: i j set iteration (one per crack edge).
+    /// Per crack side: the joint sets that cracked its edge, as a bitmask (bit s = set s; §7).
+    pub side_sets: Vec<u32>,
+    /// Crack network edges between nodes: i j set iteration (one per crack edge; set is the
+    /// lowest set that cracked it). Between the sets of a multi-set run this includes the
+    /// merged (closed) edges of earlier sets.
     pub edges: Vec<[u32; 4]>,
+    /// Per network edge: the joint sets that cracked it, as a bitmask (§7).
+    pub edge_sets: Vec<u32>,
     pub tips: Vec<u32>,
     pub outline: Vec<Vec<u32>>,
     pub displacement: Vec<[f64; 3]>,
@@ -62,14 +68,26 @@ impl Simulation {
                 continue;
             }
             let t = m.tag(h);
+            let mask = m.joint(h).with(t).mask;
             r.crack_sides
                 .push([m.vert(h), m.head(h), t.set, t.iteration]);
+            r.side_sets.push(mask);
             if h < m.mate(h) {
                 let (a, b) = (m.origin[m.vert(h) as usize], m.origin[m.head(h) as usize]);
                 r.edges.push([a, b, t.set, t.iteration]);
+                r.edge_sets.push(mask);
                 degree[a as usize] += 1;
                 degree[b as usize] += 1;
             }
+        }
+        // Merged edges of earlier joint sets (closed while a later set runs).
+        for h in m.joint_edges() {
+            let (j, t) = (m.joint(h), m.joint(h).tag());
+            let (a, b) = (m.origin[m.vert(h) as usize], m.origin[m.head(h) as usize]);
+            r.edges.push([a, b, t.set, t.iteration]);
+            r.edge_sets.push(j.mask);
+            degree[a as usize] += 1;
+            degree[b as usize] += 1;
         }
         r.outline = m.outline_loops();
         let on_outline: HashSet<u32> = r.outline.iter().flatten().copied().collect();
@@ -84,6 +102,7 @@ impl Simulation {
         c.insert("crack_events", self.crack_events);
         c.insert("noops", self.noops);
         c.insert("iterations", self.iteration as u64);
+        c.insert("joint_sets", self.set as u64 + 1);
         c.insert("tips", r.tips.len() as u64);
         c.insert("relax_tri_steps", self.timings.relax_tri_steps);
         let t = &self.timings;

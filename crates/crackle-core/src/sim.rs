@@ -39,6 +39,10 @@ pub struct Attrs {
     pub fixed: Vec<bool>,
     /// Per vertex: separation-tensor scale s_n (§4.2.4); 1 by default.
     pub sep_scale: Vec<f64>,
+    /// Per corner (half-edge): the displacement D its vertex copy had accumulated when the
+    /// cracks of earlier joint sets were merged (§7.2, `crate::joints`); empty (and not kept
+    /// up) until a multi-set run first merges.
+    pub corner_disp: Vec<[f64; 3]>,
     /// Faces whose element must be rebuilt.
     pub dirty: Vec<u32>,
     /// Vertices whose separation tensor must be refreshed.
@@ -73,6 +77,31 @@ impl MeshObserver for Attrs {
         self.sep_scale
             .push(self.sep_scale[a] + t * (self.sep_scale[b] - self.sep_scale[a]));
         self.touched.push(new);
+    }
+    fn corner_split(&mut self, h: u32, t: f64, child: u32) {
+        if self.corner_disp.is_empty() {
+            return;
+        }
+        debug_assert_eq!(3 * child as usize, self.corner_disp.len());
+        let cd = &mut self.corner_disp;
+        let (hn, hp) = (crate::mesh::next(h) as usize, crate::mesh::prev(h) as usize);
+        let (a, b, c) = (cd[h as usize], cd[hn], cd[hp]);
+        // §7.2: each side of a split edge interpolates its own corners' displacement.
+        let v = lerp(&a, &b, t);
+        cd.extend_from_slice(&[v, b, c]);
+        cd[hn] = v;
+    }
+    fn vertices_merged(&mut self, remap: &[u32], kept: &[u32]) {
+        fn gather<T: Copy>(x: &[T], kept: &[u32]) -> Vec<T> {
+            kept.iter().map(|&v| x[v as usize]).collect()
+        }
+        self.disp = gather(&self.disp, kept);
+        self.rho = gather(&self.rho, kept);
+        self.fixed = gather(&self.fixed, kept);
+        self.sep_scale = gather(&self.sep_scale, kept);
+        for v in self.touched.iter_mut() {
+            *v = remap[*v as usize];
+        }
     }
     fn vertex_copied(&mut self, src: u32, copy: u32) {
         debug_assert_eq!(copy as usize, self.rho.len());
@@ -129,6 +158,10 @@ pub struct Simulation {
     pub scale: f64,
     pub zeta: f64,
     pub iteration: u32,
+    /// The joint set now running (§7; 0 unless a multi-set run began another) and the
+    /// iteration it began at: each set runs its own `params.iterations`.
+    pub set: u32,
+    pub set_start: u32,
     pub done: bool,
     pub crack_events: u64,
     pub noops: u64,
@@ -268,6 +301,7 @@ impl Simulation {
             disp: vec![[0.0; 3]; nv],
             fixed: fixed_v,
             sep_scale: scale_v,
+            corner_disp: Vec::new(),
             dirty: Vec::new(),
             touched: Vec::new(),
         };
@@ -279,6 +313,8 @@ impl Simulation {
             scale,
             zeta,
             iteration: 0,
+            set: 0,
+            set_start: 0,
             done: false,
             crack_events: 0,
             noops: 0,
@@ -509,7 +545,7 @@ impl Simulation {
         let cap = self.attempt_cap();
         let settings = self.settings();
         let tag = CrackTag {
-            set: 0,
+            set: self.set,
             iteration: self.iteration,
         };
         let (mut events, mut attempts) = (0, 0);
@@ -595,7 +631,7 @@ impl Simulation {
         if self.done {
             return Ok(false);
         }
-        if self.iteration >= self.params.iterations {
+        if self.iteration - self.set_start >= self.params.iterations {
             self.done = true;
             return Ok(false);
         }
@@ -624,7 +660,7 @@ impl Simulation {
         } else {
             self.quiet = 0;
         }
-        if self.quiet >= PATIENCE || self.iteration >= self.params.iterations {
+        if self.quiet >= PATIENCE || self.iteration - self.set_start >= self.params.iterations {
             self.done = true;
         }
         Ok(!self.done)
@@ -751,7 +787,7 @@ impl Simulation {
                 .filter(|&v| self.is_tip(v))
                 .collect();
             let tag = CrackTag {
-                set: 0,
+                set: self.set,
                 iteration: self.iteration,
             };
             let mut progressed = false;
@@ -814,6 +850,69 @@ impl Simulation {
             s[0] * u[i] * u[j] + s[1] * (u[i] * v[j] + v[i] * u[j]) + s[2] * v[i] * v[j]
         };
         [m(0, 0), m(0, 1), m(0, 2), m(1, 1), m(1, 2), m(2, 2)]
+    }
+}
+
+// ------------------------------------------------------------- joint sets (§7, crate::joints)
+
+impl Simulation {
+    /// Starts the next joint set (§7.1 step 4) on the current mesh, cracked or merged: the
+    /// set number goes up, `params` are the new set's, stress and residuals start from zero,
+    /// the new set's initial shrinkage (with its noise) is applied and the queue rebuilt. The
+    /// iteration counter runs on (crack tags stay in time order); the new set runs its own
+    /// `params.iterations` from here. Displacement D keeps accumulating per vertex copy.
+    pub fn begin_set(&mut self, params: Params) -> Result<(), Error> {
+        params.validate()?;
+        if self.set + 1 >= crate::joints::MAX_SETS {
+            return Err(Error::Input(format!(
+                "at most {} joint sets are supported (edges record their sets as a 32-bit mask)",
+                crate::joints::MAX_SETS
+            )));
+        }
+        if params.relax_rate > self.stability_dt {
+            self.warnings.push(format!(
+                "set {}: relax_rate Δt = {} is above the stability limit ≈ {:.4}; lower relax_rate",
+                self.set + 1,
+                params.relax_rate,
+                self.stability_dt
+            ));
+        }
+        // Room for this set's growth, as at the start of a run.
+        let (nf, nv) = (self.mesh.n_faces(), self.mesh.n_vertices());
+        let (grow_f, grow_v) = (nf / 4 + 64, nv * 3 / 4 + 64);
+        self.mesh.reserve(grow_f, grow_v);
+        self.at.reserve(grow_f, grow_v);
+        if !self.at.corner_disp.is_empty() {
+            self.at.corner_disp.reserve(3 * grow_f);
+        }
+        self.set += 1;
+        self.set_start = self.iteration;
+        self.params = params;
+        self.done = false;
+        self.quiet = 0;
+        self.at.sigma.iter_mut().for_each(|s| *s = [0.0; 3]);
+        self.at.rho.iter_mut().for_each(|r| *r = [0.0; 6]);
+        self.dormant.iter_mut().for_each(|d| *d = f64::NEG_INFINITY);
+        let c0 = self.params.initial_shrinkage;
+        self.add_shrinkage(c0);
+        self.external_stress = true;
+        self.refresh_all();
+        Ok(())
+    }
+
+    /// After a renumbering of vertices (`Mesh::merge_cracks`): per-vertex caches are rebuilt
+    /// and every face counts as changed at the next refresh.
+    pub(crate) fn topology_changed(&mut self) {
+        self.csr_faces = usize::MAX;
+        self.csr_vertices = usize::MAX;
+        let nv = self.mesh.n_vertices();
+        self.vplus = vec![0.0; nv];
+        self.dormant = vec![f64::NEG_INFINITY; nv];
+        self.sigma_snap.clear();
+        self.heap.clear();
+        self.at.dirty.clear();
+        self.at.touched.clear();
+        self.refresh_all();
     }
 }
 

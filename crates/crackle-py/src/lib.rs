@@ -103,6 +103,22 @@ fn check_mesh(
     Ok(d.into_any().unbind())
 }
 
+/// Params from a {name: number} dict over the defaults.
+fn read_params(params: Option<&Bound<'_, PyDict>>) -> PyResult<Params> {
+    let mut p = Params::default();
+    if let Some(d) = params {
+        for (k, v) in d.iter() {
+            let name: String = k.extract()?;
+            let value: f64 = v.extract().map_err(|_| {
+                PyValueError::new_err(format!("parameter '{name}' must be a number, got {v}"))
+            })?;
+            p.set(&name, value)
+                .map_err(|e| PyValueError::new_err(e.to_string()))?;
+        }
+    }
+    Ok(p)
+}
+
 /// A running simulation (see `_core.pyi`).
 #[pyclass(module = "crackle._core")]
 struct Simulation {
@@ -124,17 +140,7 @@ impl Simulation {
         sep_scale: Option<PyReadonlyArray1<'_, f64>>,
     ) -> PyResult<Self> {
         let (pos, tri) = read_mesh(&vertices, faces)?;
-        let mut p = Params::default();
-        if let Some(d) = params {
-            for (k, v) in d.iter() {
-                let name: String = k.extract()?;
-                let value: f64 = v.extract().map_err(|_| {
-                    PyValueError::new_err(format!("parameter '{name}' must be a number, got {v}"))
-                })?;
-                p.set(&name, value)
-                    .map_err(|e| PyValueError::new_err(e.to_string()))?;
-            }
-        }
+        let p = read_params(params)?;
         let fixed: Option<Vec<bool>> = fixed.map(|f| f.as_array().to_vec());
         let sep_scale: Option<Vec<f64>> = sep_scale.map(|s| s.as_array().to_vec());
         let inputs = Inputs {
@@ -259,6 +265,39 @@ impl Simulation {
         py.allow_threads(|| inner.finish(max_rounds)).map_err(to_py)
     }
 
+    /// The joint set now running (§7).
+    #[getter]
+    fn set(&self) -> u32 {
+        self.inner.set
+    }
+
+    /// Merges every open crack (§7.3): {"edges": merged, "vertices_joined": removed copies}.
+    fn merge_sets(&mut self, py: Python<'_>) -> PyResult<PyObject> {
+        let r = self.inner.merge_sets();
+        let d = PyDict::new_bound(py);
+        d.set_item("edges", r.edges)?;
+        d.set_item("vertices_joined", r.vertices_joined)?;
+        Ok(d.into_any().unbind())
+    }
+
+    /// Starts the next joint set with these parameters (§7.1 step 4).
+    #[pyo3(signature = (params=None))]
+    fn begin_set(&mut self, params: Option<&Bound<'_, PyDict>>) -> PyResult<()> {
+        let p = read_params(params)?;
+        self.inner.begin_set(p).map_err(to_py)
+    }
+
+    /// Re-opens the merged sets' edges and combines displacements (§7.4).
+    fn reopen_sets(&mut self, py: Python<'_>) -> PyResult<PyObject> {
+        let r = self.inner.reopen_sets();
+        let d = PyDict::new_bound(py);
+        d.set_item("edges", r.edges)?;
+        d.set_item("shared", r.shared)?;
+        d.set_item("copies", r.copies)?;
+        d.set_item("corner_spread", r.corner_spread)?;
+        Ok(d.into_any().unbind())
+    }
+
     fn validate(&self) -> PyResult<()> {
         self.inner.mesh.validate().map_err(PyRuntimeError::new_err)
     }
@@ -278,7 +317,9 @@ impl Simulation {
         d.set_item("crack_sides", sides)?;
         d.set_item("nodes", rows(py, &r.nodes))?;
         d.set_item("normals", rows(py, &r.normals))?;
+        d.set_item("side_sets", r.side_sets.clone().into_pyarray_bound(py))?;
         d.set_item("edges", rows(py, &r.edges))?;
+        d.set_item("edge_sets", r.edge_sets.clone().into_pyarray_bound(py))?;
         d.set_item("tips", r.tips.clone().into_pyarray_bound(py))?;
         let outline = PyList::empty_bound(py);
         for lp in &r.outline {
