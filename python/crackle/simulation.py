@@ -24,8 +24,8 @@ from crackle import params as _params
 
 #: the keys of a core result (crackle/_core.pyi, class Result)
 RESULT_KEYS = (
-    "vertices", "faces", "origin", "face_stress", "crack_sides", "nodes", "normals", "edges",
-    "tips", "outline", "displacement", "area", "scale", "counts", "seconds", "stability_dt",
+    "vertices", "faces", "origin", "face_stress", "crack_sides", "side_sets", "nodes", "normals", "edges",
+    "edge_sets", "tips", "outline", "displacement", "area", "scale", "counts", "seconds", "stability_dt",
 )
 
 
@@ -179,6 +179,10 @@ class Simulation:
             driver.apply_initial(self._sim)
             if plan.needs_hook:
                 self._stepper = heuristics.HookedCore(self._sim, driver, self.config["params"]["iterations"])
+        if self.config.get("sets"):  # joint sets after set 0 (§7, crackle.joints)
+            from crackle import joints
+
+            self._stepper = joints.SetRunner(self._sim, self.mesh, self.config, self._stepper)
         self._t0 = t0
         self._seconds_mesh = t_mesh - t0
 
