@@ -18,7 +18,7 @@ from typing import Any, Mapping
 import numpy as np
 
 LOOKS: dict[str, dict[str, Any]] = {
-    "mud": {"surface": (0.50, 0.37, 0.25), "crack": (0.20, 0.13, 0.08), "wall": (0.30, 0.20, 0.13),
+    "mud": {"surface": (0.44, 0.32, 0.21), "crack": (0.18, 0.12, 0.07), "wall": (0.30, 0.20, 0.12),
             "under": (0.26, 0.18, 0.11), "roughness": 0.95, "mesh": "widened"},
     "glaze": {"surface": (0.92, 0.90, 0.84), "crack": (0.10, 0.08, 0.07), "wall": (0.10, 0.08, 0.07),
               "under": (0.5, 0.5, 0.5), "roughness": 0.25, "mesh": "cracked"},

@@ -197,6 +197,20 @@ def _read_layer(path: Path) -> dict[str, np.ndarray]:
     return out
 
 
+def plate_tones(faces: np.ndarray, n: int, spread: float = 0.08) -> np.ndarray:
+    """(n,) brightness factors in [1 − spread, 1 + spread], one per plate (a set of faces
+    connected through shared vertices: cracks separate plates), fixed by the plate's order."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    f = np.asarray(faces, dtype=np.int64)
+    i = np.concatenate([f[:, 0], f[:, 1]])
+    j = np.concatenate([f[:, 1], f[:, 2]])
+    _, label = connected_components(coo_matrix((np.ones(len(i)), (i, j)), shape=(n, n)), directed=False)
+    tone = 1.0 + spread * (2.0 * np.random.default_rng(7).random(label.max() + 1) - 1.0)
+    return tone[label]
+
+
 def _layer_colors(layer: Mapping[str, np.ndarray], look: str, under: bool = False) -> np.ndarray:
     from crackle import looks
 
@@ -206,8 +220,10 @@ def _layer_colors(layer: Mapping[str, np.ndarray], look: str, under: bool = Fals
         col = np.tile(np.asarray(lk["under"]), (n, 1))
     else:
         col = looks.surface_colors(look, layer.get("glaze") if look == "glaze" else None, n)
-    # wall vertices (used only by walls): the crack colour at the bottom
     f, part = layer["faces"], layer["part"]
+    if look == "mud" and (part == 0).any():  # each plate of mud a slightly different tone
+        col *= plate_tones(f[part == 0], n)[:, None]
+    # wall vertices (used only by walls): the crack colour at the bottom
     wall_only = np.zeros(n, bool)
     wall_only[np.unique(f[part == 1])] = True if (part == 1).any() else False
     wall_only[np.unique(f[part == 0])] = False
@@ -285,7 +301,7 @@ def build_scene(out_dir: str | os.PathLike, size: tuple[int, int], spp: int, loo
             wall = mi.load_dict(twosided({"type": "roughplastic", "diffuse_reflectance": {"type": "rgb", "value": lk["wall"]},
                                           "alpha": 0.2}))
             g = lay.get("glaze", np.zeros(len(v)))
-            scalar = {"glaze": np.clip(g, 0, 1) * 0.85}
+            scalar = {"glaze": np.clip(g, 0, 1) ** 2 * 0.9}  # squared: a sharp white core, a faint halo
         elif look == "glaze":
             surf = mi.load_dict(twosided({"type": "principled", "base_color": vc, "roughness": 0.12,
                                           "specular": 0.6}))
