@@ -79,13 +79,17 @@ def test_layer_ply_round_trips_through_trimesh(saved, stem):
     assert np.array_equal(vx["crack_distance"], layer["crack_distance"]) and np.array_equal(vx["glaze"], layer["glaze"])
 
 
-def test_glb_round_trips_through_trimesh(saved):
+@pytest.mark.parametrize("stem", ["cracked", "widened", "curled", "underlayer"])
+def test_glb_round_trips_through_trimesh(saved, stem):
     res, out, _ = saved
     sh = post.shaded(res, res.config)
     w = post.widen(sh, res.config)
-    parts = export.layer_parts(w, "mud", "widened")
-    scene = trimesh.load(out / "widened.glb", process=False)
-    assert set(scene.geometry) == {"widened-surface", "widened-walls"}
+    curled, under = post.curl(sh, w, res.config)
+    mesh = {"cracked": sh, "widened": w, "curled": curled, "underlayer": under}[stem]
+    parts = export.layer_parts(mesh, "mud", stem, colour="under" if stem == "underlayer" else "surface")
+    scene = trimesh.load(out / f"{stem}.glb", process=False)
+    assert set(scene.geometry) == {p["name"] for p in parts}
+    assert len(parts) == (1 if stem == "cracked" else 2)
     for p in parts:
         g = scene.geometry[p["name"]]
         assert np.array_equal(g.vertices, p["vertices"].astype(np.float32))
@@ -98,10 +102,11 @@ def test_glb_round_trips_through_trimesh(saved):
     m = scene.graph[node][0]
     assert np.allclose(m[:3, :3] @ [0, 0, 1], [0, 1, 0])
     # the surface's colours follow the glaze falloff: dark at cracks
-    surf = parts[0]
-    g = surf["attributes"]["_GLAZE"].ravel()
-    lum = surf["colors"][:, :3].astype(float).mean(axis=1)
-    assert lum[g > 0.99].mean() < lum[g < 0.01].mean() - 50
+    if stem != "underlayer":
+        surf = parts[0]
+        g = surf["attributes"]["_GLAZE"].ravel()
+        lum = surf["colors"][:, :3].astype(float).mean(axis=1)
+        assert lum[g > 0.99].mean() < lum[g < 0.01].mean() - 50
 
 
 def test_glb_of_a_user_file_keeps_its_frame():
