@@ -37,18 +37,24 @@ def snapshot(core_sim) -> dict[str, Any]:
 
 def capture(stepper, every: int, callback: Callable[[int, int], None] | None = None,
             total: int | None = None, core=None) -> list[tuple[int, dict[str, Any]]]:
-    """Steps ``stepper`` (a core simulation, or anything with ``step()`` over one) until done,
-    keeping [(iteration, state of ``core``)] at iteration 0, every ``every`` iterations, and
-    the last."""
+    """Steps ``stepper`` (a core simulation, or anything whose ``step()`` steps one and returns
+    False once the run is over: heuristics hooks, joint-set runners) to the end, keeping
+    [(iteration, state of ``core``)] at the start, after every ``every`` steps, and at the end."""
     core = stepper if core is None else core
+    total = int(getattr(stepper, "total_iterations", total or 0) or 0)
     frames = [(core.iteration, snapshot(core))]
-    while not core.done:
-        stepper.step()
-        i = core.iteration
+    steps = 0
+    while stepper.step():
+        steps += 1
         if callback is not None:
-            callback(i, total if total is not None else i)
-        if (i % every == 0 or core.done) and frames[-1][0] != i:
-            frames.append((i, snapshot(core)))
+            callback(core.iteration, total or core.iteration)
+        if steps % every == 0:
+            frames.append((core.iteration, snapshot(core)))
+    if hasattr(stepper, "reopen"):  # joint sets: the last frame shows them all re-opened
+        stepper.reopen()
+        frames.append((core.iteration, snapshot(core)))
+    elif steps % every != 0 or steps == 0:
+        frames.append((core.iteration, snapshot(core)))
     return frames
 
 
@@ -92,26 +98,44 @@ def draw_frame(state: Mapping[str, Any], look: str, cam, widen_scale: float, par
     cols = [tuple(c) for c in np.round(col[order] * 255).astype(int).tolist()]
     for p, c in zip(pts, cols):
         draw.polygon(p, fill=c, outline=c)
-    if look in ("glaze", "glass"):
-        edges = np.asarray(state["edges"], dtype=np.int64).reshape(-1, 4)
-        nodes = np.asarray(state["nodes"], dtype=np.float64).reshape(-1, 3)
-        if len(edges) and look == "glaze":  # opaque: only the cracks in front
-            edges = edges[_visible(edges, nodes, v, f, z, px, order, cam, w, h)]
-        if len(edges):
-            ep, _ = cam.project(nodes)
-            ep = ep * SUPERSAMPLE
-            mask = Image.new("L", (w, h), 0)
-            md = ImageDraw.Draw(mask)
-            lw = max(1, SUPERSAMPLE)
-            for i, j in edges[:, :2].tolist():
-                md.line([tuple(ep[i]), tuple(ep[j])], fill=255, width=lw)
-            halo = mask.filter(ImageFilter.GaussianBlur(2.5 * SUPERSAMPLE))
-            alpha = np.maximum(np.asarray(mask, np.float64) / 255.0, np.minimum(1.0, 2.0 * np.asarray(halo, np.float64) / 255.0) * 0.6)
-            colour = np.asarray(lk["crack"]) * 255.0
-            arr = np.asarray(img, np.float64)
-            arr = arr * (1 - alpha[..., None]) + colour[None, None, :] * alpha[..., None]
-            img = Image.fromarray(np.round(arr).astype(np.uint8), "RGB")
+    edges = np.asarray(state["edges"], dtype=np.int64).reshape(-1, 4)
+    nodes = np.asarray(state["nodes"], dtype=np.float64).reshape(-1, 3)
+    halo = look in ("glaze", "glass")
+    if look != "glaze":  # gaps show the open cracks; lines only for merged joint sets (§7)
+        edges = edges[~_open(edges, state)]
+    if len(edges) and look != "glass":  # opaque: only the cracks in front
+        edges = edges[_visible(edges, nodes, v, f, z, px, order, cam, w, h)]
+    if len(edges):
+        ep, _ = cam.project(nodes)
+        ep = ep * SUPERSAMPLE
+        mask = Image.new("L", (w, h), 0)
+        md = ImageDraw.Draw(mask)
+        lw = max(1, SUPERSAMPLE)
+        for i, j in edges[:, :2].tolist():
+            md.line([tuple(ep[i]), tuple(ep[j])], fill=255, width=lw)
+        alpha = np.asarray(mask, np.float64) / 255.0
+        if halo:
+            blur = np.asarray(mask.filter(ImageFilter.GaussianBlur(2.5 * SUPERSAMPLE)), np.float64) / 255.0
+            alpha = np.maximum(alpha, np.minimum(1.0, 2.0 * blur) * 0.6)
+        colour = np.asarray(lk["crack"]) * 255.0
+        arr = np.asarray(img, np.float64)
+        arr = arr * (1 - alpha[..., None]) + colour[None, None, :] * alpha[..., None]
+        img = Image.fromarray(np.round(arr).astype(np.uint8), "RGB")
     return img.resize((cam.width, cam.height), Image.LANCZOS)
+
+
+def _open(edges: np.ndarray, state: Mapping[str, Any]) -> np.ndarray:
+    """Mask of the crack edges that are open (have crack sides) in ``state``; the others are
+    edges of merged joint sets (§7), closed while a later set runs."""
+    sides = np.asarray(state["crack_sides"], dtype=np.int64).reshape(-1, 4)
+    if len(edges) == 0:
+        return np.zeros(0, bool)
+    o = np.asarray(state["origin"], dtype=np.int64)
+    n = int(max(edges[:, :2].max(), o.max() if len(o) else 0)) + 1
+    a, b = o[sides[:, 0]], o[sides[:, 1]]
+    keys = np.unique(np.minimum(a, b) * n + np.maximum(a, b))
+    e = np.minimum(edges[:, 0], edges[:, 1]) * n + np.maximum(edges[:, 0], edges[:, 1])
+    return np.isin(e, keys)
 
 
 def _visible(edges, nodes, v, f, z, px, order, cam, w, h) -> np.ndarray:
