@@ -70,12 +70,12 @@ def test_rock_crosscut_sets_cross_and_rock_interacting_sets_end_on_each_other(cr
     _, r = crosscut
     cc = joints.junctions(r)
     assert cc["junctions"] >= 20, cc
-    assert cc["crossing_fraction"] > 0.7, cc  # measured 0.95 (53 of 56)
+    assert cc["crossing_fraction"] > 0.7, cc  # measured 0.95 (53 of 56; seeds 0-4: 0.91-0.98)
     # the same two sets, the second running on the cracked mesh: it ends on the first
     _, ri = run("rock-crosscut", "sets.0.cross=false")
     it = joints.junctions(ri)
     assert it["junctions"] >= 20, it
-    assert it["crossing_fraction"] < 0.1, it  # measured 0.008 (1 of 126)
+    assert it["crossing_fraction"] < 0.1, it  # measured 0.05 (6 of 119; seeds 0-4: 0.03-0.06)
     assert it["tees"] > 0.8 * it["junctions"], it
 
 
@@ -92,7 +92,7 @@ def test_rock_interacting_preset_makes_t_junctions():
         _, r = run("rock-interacting")
         j = joints.junctions(r, by_iteration=int(cfg["stages"][0]["after"]))
     assert j["junctions"] >= 20, j
-    assert j["crossing_fraction"] < 0.15, j  # measured 0.04 (5 of 113)
+    assert j["crossing_fraction"] < 0.15, j  # measured 0.04 (5 of 113; seeds 0-4: 0.02-0.04)
 
 
 def test_both_sets_widen_and_every_crack_vertex_moves(crosscut):
@@ -195,3 +195,27 @@ def test_sets_tables_are_checked():
     cfg["sets"] = [{}] * 32
     with pytest.raises(CrackleError, match="at most 32"):
         joints.check_sets(cfg)
+
+
+def test_finishing_the_last_set_passes_through_the_earlier_ones():
+    import crackle
+
+    cfg = P.resolve(preset="rock-crosscut", sets=["iterations=40", "mesh=" + SMALL, "stress_noise=0.05"])
+    sim = crackle.Simulation(SMALL, cfg, seed=2)
+    sim.run(progress=False)
+    before = sim._sim.result()  # merged: set 0 closed
+    sim.finish()
+    sim.validate()
+    r = sim.result()
+    assert len(r["tips"]) == 0 or len(r["tips"]) < len(before["tips"])
+    e = np.asarray(r["edges"])
+    assert len(e) > len(before["edges"])
+    assert set(np.unique(e[:, 2])) == {0, 1}
+    assert len(r["crack_sides"]) == 2 * len(e), "every set re-opened"
+    # the same with finish = true on the set: identical
+    cfg2 = P.resolve(preset="rock-crosscut", sets=["iterations=40", "mesh=" + SMALL, "stress_noise=0.05",
+                                                   "sets.0.finish=true"])
+    sim2 = crackle.Simulation(SMALL, cfg2, seed=2)
+    sim2.run(progress=False)
+    r2 = sim2.result()
+    assert np.array_equal(np.asarray(r2["edges"]), e)

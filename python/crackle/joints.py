@@ -14,6 +14,12 @@ describe **set 0**; each ``[[sets]]`` table is one more set, run after the ones 
     stress = [{ kind = "direction", direction = [0, 1, 0], amount = 0.6 }]
     stages = []                # this set's stages; `after` counts this set's iterations
     fixed = [{ where = "boundary" }]       # optional: this set's fixed nodes (default: keep)
+    finish = false             # finish this set's tips (§6.4) before the next set begins
+                               # (or, for the last set, before the re-opening)
+
+Finishing the last set is ``--finish`` (``Simulation.finish()``): it runs before the merged
+sets are re-opened, so the last set's tips, too, pass through the earlier sets. (Set 0 is not
+finished: its tips stay where the run left them.)
 
 Set numbers are 0 (top level), 1, 2, ... in that order; crack edges carry them (``edges`` and
 ``crack_sides`` column 2: the lowest set where several sets cracked one edge; ``edge_sets``
@@ -34,7 +40,7 @@ import numpy as np
 from crackle import CrackleError
 
 #: keys of a [[sets]] table
-SET_KEYS = ("name", "cross", "params", "stress", "stages", "fixed")
+SET_KEYS = ("name", "cross", "params", "stress", "stages", "fixed", "finish")
 #: the core records sets as bits of a 32-bit mask
 MAX_SETS = 32
 
@@ -59,6 +65,9 @@ def check_sets(config: Mapping[str, Any]) -> list[dict[str, Any]]:
         cross = s.get("cross", True)
         if not isinstance(cross, bool):
             raise CrackleError(f"{where}.cross must be true or false, got {cross!r}")
+        finish = s.get("finish", False)
+        if not isinstance(finish, bool):
+            raise CrackleError(f"{where}.finish must be true or false, got {finish!r}")
         name = s.get("name", f"set {i + 1}")
         if not isinstance(name, str):
             raise CrackleError(f"{where}.name must be a string, got {name!r}")
@@ -67,7 +76,7 @@ def check_sets(config: Mapping[str, Any]) -> list[dict[str, Any]]:
             raise CrackleError(f"{where}.params must be a table of parameters, got {p!r}")
         full = dict(config["params"])
         full.update(_params.check_params(p, f"{where}.params"))
-        entry = {"name": name, "cross": cross, "params": full}
+        entry = {"name": name, "cross": cross, "finish": finish, "params": full}
         for key in ("stress", "stages", "fixed"):
             v = s.get(key, [] if key != "fixed" else None)
             if v is not None and (not isinstance(v, list) or not all(isinstance(x, Mapping) for x in v)):
@@ -99,8 +108,9 @@ class _SetView:
 class SetRunner:
     """Steps set 0 (``first``: the core or its heuristics hook), then each ``[[sets]]`` table
     in turn: merge (``cross``), ``begin_set`` with the set's params, its fixed nodes and
-    heuristics; after the last set, re-opens the merged sets. ``step()`` returns False once
-    all sets are done; between two sets it starts the next one (so ``core.done`` is False)."""
+    heuristics. ``step()`` returns False once all sets are done; between two sets it starts
+    the next one (so ``core.done`` is False). The merged sets are re-opened by :meth:`reopen`
+    (``Simulation.result()`` calls it), after :meth:`finish` if the last set is finished."""
 
     def __init__(self, core, mesh, config: Mapping[str, Any], first):
         self.core = core
@@ -111,6 +121,7 @@ class SetRunner:
         self.next = 0
         self.merged = False
         self.finished = False
+        self.current: Mapping[str, Any] | None = None
         #: what each merge / the re-opening did, for the summary
         self.reports: list[dict[str, Any]] = []
 
@@ -139,16 +150,31 @@ class SetRunner:
 
     def _advance(self) -> bool:
         """Starts the next set (True), or re-opens the merged sets after the last (False)."""
+        if self.current is not None and self.current["finish"]:
+            self.core.finish()
         if self.next < len(self.sets):
             self._begin(self.sets[self.next])
+            self.current = self.sets[self.next]
             self.next += 1
             return True
-        if self.merged:
+        self.finished = True
+        return False
+
+    def finish(self, max_rounds: int = 1000) -> int:
+        """Finishes the last set (§6.4) while the earlier sets are still merged, then
+        re-opens them; returns the rounds taken."""
+        rounds = int(self.core.finish(max_rounds=max_rounds))
+        if self.finished:
+            self.reopen()
+        return rounds
+
+    def reopen(self) -> None:
+        """Re-opens the merged sets (§7.4) once all sets are done; a no-op before or after."""
+        if self.finished and self.merged:
             rep = dict(self.core.reopen_sets())
             rep["stage"] = "reopen"
             self.reports.append(rep)
-        self.finished = True
-        return False
+            self.merged = False
 
     def _begin(self, s: Mapping[str, Any]) -> None:
         from crackle import heuristics

@@ -232,7 +232,7 @@ class Simulation:
         a crack or the boundary (at most ``max_rounds`` rounds); returns the rounds taken."""
         if not hasattr(self._sim, "finish"):
             raise CrackleError("this build of the core has no finishing phase (rebuild with `make build`)")
-        rounds = int(self._sim.finish(max_rounds=max_rounds))
+        rounds = int(self._stepper.finish(max_rounds=max_rounds))  # joint sets: before re-opening
         if getattr(self, "_frames", None):
             from crackle.animation import snapshot
 
@@ -243,6 +243,8 @@ class Simulation:
         self._sim.validate()
 
     def result(self) -> Result:
+        if hasattr(self._stepper, "reopen"):  # joint sets: re-open the merged sets once done
+            self._stepper.reopen()
         data = self._sim.result()
         core_seconds = dict(data.get("seconds", {}))
         seconds = {"mesh": self._seconds_mesh}
