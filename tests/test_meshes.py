@@ -441,7 +441,8 @@ def test_unwritable_cache_is_skipped(tmp_path, monkeypatch):
 
 
 def test_names_and_builtins():
-    assert set(meshes.names()) == {"plane", "disk", "sphere", "cylinder", "torus", "grid48"}
+    # DESIGN §4's built-in meshes
+    assert set(meshes.names()) == {"plane", "disk", "sphere", "cylinder", "torus", "grid48", "vase", "teacup"}
     assert set(meshes.BUILTINS) == set(meshes.names())
 
 
