@@ -902,8 +902,9 @@ class HookedCore:
         self._total = int(total)
 
     def step(self) -> bool:
+        before = self._core.iteration
         alive = self._core.step()
-        if alive:
+        if self._core.iteration > before:  # an iteration ran (the last one too, like shrinkage_rate)
             self._driver.after_step(self._core)
         return alive
 

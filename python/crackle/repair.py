@@ -317,6 +317,7 @@ def remesh(vertices: np.ndarray, faces: np.ndarray, edge: float | None = None, c
     used[Fn.ravel()] = True
     remap = np.cumsum(used) - 1
     Vn, Fn = Vn[used], remap[Fn]
+    Vn, Fn = _break_regularity(V, F, Vn, Fn, h)
     uv = None
     if corner_uv is not None:
         from crackle.heuristics import InputSurface
@@ -339,3 +340,64 @@ def remesh(vertices: np.ndarray, faces: np.ndarray, edge: float | None = None, c
     note = (f"remeshed isotropically (remesh_botsch, edge {h:.4g}): {len(F)} -> {len(Fn)} triangles"
             + ("; texture coordinates carried over" if uv is not None else ""))
     return Vn, Fn, uv, note
+
+
+class _MeshSurface:
+    """The input mesh as the surface the built-ins' quality pass keeps vertices on
+    (crackle.meshes._smooth): closest point by face location, normals per located face."""
+
+    def __init__(self, V, F):
+        from crackle.heuristics import InputSurface
+
+        self.S = InputSurface(V, F)
+
+    def project(self, P):
+        f, b = self.S.locate(P)
+        b = b / np.maximum(b.sum(axis=1, keepdims=True), 1e-300)
+        return np.einsum("nk,nkj->nj", b, self.S.V[self.S.F[f]])
+
+    def normal(self, P):
+        _, f = self.S._tree.query(P)
+        return self.S.normals[f]
+
+
+def _break_regularity(V0, F0, V, F, h, seed=0):
+    """remesh_botsch keeps a regular grid regular when the target edge is near the grid's
+    spacing (its splits and collapses are regular too). So: jitter the interior vertices along
+    the surface by up to 0.35 h (seeded: the same mesh every time), put them back on the input
+    surface, remesh once more from there (a few iterations), and make the result Delaunay by
+    edge flips. Boundary vertices stay where remeshing left them."""
+    from crackle import meshes
+    from crackle.heuristics import face_normals
+    from crackle.selection import boundary_vertices
+
+    surface = _MeshSurface(V0, F0)
+    rng = np.random.default_rng(seed)
+    fixed = boundary_vertices(F, len(V))
+    fn, A = face_normals(V, F)
+    N = np.zeros_like(V)
+    for k in range(3):
+        np.add.at(N, F[:, k], fn * A[:, None])
+    N /= np.maximum(np.linalg.norm(N, axis=1, keepdims=True), 1e-300)
+    J = rng.uniform(-0.35 * h, 0.35 * h, V.shape)
+    J -= np.einsum("ij,ij->i", J, N)[:, None] * N
+    J[fixed] = 0.0
+    P = V.copy()
+    P[~fixed] = surface.project(V[~fixed] + J[~fixed])
+    # the jitter must not fold triangles: undo it around any face that turned over
+    for _ in range(10):
+        fp = np.cross(P[F[:, 1]] - P[F[:, 0]], P[F[:, 2]] - P[F[:, 0]])
+        bad = np.einsum("ij,ij->i", fp, fn) <= 0
+        if not bad.any():
+            break
+        idx = np.unique(F[bad])
+        P[idx] = V[idx]
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", DeprecationWarning)
+        import gpytoolbox as gpy
+    V, F = gpy.remesh_botsch(P, F.astype(np.int32), i=5, h=h, project=True)  # onto the jittered mesh
+    V, F = np.asarray(V, dtype=np.float64), np.asarray(F, dtype=np.int64)
+    F = meshes._delaunay_flips(V, F, surface.normal)
+    return V, F
