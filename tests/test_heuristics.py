@@ -40,6 +40,9 @@ def test_concentric_stress_follows_the_rings():
     assert np.allclose(sym(T[0]), np.diag([0.0, 0.6, 0.0]))  # at +x the ring runs along y
     assert np.allclose(sym(T[1]), np.diag([0.6, 0.0, 0.0]))  # at +y along x (height does not matter)
     assert np.allclose(T[2], 0.0)  # on the axis: nothing
+    # power 1: the hoop stress grows linearly from the axis to the reach
+    T = H.concentric(c, [0, 0, 0], [0, 0, 1], 0.6, power=1.0, reach=1.0)
+    assert np.allclose(sym(T[0]), np.diag([0.0, 0.3, 0.0])) and np.allclose(sym(T[1]), np.diag([0.18, 0, 0]))
 
 
 def test_impact_weights_radial_and_hoop_parts_by_hand():

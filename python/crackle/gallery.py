@@ -31,8 +31,17 @@ VIEWS = {
 }
 
 
-def view_for(mesh_source: str, vertices: np.ndarray) -> tuple[float, float]:
-    """The camera for a mesh: by built-in name, else top-down for flat meshes, else a 3/4 view."""
+#: presets whose cracks sit where the mesh's usual camera does not look
+PRESET_VIEWS = {
+    "curvature-concentration": (-60.0, 62.0),  # the inside of the ring
+}
+
+
+def view_for(mesh_source: str, vertices: np.ndarray, preset: str = "") -> tuple[float, float]:
+    """The camera for a mesh: by preset, by built-in name, else top-down for flat meshes, else
+    a 3/4 view."""
+    if preset in PRESET_VIEWS:
+        return PRESET_VIEWS[preset]
     if mesh_source.startswith("builtin:"):
         name = mesh_source[len("builtin:"):].partition("?")[0]
         if name in VIEWS:
@@ -177,10 +186,10 @@ def segments_of(result: Mapping[str, Any]) -> np.ndarray:
     return np.stack([nodes[e[:, 0]], nodes[e[:, 1]]], axis=1) if len(e) else np.zeros((0, 2, 3))
 
 
-def tile(result: Mapping[str, Any], mesh_source: str = "", size: int = 480) -> np.ndarray:
+def tile(result: Mapping[str, Any], mesh_source: str = "", size: int = 480, preset: str = "") -> np.ndarray:
     """The gallery tile of a result: its cracked surface seen from the mesh's camera."""
     V = np.asarray(result["vertices"])
-    return draw(V, np.asarray(result["faces"]), segments_of(result), view_for(mesh_source, V), size=size,
+    return draw(V, np.asarray(result["faces"]), segments_of(result), view_for(mesh_source, V, preset), size=size,
                 line_px=2 if size >= 400 else 1)
 
 
@@ -225,7 +234,7 @@ def run_gallery(out_dir: str | Path, names: Sequence[str] | None = None, seed: i
         sim.run(progress=False)
         res = sim.result()
         res.save(out / name)
-        img = tile(res, sim.mesh_source, size=size)
+        img = tile(res, sim.mesh_source, size=size, preset=name)
         dt = time.perf_counter() - t0
         c = res.counts
         cap = f"{name} ({config.get('figure', '')})\n{c['triangles_in']} tri, {c['crack_edges']} crack edges, {dt:.0f} s"

@@ -36,6 +36,8 @@ where          a region: an expression over the face centroid ``x y z`` (input u
 direction      [x, y, z], or ``directions`` = [[x, y, z], ...] (several at once, eq. 4.9 each)
 center, axis   ``concentric``: hoop stress around the line through ``center`` (default origin)
                along ``axis`` (default [0, 0, 1]); ``impact``: the impact point ``center``
+power          ``concentric``: the stress grows as (distance from the axis / its largest)^power,
+               0.0 (uniform)
 radius         ``impact``: the radius r where the falloff reaches zero (required)
 hoop           ``impact``: the concentric factor of eq. 4.12, 1.25
 positive       ``curvature``: add only the positive part K⁺ (expanding material, Fig. 4.15)
@@ -75,7 +77,7 @@ _COMMON = ("kind", "when", "where", "amount", "image")
 _KEYS = {
     "shrinkage": (),
     "direction": ("direction", "directions"),
-    "concentric": ("center", "axis"),
+    "concentric": ("center", "axis", "power"),
     "impact": ("center", "radius", "hoop"),
     "curvature": ("positive",),
     "image": ("projection",),
@@ -158,16 +160,23 @@ def direction(n_faces: int, directions: Sequence[Sequence[float]], amounts: Sequ
     return T
 
 
-def concentric(centroids: np.ndarray, center: Sequence[float], axis: Sequence[float], amount: float) -> np.ndarray:
+def concentric(centroids: np.ndarray, center: Sequence[float], axis: Sequence[float], amount: float,
+               power: float = 0.0, reach: float | None = None) -> np.ndarray:
     """Concentric (hoop) stress around an axis, the sawn end of a log (Fig. 4.6): at each face
     the direction t̂ = â × (c − p) / |â × (c − p)| (eq. 4.12's perpendicular of the radial
-    direction, taken about the axis â through p), T = s t̂ t̂ᵀ. Cracks form perpendicular to the
-    rings, i.e. radially. Faces on the axis get nothing."""
+    direction, taken about the axis â through p), T = s (d/d_max)^power t̂ t̂ᵀ with d the distance
+    from the axis and d_max its largest value on the surface (``reach``; power 0: uniform).
+    Cracks form perpendicular to the rings, i.e. radially; power > 0 puts the most stress at the
+    bark, where drying checks start. Faces on the axis get nothing."""
     a = _unit(axis, "axis")
     t = np.cross(a[None, :], np.asarray(centroids, dtype=np.float64) - np.asarray(center, dtype=np.float64)[None, :])
     n = np.linalg.norm(t, axis=1, keepdims=True)
     t = np.where(n > 0, t / np.where(n > 0, n, 1.0), 0.0)
-    return float(amount) * outer(t)
+    w = np.ones(len(t))
+    if power:
+        d = n[:, 0]
+        w = (d / max(float(reach if reach is not None else d.max()), 1e-300)) ** float(power)
+    return float(amount) * w[:, None] * outer(t)
 
 
 def impact_weight(d: np.ndarray, radius: float) -> np.ndarray:
@@ -627,6 +636,9 @@ def check_entry(entry: Mapping[str, Any], where: str) -> dict[str, Any]:
     if kind == "concentric":
         e["axis"] = _vector(entry.get("axis", [0.0, 0.0, 1.0]), f"{where}.axis")
         _unit(e["axis"], f"{where}.axis")
+        e["power"] = _number(entry.get("power", 0.0), f"{where}.power")
+        if e["power"] < 0:
+            raise CrackleError(f"{where}.power must be ≥ 0, got {e['power']}")
     if kind == "impact":
         if "radius" not in entry:
             raise CrackleError(f"{where}: kind = \"impact\" needs radius = r (where the falloff reaches zero)")
@@ -785,7 +797,12 @@ class Driver:
         elif kind == "direction":
             T = direction(len(centroids), e["directions"], e["amount"])
         elif kind == "concentric":
-            T = concentric(centroids, e["center"], e["axis"], e["amount"])
+            reach = None
+            if e["power"]:  # d_max over the input surface, so it does not change as faces split
+                a = _unit(e["axis"], "axis")
+                rel = self.surface.V - np.asarray(e["center"])[None, :]
+                reach = float(np.linalg.norm(np.cross(a[None, :], rel), axis=1).max())
+            T = concentric(centroids, e["center"], e["axis"], e["amount"], e["power"], reach)
         elif kind == "impact":
             T = impact(centroids, normals, e["center"], e["radius"], e["amount"], e["hoop"])
         elif kind == "curvature":
