@@ -158,3 +158,28 @@ def test_curvature_directions_crack_along_the_cylinder():
     _, d, lens, _ = pieces(res)
     assert lens.sum() > 10.0
     assert weighted_abs_cos(d, lens, [0, 0, 1]) >= 0.85
+
+
+@pytest.mark.parametrize("name", presets.names())
+def test_any_preset_runs_on_any_mesh(name):
+    """A preset's heuristics are defined in input units and on any surface: a few iterations on
+    a small sphere (no UVs: the image projects; curvature everywhere positive) run clean."""
+    cfg = params.resolve(preset=name, sets=["iterations=4"])
+    for st in cfg["stages"]:
+        st["after"] = 2
+    sim = crackle.Simulation("builtin:sphere?triangles=2000", cfg, seed=1)
+    sim.run(progress=False)
+    sim.validate()
+    assert sim.result().counts["iterations"] >= 1
+
+
+def test_gallery_writes_a_contact_sheet(tmp_path):
+    from PIL import Image
+
+    from crackle.gallery import run_gallery
+
+    sheet = run_gallery(tmp_path, names=["wood-grain", "expanding"], size=160,
+                        sets=["iterations=3"])
+    assert sheet.name == "gallery.png" and (tmp_path / "wood-grain" / "cracks.json").is_file()
+    img = np.asarray(Image.open(sheet).convert("L"))
+    assert img.shape[0] > 200 and img.std() > 10  # not blank
