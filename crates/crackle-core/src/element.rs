@@ -38,13 +38,30 @@ pub fn beta(p: &[[f64; 3]; 3], u: &[f64; 3], v: &[f64; 3]) -> Matrix3<f64> {
     mm.try_inverse().unwrap_or_else(Matrix3::zeros)
 }
 
-/// Largest singular value of β (the summand of eq. 5.4).
+/// Largest singular value of β (the summand of eq. 5.4): √λ_max(βᵀβ), closed form.
 pub fn beta_max_singular(p: &[[f64; 3]; 3], u: &[f64; 3], v: &[f64; 3]) -> f64 {
-    beta(p, u, v).singular_values().max()
+    max_singular(&beta(p, u, v))
+}
+
+fn max_singular(b: &Matrix3<f64>) -> f64 {
+    let g = b.transpose() * b;
+    let s = [
+        g[(0, 0)],
+        g[(0, 1)],
+        g[(0, 2)],
+        g[(1, 1)],
+        g[(1, 2)],
+        g[(2, 2)],
+    ];
+    crate::tensor::max_eigenvalue(&s).max(0.0).sqrt()
 }
 
 /// β with its singular values clamped to ζ (eq. 5.5); unchanged if none exceeds ζ.
 pub fn clamp_beta(b: Matrix3<f64>, zeta: f64) -> Matrix3<f64> {
+    // ‖β‖_F bounds the largest singular value: well-shaped triangles skip the SVD.
+    if b.norm() <= zeta {
+        return b;
+    }
     let svd = b.svd(true, true);
     if svd.singular_values.max() <= zeta {
         return b;
@@ -116,6 +133,7 @@ mod tests {
         let (u, v) = initial_basis(&p);
         let raw = beta(&p, &u, &v);
         assert!(raw.singular_values().max() > 1e3);
+        assert!((beta_max_singular(&p, &u, &v) / raw.singular_values().max() - 1.0).abs() < 1e-6);
         let zeta = 10.0;
         let c = clamp_beta(raw, zeta);
         assert!(c.singular_values().max() <= zeta * (1.0 + 1e-12));

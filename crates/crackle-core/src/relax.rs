@@ -218,9 +218,12 @@ impl Relaxer {
         }
     }
 
-    /// λ_max of the relaxation operator K (σ ↦ strain of the displacement its forces cause,
-    /// with Δt = 1) by power iteration in the area-weighted inner product, where K is
-    /// self-adjoint and negative semi-definite; explicit steps are stable for Δt < 2/λ_max.
+    /// λ_max of the relaxation operator (σ ↦ −(strain of the displacement its forces
+    /// cause), Δt = 1): self-adjoint and positive semi-definite in the area-weighted inner
+    /// product, so Lanczos applies; explicit steps are stable for Δt < 2/λ_max. Lanczos
+    /// (`iterations` steps, three vectors, no re-orthogonalisation: only the extreme Ritz
+    /// value is used) converges far faster than power iteration on this dense spectrum.
+    #[allow(clippy::too_many_arguments)]
     pub fn lambda_max(
         &mut self,
         csr: &Csr,
@@ -233,7 +236,21 @@ impl Relaxer {
         use rand::{Rng, SeedableRng};
         let nf = el.len();
         let mut rng = rand_pcg::Pcg64::seed_from_u64(seed);
-        let mut x: Vec<Sym2> = (0..nf)
+        let dot = |a: &[Sym2], b: &[Sym2]| -> f64 {
+            a.iter()
+                .zip(b)
+                .zip(el)
+                .map(|((x, y), e)| e.area * (x[0] * y[0] + 2.0 * x[1] * y[1] + x[2] * y[2]))
+                .sum::<f64>()
+        };
+        let axpy = |y: &mut [Sym2], a: f64, x: &[Sym2]| {
+            for (yi, xi) in y.iter_mut().zip(x) {
+                for c in 0..3 {
+                    yi[c] += a * xi[c];
+                }
+            }
+        };
+        let mut q: Vec<Sym2> = (0..nf)
             .map(|_| {
                 [
                     rng.gen::<f64>() - 0.5,
@@ -242,35 +259,48 @@ impl Relaxer {
                 ]
             })
             .collect();
-        let norm = |s: &[Sym2]| -> f64 {
-            s.iter()
-                .zip(el)
-                .map(|(s, e)| e.area * (s[0] * s[0] + 2.0 * s[1] * s[1] + s[2] * s[2]))
-                .sum::<f64>()
-                .sqrt()
-        };
-        let mut lambda = 0.0;
-        for _ in 0..iterations {
-            let n0 = norm(&x);
-            if n0 == 0.0 {
-                return 0.0;
-            }
-            for s in x.iter_mut() {
-                for c in s.iter_mut() {
-                    *c /= n0;
-                }
-            }
-            // y = K x: apply a unit step to a copy and subtract.
-            let mut y = x.clone();
-            self.step(csr, el, face_vertices, fixed, 1.0, 0.0, &mut y, None);
-            for (yi, xi) in y.iter_mut().zip(&x) {
-                for c in 0..3 {
-                    yi[c] -= xi[c];
-                }
-            }
-            lambda = norm(&y);
-            x = y;
+        let n0 = dot(&q, &q).sqrt();
+        if n0 == 0.0 {
+            return 0.0;
         }
-        lambda
+        q.iter_mut()
+            .for_each(|s| s.iter_mut().for_each(|c| *c /= n0));
+        let mut q_prev: Vec<Sym2> = vec![[0.0; 3]; nf];
+        let (mut alphas, mut betas) = (Vec::new(), Vec::new());
+        let mut beta_prev = 0.0;
+        for _ in 0..iterations.max(1) {
+            // w = Op q = q − step(q)
+            let mut w = q.clone();
+            self.step(csr, el, face_vertices, fixed, 1.0, 0.0, &mut w, None);
+            for (wi, qi) in w.iter_mut().zip(&q) {
+                for c in 0..3 {
+                    wi[c] = qi[c] - wi[c];
+                }
+            }
+            axpy(&mut w, -beta_prev, &q_prev);
+            let alpha = dot(&w, &q);
+            axpy(&mut w, -alpha, &q);
+            let beta = dot(&w, &w).sqrt();
+            alphas.push(alpha);
+            if !(beta > 1e-12 * alpha.abs().max(1e-300)) {
+                break;
+            }
+            betas.push(beta);
+            w.iter_mut()
+                .for_each(|s| s.iter_mut().for_each(|c| *c /= beta));
+            q_prev = std::mem::replace(&mut q, w);
+            beta_prev = beta;
+        }
+        let k = alphas.len();
+        let t = nalgebra::DMatrix::from_fn(k, k, |i, j| {
+            if i == j {
+                alphas[i]
+            } else if i + 1 == j || j + 1 == i {
+                betas[i.min(j)]
+            } else {
+                0.0
+            }
+        });
+        t.symmetric_eigenvalues().max()
     }
 }

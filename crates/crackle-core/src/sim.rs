@@ -24,6 +24,8 @@ const PATIENCE: u32 = 10;
 const SIGMA_EPS: f64 = 1e-13;
 /// How many times an iteration's attempt cap of failing nodes the queue keeps.
 const QUEUE_KEEP: usize = 4;
+/// Lanczos steps for the stability limit (λ_max of the relaxation operator).
+const LANCZOS_STEPS: usize = 30;
 
 /// Per-face and per-vertex simulation data; grows with the mesh through `MeshObserver`.
 #[derive(Clone, Debug, Default)]
@@ -341,8 +343,14 @@ impl Simulation {
         sim.ensure_csr();
         let lambda = sim.pool.install(|| {
             let fv = sim.mesh.face_vertices().to_vec();
-            sim.relaxer
-                .lambda_max(&sim.csr, &sim.at.el, &fv, &sim.at.fixed, 60, seed ^ 0x5eed)
+            sim.relaxer.lambda_max(
+                &sim.csr,
+                &sim.at.el,
+                &fv,
+                &sim.at.fixed,
+                LANCZOS_STEPS,
+                seed ^ 0x5eed,
+            )
         });
         sim.stability_dt = if lambda > 0.0 {
             2.0 / lambda
