@@ -95,6 +95,9 @@ class Simulation:
         Returns False once the run is over (N_T reached or early stop)."""
     def run(self, callback: Optional[Callable[[int, int], None]] = None) -> None:
         """Steps until done; callback(iteration, total_iterations) after each iteration."""
+    hold_open: bool  # while True the run does not stop early (a stage is still to come)
+    def set_params(self, params: dict[str, float]) -> None:
+        """Overrides parameters between iterations, keeping the state (stages, Fig. 4.16)."""
     @property
     def n_faces(self) -> int: ...
     @property

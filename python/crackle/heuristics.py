@@ -55,7 +55,8 @@ Stages (``[[stages]]``): ``after`` = k (applied once k iterations have run), the
 ``reset_stress = true`` (σ = 0 everywhere, and the per-iteration heuristics so far stop),
 ``reduce = {where = "...", factor = f}`` (σ *= f in the region; f < 1 reduces), ``stress = [...]``
 (more ``[[stress]]`` tables: ``initial`` ones are added at the stage, ``every_iteration`` ones
-from then on; a ``scale`` table replaces the separation-tensor scale).
+from then on; a ``scale`` table replaces the separation-tensor scale), ``params = {...}``
+(parameters that change from this stage on, e.g. α or τ; the state is kept).
 """
 
 from __future__ import annotations
@@ -83,7 +84,7 @@ _KEYS = {
     "image": ("projection",),
     "scale": ("measure", "base", "projection"),
 }
-STAGE_KEYS = ("after", "reset_stress", "reduce", "stress")
+STAGE_KEYS = ("after", "reset_stress", "reduce", "stress", "params")
 #: the percentile of ‖K‖ (over input faces) that curvature is measured against
 CURVATURE_PERCENTILE = 95.0
 
@@ -679,7 +680,18 @@ def check_stage(stage: Mapping[str, Any], where: str) -> dict[str, Any]:
     reset = stage.get("reset_stress", False)
     if not isinstance(reset, bool):
         raise CrackleError(f"{where}.reset_stress must be true or false")
-    out: dict[str, Any] = {"after": after, "reset_stress": reset, "reduce": None, "stress": []}
+    out: dict[str, Any] = {"after": after, "reset_stress": reset, "reduce": None, "stress": [], "params": {}}
+    if "params" in stage:
+        ps = stage["params"]
+        if not isinstance(ps, Mapping):
+            raise CrackleError(f"{where}.params must be a table of parameters")
+        from crackle import params as _params
+
+        names = [sp["name"] for sp in _params.core().param_specs()]
+        for k, v in ps.items():
+            if k not in names:
+                raise CrackleError(f"unknown parameter '{k}' in {where}.params{_suggest(k, names)}")
+            out["params"][k] = _number(v, f"{where}.params.{k}")
     if "reduce" in stage:
         red = stage["reduce"]
         if not isinstance(red, Mapping) or set(red) - {"where", "factor", "image"} or "factor" not in red:
@@ -755,8 +767,6 @@ class Driver:
         self.default_image = _first_image(entries)
         self.active_every = list(plan_.every)
         self.pending = list(plan_.stages)
-        self._quiet = 0
-        self._faces_seen = -1
 
     # --- per-face inputs ---------------------------------------------------------------
 
@@ -869,28 +879,21 @@ class Driver:
     def apply_initial(self, core) -> None:
         self.add(core, self.plan.initial)
         self._due(core)
+        core.hold_open = bool(self.pending)
 
     def after_step(self, core) -> None:
-        """Between iterations: the per-iteration heuristics, then any stage now due.
-
-        While a stage is pending the run must not stop early: the core stops after 10 quiet
-        iterations (no crack, nothing added), so after 5 iterations without a new face a zero
-        tensor is added to keep it going. Not every iteration: the core re-draws its noise
-        (χ, ψ) whenever stress is added, and zero tensors every iteration made that noise
-        accumulate into a field that cracked by itself."""
+        """Between iterations: the per-iteration heuristics, then any stage now due. While a
+        stage is pending the core is held open (it would otherwise stop after 10 quiet
+        iterations)."""
         self.add(core, self.active_every)
         self._due(core)
-        if self.pending and not self.active_every:
-            n = core.n_faces
-            self._quiet = self._quiet + 1 if n == self._faces_seen else 0
-            self._faces_seen = n
-            if self._quiet >= 5:
-                core.add_stress(np.zeros((n, 6)))
-                self._quiet = 0
+        core.hold_open = bool(self.pending)
 
     def _due(self, core) -> None:
         while self.pending and self.pending[0]["after"] <= core.iteration:
             st = self.pending.pop(0)
+            if st["params"]:
+                core.set_params(dict(st["params"]))
             if st["reset_stress"]:
                 core.scale_stress(np.zeros(core.n_faces))
                 self.active_every = []

@@ -190,6 +190,8 @@ pub struct Simulation {
     quiet: u32,
     /// Stress was changed from outside (heuristics) since the last refresh.
     external_stress: bool,
+    /// While true the run does not stop early (a heuristic stage is still to come).
+    pub hold_open: bool,
     pool: rayon::ThreadPool,
 }
 
@@ -337,6 +339,7 @@ impl Simulation {
             changed: Vec::new(),
             quiet: 0,
             external_stress: false,
+            hold_open: false,
             params,
             pool,
         };
@@ -651,7 +654,9 @@ impl Simulation {
         self.relax_phase();
         let c = self.params.shrinkage_rate;
         let adds_stress = c > 0.0 || external;
-        if adds_stress {
+        if c > 0.0 {
+            // χ/ψ noise is drawn with shrinkage only (eqs. 4.13-4.14), not when a heuristic
+            // added stress from outside.
             self.add_shrinkage(c);
         }
         self.refresh_all();
@@ -668,7 +673,9 @@ impl Simulation {
         } else {
             self.quiet = 0;
         }
-        if self.quiet >= PATIENCE || self.iteration - self.set_start >= self.params.iterations {
+        if (self.quiet >= PATIENCE && !self.hold_open)
+            || self.iteration - self.set_start >= self.params.iterations
+        {
             self.done = true;
         }
         Ok(!self.done)
@@ -720,6 +727,21 @@ impl Simulation {
             }
         }
         self.external_stress = true;
+        Ok(())
+    }
+
+    /// Replaces the parameters between iterations, keeping the state (stress, cracks,
+    /// residuals): a stage may change α, τ, relaxation... (Fig. 4.16's second stage).
+    pub fn set_params(&mut self, params: Params) -> Result<(), Error> {
+        params.validate()?;
+        if params.relax_rate > self.stability_dt {
+            self.warnings.push(format!(
+                "relax_rate Δt = {} is above the stability limit ≈ {:.4}; lower relax_rate",
+                params.relax_rate, self.stability_dt
+            ));
+        }
+        self.params = params;
+        self.external_stress = true; // τ may have changed: rebuild the queue
         Ok(())
     }
 

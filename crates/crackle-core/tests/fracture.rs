@@ -313,3 +313,48 @@ fn finishing_leaves_no_tip_inside_the_surface() {
         "every tip ends on a crack or the outline"
     );
 }
+
+#[test]
+fn outside_stress_draws_no_noise_and_params_change_between_iterations() {
+    // Regression: adding stress from outside (a heuristic, even a zero one) used to re-draw
+    // the χ/ψ noise of eq. 4.13-4.14 although c = 0; a run must not depend on it.
+    let (v, f) = testing::grid_plane(24, 0.4, 3);
+    let mut p = Params::default();
+    p.toughness = 0.1;
+    p.initial_shrinkage = 0.5;
+    p.iterations = 30;
+    p.cracks_per_iteration = 4;
+    p.relax_rate = 0.05;
+    p.stress_noise = 0.05;
+    p.shrinkage_noise = 0.05;
+    let run = |poke: bool| {
+        let mut s = Simulation::new(&v, &f, p.clone(), 7, None, 1).unwrap();
+        while !s.done {
+            if poke {
+                let z = vec![[0.0; 6]; s.mesh.n_faces()];
+                s.add_world_stress(&z).unwrap();
+            }
+            s.step().unwrap();
+        }
+        s.result().edges
+    };
+    assert_eq!(run(false), run(true));
+    // hold_open keeps a quiet run going; set_params takes effect between iterations.
+    let mut q = p.clone();
+    q.toughness = 10.0; // nothing fails
+    q.iterations = 50;
+    let mut s = Simulation::new(&v, &f, q.clone(), 7, None, 1).unwrap();
+    s.run(|_, _| {}).unwrap();
+    assert!(s.iteration < 50, "a quiet run stops early");
+    let mut s = Simulation::new(&v, &f, q.clone(), 7, None, 1).unwrap();
+    s.hold_open = true;
+    for _ in 0..20 {
+        s.step().unwrap();
+    }
+    assert_eq!(s.iteration, 20);
+    assert_eq!(s.crack_events, 0);
+    q.toughness = 0.1;
+    s.set_params(q).unwrap();
+    s.step().unwrap();
+    assert!(s.crack_events > 0, "lower τ from now on");
+}

@@ -186,6 +186,30 @@ impl Simulation {
         }
     }
 
+    /// While true the run does not stop early (a heuristic stage is still to come).
+    #[getter]
+    fn hold_open(&self) -> bool {
+        self.inner.hold_open
+    }
+    #[setter]
+    fn set_hold_open(&mut self, value: bool) {
+        self.inner.hold_open = value;
+    }
+
+    /// Changes parameters between iterations (a dict of overrides of the current ones).
+    fn set_params(&mut self, params: &Bound<'_, PyDict>) -> PyResult<()> {
+        let mut p = self.inner.params.clone();
+        for (k, v) in params.iter() {
+            let name: String = k.extract()?;
+            let value: f64 = v.extract().map_err(|_| {
+                PyValueError::new_err(format!("parameter '{name}' must be a number, got {v}"))
+            })?;
+            p.set(&name, value)
+                .map_err(|e| PyValueError::new_err(e.to_string()))?;
+        }
+        self.inner.set_params(p).map_err(to_py)
+    }
+
     #[getter]
     fn n_faces(&self) -> usize {
         self.inner.mesh.n_faces()
