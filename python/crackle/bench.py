@@ -108,6 +108,7 @@ def run_scene(scene: Scene) -> dict[str, Any]:
         sim._sim.add_stress(t)
     sim.run(progress=False)
     t_sim = time.perf_counter() - t1
+    peak_sim = _peak_rss()
     res = sim.result()
     t2 = time.perf_counter()
     with tempfile.TemporaryDirectory() as tmp:
@@ -139,6 +140,7 @@ def run_scene(scene: Scene) -> dict[str, Any]:
         "crack_events": counts["crack_events"],
         "crack_events_per_s": counts["crack_events"] / sim_seconds if sim_seconds > 0 else None,
         "peak_bytes": peak,
+        "peak_bytes_simulation": peak_sim,
         "peak_bytes_per_triangle": (peak - base_rss) / counts["triangles_in"],
         **work,
     }
@@ -242,6 +244,7 @@ def table(report: dict[str, Any]):
         ("crack events", lambda r: str(r["crack_events"])),
         ("crack events/s", lambda r: f(r["crack_events_per_s"], 0)),
         ("peak MB", lambda r: f(r["peak_bytes"] / 1e6, 0)),
+        ("peak MB before output", lambda r: f(r.get("peak_bytes_simulation", 0) / 1e6, 0)),
         ("peak bytes/triangle", lambda r: f(r["peak_bytes_per_triangle"], 0)),
         ("T-junction fraction", lambda r: f(r["t_fraction"])),
         ("cells per area", lambda r: f(r["cells_per_area"], 1)),

@@ -220,11 +220,15 @@ def crack_distance(result: Mapping[str, Any], points: np.ndarray | None = None, 
     samples = np.concatenate([a, b, 0.5 * (a + b), 0.75 * a + 0.25 * b, 0.25 * a + 0.75 * b])
     owner = np.tile(np.arange(len(sides)), 5)
     kk = min(k, len(samples))
-    _, idx = cKDTree(samples).query(p, k=kk)
-    idx = idx.reshape(len(p), kk)
-    seg = owner[idx]
-    dist = _segment_distance(p[:, None, :], a[seg], b[seg]).min(axis=1)
-    d = np.minimum(dist, cap)
+    tree = cKDTree(samples)
+    # In chunks: the (points × k × 3) temporaries of a million-vertex mesh would take over
+    # a gigabyte at once (measured 131 MB peak at 100k vertices unchunked).
+    chunk = 1 << 14
+    for s0 in range(0, len(p), chunk):
+        q = p[s0:s0 + chunk]
+        _, idx = tree.query(q, k=kk)
+        seg = owner[idx.reshape(len(q), kk)]
+        d[s0:s0 + chunk] = np.minimum(_segment_distance(q[:, None, :], a[seg], b[seg]).min(axis=1), cap)
     if points is None:
         d[crack_vertex_mask(result)] = 0.0
     return d
