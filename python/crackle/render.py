@@ -401,23 +401,6 @@ def to_png(linear: np.ndarray) -> bytes:
 
 
 def _progress(progress, total: int):
-    import contextlib
-    import sys
+    from crackle.simulation import progress_callback
 
-    if progress is None:
-        progress = sys.stderr.isatty()
-    if callable(progress):
-        return progress, contextlib.nullcontext()
-    if not progress:
-        return None, contextlib.nullcontext()
-    from rich.console import Console
-    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
-
-    bar = Progress(TextColumn("rendering"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
-                   console=Console(stderr=True), transient=True)
-    task = bar.add_task("rendering", total=total)
-
-    def cb(i: int, n: int) -> None:
-        bar.update(task, completed=i, total=n)
-
-    return cb, bar
+    return progress_callback(progress, "rendering", total)

@@ -113,8 +113,10 @@ class Result(Mapping):
         return paths
 
 
-def _progress_callback(progress: Any):
-    """(callback or None, context manager) for Simulation.run's ``progress`` argument."""
+def progress_callback(progress: Any, label: str = "cracking", total: int | None = None):
+    """(callback or None, context manager) for a ``progress`` argument: None shows a rich bar
+    when stderr is a terminal, True always, False never; a callable is used as it is and gets
+    (done, total)."""
     import contextlib
 
     if progress is None:
@@ -126,12 +128,12 @@ def _progress_callback(progress: Any):
     from rich.console import Console
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
-    bar = Progress(TextColumn("cracking"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
+    bar = Progress(TextColumn(label), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
                    console=Console(stderr=True), transient=True)
-    task = bar.add_task("cracking", total=None)
+    task = bar.add_task(label, total=total)
 
-    def cb(i: int, total: int) -> None:
-        bar.update(task, completed=i, total=total)
+    def cb(i: int, n: int) -> None:
+        bar.update(task, completed=i, total=n)
 
     return cb, bar
 
@@ -214,7 +216,7 @@ class Simulation:
         terminal, True always, False never; a callable gets (iteration, total) per iteration.
         ``frames=K`` captures the crack state every K iterations (and the last) for the
         animation (Fig. 8.6) that ``result().save()`` writes."""
-        cb, ctx = _progress_callback(progress)
+        cb, ctx = progress_callback(progress)
         with ctx:
             if not frames:
                 self._stepper.run(cb)

@@ -107,16 +107,22 @@ fn check_mesh(
 fn read_params(params: Option<&Bound<'_, PyDict>>) -> PyResult<Params> {
     let mut p = Params::default();
     if let Some(d) = params {
-        for (k, v) in d.iter() {
-            let name: String = k.extract()?;
-            let value: f64 = v.extract().map_err(|_| {
-                PyValueError::new_err(format!("parameter '{name}' must be a number, got {v}"))
-            })?;
-            p.set(&name, value)
-                .map_err(|e| PyValueError::new_err(e.to_string()))?;
-        }
+        override_params(&mut p, d)?;
     }
     Ok(p)
+}
+
+/// Sets each {name: number} of `d` on `p`; unknown names and non-numbers are refused.
+fn override_params(p: &mut Params, d: &Bound<'_, PyDict>) -> PyResult<()> {
+    for (k, v) in d.iter() {
+        let name: String = k.extract()?;
+        let value: f64 = v.extract().map_err(|_| {
+            PyValueError::new_err(format!("parameter '{name}' must be a number, got {v}"))
+        })?;
+        p.set(&name, value)
+            .map_err(|e| PyValueError::new_err(e.to_string()))?;
+    }
+    Ok(())
 }
 
 /// A running simulation (see `_core.pyi`).
@@ -199,14 +205,7 @@ impl Simulation {
     /// Changes parameters between iterations (a dict of overrides of the current ones).
     fn set_params(&mut self, params: &Bound<'_, PyDict>) -> PyResult<()> {
         let mut p = self.inner.params.clone();
-        for (k, v) in params.iter() {
-            let name: String = k.extract()?;
-            let value: f64 = v.extract().map_err(|_| {
-                PyValueError::new_err(format!("parameter '{name}' must be a number, got {v}"))
-            })?;
-            p.set(&name, value)
-                .map_err(|e| PyValueError::new_err(e.to_string()))?;
-        }
+        override_params(&mut p, params)?;
         self.inner.set_params(p).map_err(to_py)
     }
 
