@@ -34,6 +34,8 @@ def __getattr__(name):  # lazy: `import crackle` works before the Rust extension
         from crackle.io import load
 
         return load
-    if name in ("presets", "meshes", "params", "io", "crackmap", "simulation", "cli", "analyze", "_core"):
+    if name in ("presets", "meshes", "params", "io", "crackmap", "simulation", "cli", "analyze", "_core",
+                "heuristics", "joints", "post", "render", "textures", "animation", "export", "bench",
+                "gallery", "selection", "repair", "looks"):
         return importlib.import_module(f"crackle.{name}")
     raise AttributeError(f"module 'crackle' has no attribute {name!r}")
