@@ -106,3 +106,16 @@ def test_seed_changes_mud_and_repeats_exactly(plane):
     c = run(small, cfg, seed=4)
     assert np.array_equal(a["edges"], b["edges"]) and np.array_equal(a["face_stress"], b["face_stress"])
     assert not np.array_equal(a["edges"], c["edges"])
+
+
+def test_same_seed_same_ply_bytes_with_one_and_two_threads(tmp_path):
+    cfg = presets.load("mud")
+    mesh = meshes.plane(triangles=4000)
+    out = []
+    for threads in (1, 2):
+        sim = crackle.Simulation(mesh, cfg, seed=5, threads=threads)
+        sim.run(progress=False)
+        d = tmp_path / f"t{threads}"
+        sim.result().save(d)
+        out.append((d / "cracked.ply").read_bytes())
+    assert len(out[0]) > 10000 and out[0] == out[1]
