@@ -240,7 +240,9 @@ def test_run_curl_obj_frames_and_finish(tmp_path):
     assert r.exit_code == 0, r.output
     names = set(os.listdir(tmp_path))
     assert {"curled.ply", "underlayer.glb", "widened.obj", "animation.gif"} <= names
-    assert sorted(os.listdir(tmp_path / "frames")) == [f"frame_{k:04d}.png" for k in range(5)]  # 0 5 10 15 20
+    # 0 5 10 15 20, and one more for the finished state: the mud preset finishes (§6.4)
+    extra = 1 if crackle.presets.load("mud").get("finish") else 0
+    assert sorted(os.listdir(tmp_path / "frames")) == [f"frame_{k:04d}.png" for k in range(5 + extra)]
     assert invoke("run", SMALL, "--frames", "0", "--out", tmp_path / "x").exit_code == 2
     if hasattr(core.Simulation, "finish"):
         r = invoke("run", SMALL, "--set", "iterations=20", "--finish", "--out", tmp_path / "f")

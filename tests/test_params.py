@@ -209,3 +209,12 @@ def test_mud_preset_follows_fig_5_4(core):
     assert p["propagation"] == 0.85
     assert p["initial_shrinkage"] > p["toughness"] and p["shrinkage_rate"] == 0.0
     assert cfg["fixed"] == [{"where": "boundary"}]
+
+
+def test_finish_is_a_recorded_boolean(core):
+    assert params.resolve("mud")["finish"] is True  # Fig. 5.4 was finished (§6.4)
+    assert "must be true or false" in error_of(params.check_config, {"finish": "yes"})
+    from crackle import io
+
+    d = io.params_dict(params.resolve("mud"), 0, "builtin:plane", 1.0)
+    assert d["finish"] is True

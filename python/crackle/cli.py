@@ -81,7 +81,9 @@ def run_job(mesh: Optional[str], preset: Optional[str], params_file: Optional[Pa
     if frames is not None and frames < 1:
         raise CrackleError(f"--frames must be at least 1, got {frames}")
     sim.run(frames=frames)
-    if finish:
+    if finish or config.get("finish"):
+        # recorded in params.toml, so that --params re-runs it
+        sim.config["finish"] = True
         sim.finish()
     result = sim.result()
     result.save(out_dir, curl=curl, obj=obj)

@@ -359,6 +359,8 @@ def params_dict(config: Mapping[str, Any], seed: int, mesh: str, scale: float | 
     if mesh:  # arrays passed from Python have no source to record
         out["mesh"] = mesh
     out["seed"] = int(seed)
+    if config.get("finish"):
+        out["finish"] = True
     if scale is not None:
         out["scale"] = float(scale)
     out["version"] = __version__

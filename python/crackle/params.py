@@ -26,7 +26,7 @@ from typing import Any, Iterable, Mapping
 from crackle import CrackleError
 
 #: top-level keys of a preset (DESIGN §4)
-PRESET_KEYS = ("name", "figure", "description", "mesh", "params", "stress", "fixed", "stages", "sets")
+PRESET_KEYS = ("name", "figure", "description", "mesh", "finish", "params", "stress", "fixed", "stages", "sets")
 #: extra top-level keys that a written ``params.toml`` records
 RECORD_KEYS = ("preset", "seed", "scale", "version")
 TOP_KEYS = PRESET_KEYS + RECORD_KEYS
@@ -137,6 +137,10 @@ def check_config(data: Mapping[str, Any], where: str = "", specs_=None) -> dict[
             if isinstance(value, bool) or not isinstance(value, (int, float)):
                 raise CrackleError(f"'scale'{at} must be a number, got {value!r}")
             out[key] = float(value)
+        elif key == "finish":
+            if not isinstance(value, bool):
+                raise CrackleError(f"'finish'{at} must be true or false (finishing, §6.4), got {value!r}")
+            out[key] = value
     return out
 
 
@@ -269,6 +273,8 @@ def finish(data: Mapping[str, Any], specs_=None) -> dict[str, Any]:
         out["preset"] = data["preset"]
     if "seed" in data:
         out["seed"] = data["seed"]
+    if "finish" in data:
+        out["finish"] = data["finish"]
     params = defaults(specs_)
     params.update(data.get("params", {}))
     out["params"] = params

@@ -101,7 +101,8 @@ impl Simulation {
         c.insert("crack_edges", r.edges.len() as u64);
         c.insert("crack_events", self.crack_events);
         c.insert("noops", self.noops);
-        c.insert("iterations", self.iteration as u64);
+        c.insert("iterations", (self.iteration - self.finish_rounds) as u64);
+        c.insert("finish_rounds", self.finish_rounds as u64);
         c.insert("joint_sets", self.set as u64 + 1);
         c.insert("tips", r.tips.len() as u64);
         c.insert("relax_tri_steps", self.timings.relax_tri_steps);

@@ -167,6 +167,9 @@ pub struct Simulation {
     pub done: bool,
     pub crack_events: u64,
     pub noops: u64,
+    /// Rounds of finishing (§6.4) run; they advance `iteration` (crack tags stay in time
+    /// order) but are not iterations of the run proper.
+    pub finish_rounds: u32,
     pub triangles_in: usize,
     pub stability_dt: f64,
     pub warnings: Vec<String>,
@@ -322,6 +325,7 @@ impl Simulation {
             done: false,
             crack_events: 0,
             noops: 0,
+            finish_rounds: 0,
             stability_dt: f64::INFINITY,
             warnings: Vec::new(),
             timings: Timings::default(),
@@ -851,6 +855,7 @@ impl Simulation {
             self.timings.crack += t0.elapsed().as_secs_f64();
             self.relax_phase();
             self.iteration += 1;
+            self.finish_rounds += 1;
             rounds += 1;
         }
         self.refresh_all();
