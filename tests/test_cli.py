@@ -24,15 +24,9 @@ def invoke(*args):
     return runner.invoke(cli.app, [str(a) for a in args])
 
 
-def has_core():
-    try:
-        importlib.import_module("crackle._core")
-        return True
-    except ImportError:
-        return False
+from conftest import needs_core  # noqa: E402
 
 
-needs_core = pytest.mark.skipif(not has_core(), reason="the Rust extension crackle._core is not built")
 
 
 def assert_clean_error(r, *words):

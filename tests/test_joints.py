@@ -2,7 +2,6 @@
 T-junctions measured on the network, widening of every set, the [[sets]] format, and
 reproducibility from params.toml."""
 
-import importlib
 import json
 
 import numpy as np
@@ -12,15 +11,10 @@ from crackle import CrackleError, joints
 from crackle import params as P
 
 
-def has_core():
-    try:
-        importlib.import_module("crackle._core")
-        return True
-    except ImportError:
-        return False
+from conftest import needs_core
 
 
-pytestmark = pytest.mark.skipif(not has_core(), reason="the Rust extension crackle._core is not built")
+pytestmark = needs_core
 
 SMALL = "builtin:plane?triangles=4000"
 

@@ -220,8 +220,9 @@ def write_mp4(path: Path, images: Sequence[Any], fps: int = 12) -> Path | None:
         import imageio_ffmpeg  # noqa: F401
     except ImportError:
         return None
-    tmp = path.with_name(f".{path.stem}.{os.getpid()}.tmp.mp4")
-    try:
+    from crackle.io import atomic_path
+
+    with atomic_path(path, suffix=".mp4") as tmp:
         writer = imageio.get_writer(tmp, fps=fps, codec="libx264", quality=8, macro_block_size=16,
                                     ffmpeg_log_level="error", output_params=["-pix_fmt", "yuv420p"])
         try:
@@ -232,11 +233,4 @@ def write_mp4(path: Path, images: Sequence[Any], fps: int = 12) -> Path | None:
                 writer.append_data(np.asarray(images[-1]))
         finally:
             writer.close()
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except FileNotFoundError:
-            pass
-        raise
     return path

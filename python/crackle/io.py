@@ -16,6 +16,7 @@ and its bytes depend only on the result: no timestamps, no varying comments.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import time
@@ -122,24 +123,29 @@ def merge_duplicate_vertices(vertices: np.ndarray, faces: np.ndarray) -> tuple[n
 # --------------------------------------------------------------------------- atomic writes
 
 
-def atomic_write(path: str | os.PathLike, data: bytes | str) -> Path:
-    """Writes ``data`` to ``path`` through a temporary file in the same folder + os.replace."""
+@contextlib.contextmanager
+def atomic_path(path: str | os.PathLike, suffix: str = ""):
+    """Yields a temporary path beside ``path`` (``.NAME.PID.tmp`` + ``suffix``, for writers that
+    choose a format by extension); on success it replaces ``path``, on any error it is removed,
+    so a reader never sees a half-written file."""
     path = Path(path)
-    if isinstance(data, str):
-        data = data.encode("utf-8")
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o666)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp{suffix}")
     try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
+        yield tmp
         os.replace(tmp, path)
     except BaseException:
-        try:
-            os.unlink(tmp)
-        except FileNotFoundError:
-            pass
+        tmp.unlink(missing_ok=True)
         raise
-    return path
+
+
+def atomic_write(path: str | os.PathLike, data: bytes | str) -> Path:
+    """Writes ``data`` to ``path`` atomically (see :func:`atomic_path`)."""
+    if isinstance(data, str):
+        data = data.encode("utf-8")
+    with atomic_path(path) as tmp:
+        with open(tmp, "wb") as f:
+            f.write(data)
+    return Path(path)
 
 
 def remove_stale_temporaries(folder: Path) -> None:

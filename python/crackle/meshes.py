@@ -32,7 +32,6 @@ import difflib
 import hashlib
 import math
 import os
-import tempfile
 import warnings
 from dataclasses import dataclass
 from pathlib import Path
@@ -888,17 +887,10 @@ def _cache_store(mesh: Mesh) -> None:
         return
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=".tmp-", suffix=".npz")
-        try:
-            with os.fdopen(fd, "wb") as fh:
-                np.savez(fh, vertices=mesh.vertices, faces=mesh.faces, source=np.array(mesh.source))
-            os.replace(tmp, path)
-        except BaseException:
-            try:
-                os.unlink(tmp)
-            except OSError:
-                pass
-            raise
+        from crackle.io import atomic_path
+
+        with atomic_path(path, suffix=".npz") as tmp, open(tmp, "wb") as fh:
+            np.savez(fh, vertices=mesh.vertices, faces=mesh.faces, source=np.array(mesh.source))
     except OSError:  # unwritable cache: build every time, never fail
         pass
 
