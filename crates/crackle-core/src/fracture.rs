@@ -21,6 +21,20 @@ pub struct CrackSettings {
     pub edge_snap: f64,
 }
 
+impl From<&crate::params::Params> for CrackSettings {
+    /// The settings a run's parameters give (τ, α, boost, θ₁, θ₂, far-end snap).
+    fn from(p: &crate::params::Params) -> Self {
+        CrackSettings {
+            tau: p.toughness,
+            alpha: p.propagation,
+            boost: p.residual_boost,
+            cos_snap: p.snap_angle.to_radians().cos(),
+            cos_back: p.backcrack_angle.to_radians().cos(),
+            edge_snap: p.edge_snap,
+        }
+    }
+}
+
 /// What a crack event did.
 #[derive(Clone, Debug, PartialEq)]
 pub enum Event {

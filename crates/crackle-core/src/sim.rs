@@ -392,15 +392,7 @@ impl Simulation {
     }
 
     fn settings(&self) -> CrackSettings {
-        let p = &self.params;
-        CrackSettings {
-            tau: p.toughness,
-            alpha: p.propagation,
-            boost: p.residual_boost,
-            cos_snap: p.snap_angle.to_radians().cos(),
-            cos_back: p.backcrack_angle.to_radians().cos(),
-            edge_snap: p.edge_snap,
-        }
+        CrackSettings::from(&self.params)
     }
 
     fn ensure_csr(&mut self) {

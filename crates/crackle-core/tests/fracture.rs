@@ -7,11 +7,7 @@ use crackle_core::{testing, Params, Simulation};
 fn settings() -> CrackSettings {
     CrackSettings {
         tau: 0.1,
-        alpha: 0.5,
-        boost: 0.0,
-        cos_snap: 15f64.to_radians().cos(),
-        cos_back: 25f64.to_radians().cos(),
-        edge_snap: 0.2,
+        ..CrackSettings::from(&Params::default())
     }
 }
 

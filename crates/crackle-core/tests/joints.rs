@@ -129,11 +129,7 @@ fn junctions(r: &SimResult) -> (usize, usize) {
 fn random_event(sim: &mut Simulation, rng: &mut rand_pcg::Pcg64, set: u32, i: u32) -> bool {
     let s = CrackSettings {
         tau: 0.0,
-        alpha: 0.5,
-        boost: 0.0,
-        cos_snap: 15f64.to_radians().cos(),
-        cos_back: 25f64.to_radians().cos(),
-        edge_snap: 0.2,
+        ..CrackSettings::from(&Params::default())
     };
     let n = rng.gen_range(0..sim.mesh.n_vertices()) as u32;
     let normal = vertex_normal(&sim.mesh, n);

@@ -214,11 +214,7 @@ fn random_cracks(
     let mut rng = rand_pcg::Pcg64::seed_from_u64(seed);
     let s = CrackSettings {
         tau: 0.0,
-        alpha: 0.5,
-        boost: 0.0,
-        cos_snap: 15f64.to_radians().cos(),
-        cos_back: 25f64.to_radians().cos(),
-        edge_snap: 0.2,
+        ..CrackSettings::from(&Params::default())
     };
     let (mut cracked, mut noop) = (0, 0);
     for i in 0..events {
