@@ -478,13 +478,6 @@ impl Simulation {
                 };
             });
         });
-        if std::env::var_os("CRACKLE_DEBUG").is_some() {
-            eprintln!(
-                "refresh: {} of {} faces changed",
-                changed.iter().filter(|c| **c).count(),
-                nf
-            );
-        }
         snap.resize(nf, [0.0; 3]);
         for (f, ch) in changed.iter().enumerate() {
             if *ch {
