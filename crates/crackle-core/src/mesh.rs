@@ -486,16 +486,6 @@ impl Mesh {
         self.outgoing(a).find(|&h| self.head(h) == b)
     }
 
-    /// The other crack sides and boundary half-edges touching v: incoming boundary half-edge
-    /// of v's fan (the one before `out[v]`), if v is a boundary vertex.
-    pub fn incoming_boundary(&self, v: u32) -> Option<u32> {
-        if !self.is_boundary_vertex(v) {
-            return None;
-        }
-        let last = self.outgoing(v).last()?;
-        Some(prev(last))
-    }
-
     // ---------------------------------------------------------------- mutations
 
     /// True if `split_edge(h, t)` is allowed: t strictly inside (0, 1).

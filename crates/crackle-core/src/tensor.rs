@@ -1,6 +1,6 @@
 //! Small symmetric tensors: 2×2 stress in a triangle's frame, 3×3 separation tensors.
 
-use crate::mesh::{dot, norm};
+use crate::mesh::norm;
 
 /// Symmetric 2×2 `[xx, xy, yy]` in a triangle's basis E (stress σ, tension positive).
 pub type Sym2 = [f64; 3];
@@ -110,20 +110,6 @@ pub fn bilinear(t: &Sym3, a: &[f64; 3], b: &[f64; 3]) -> f64 {
         + a[2] * (xz * b[0] + yz * b[1] + zz * b[2])
 }
 
-/// Quadratic form nᵀ A n.
-pub fn quad(a: &Sym3, n: &[f64; 3]) -> f64 {
-    let [xx, xy, xz, yy, yz, zz] = *a;
-    xx * n[0] * n[0]
-        + yy * n[1] * n[1]
-        + zz * n[2] * n[2]
-        + 2.0 * (xy * n[0] * n[1] + xz * n[0] * n[2] + yz * n[1] * n[2])
-}
-
-#[allow(dead_code)]
-pub(crate) fn unit_check(v: &[f64; 3]) -> bool {
-    (dot(v, v) - 1.0).abs() < 1e-9
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -155,7 +141,7 @@ mod tests {
                 "{c:?} {} {l}",
                 max_eigenvalue(&c)
             );
-            assert!((quad(&c, &v) - l).abs() < 1e-9);
+            assert!((bilinear(&c, &v, &v) - l).abs() < 1e-9);
         }
     }
 }
