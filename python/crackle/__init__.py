@@ -15,9 +15,7 @@ _os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 __version__ = "0.1.0"
 
 
-class CrackleError(ValueError):
-    """An error found in Python (bad input file, unknown parameter, bad value).
-    Errors found by the Rust core arrive as ValueError / RuntimeError with its message."""
+from crackle.base.errors import CrackleError  # noqa: E402  (one error family, core errors included)
 
 
 __all__ = ["CrackleError", "Simulation", "Result", "load", "presets", "meshes", "params", "__version__"]

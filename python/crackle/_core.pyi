@@ -1,8 +1,9 @@
 """Type stub for the Rust extension `crackle._core` (crates/crackle-py).
 
 This is the contract between the Rust core and the Python package. All arrays are numpy.
-Errors raised by the core arrive as `ValueError` (bad input: mesh, parameters) or
-`RuntimeError` (a simulation that went numerically wrong); the message names the problem.
+Errors raised by the core are `crackle.base.errors` classes: `MeshError`, `ParamError`,
+`InputError` (all `CrackleError`, a `ValueError`) for bad input and `SimulationError` (also a
+`RuntimeError`) for a run that went numerically wrong; the message names the problem.
 """
 
 from typing import Callable, Optional, TypedDict
@@ -28,6 +29,10 @@ def triad_bandwidth(n: int = 1 << 24, reps: int = 5, threads: int = 0) -> float:
 
 #: bytes the relaxation kernel must move per triangle-step (the bench's byte model)
 RELAX_BYTES_PER_TRI_STEP: float
+#: the mean edge length of the mesh in simulation units (the core scales every mesh to it)
+MEAN_EDGE: float
+#: the most joint sets one run can hold (the top level and MAX_SETS - 1 [[sets]])
+MAX_SETS: int
 
 class MeshReport(TypedDict):
     vertices_in: int

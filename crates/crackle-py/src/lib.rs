@@ -7,13 +7,41 @@ use numpy::ndarray::Array2;
 use numpy::{IntoPyArray, PyReadonlyArray1, PyReadonlyArray2};
 use pyo3::exceptions::{PyRuntimeError, PyValueError};
 use pyo3::prelude::*;
-use pyo3::types::{PyDict, PyList};
+use pyo3::types::{PyDict, PyList, PyType};
+
+/// An exception of crackle's one error family (`crackle.base.errors`: `MeshError`,
+/// `ParamError`, `InputError`, `SimulationError`, all `CrackleError`s), falling back to
+/// ValueError / RuntimeError where the package is not importable (a bare `_core`).
+fn crackle_err(class: &str, msg: String) -> PyErr {
+    Python::with_gil(|py| {
+        let cls = py
+            .import_bound("crackle.base.errors")
+            .and_then(|m| m.getattr(class))
+            .and_then(|c| c.downcast_into::<PyType>().map_err(PyErr::from));
+        match cls {
+            Ok(c) => PyErr::from_type_bound(c, msg),
+            Err(_) if class == "SimulationError" => PyRuntimeError::new_err(msg),
+            Err(_) => PyValueError::new_err(msg),
+        }
+    })
+}
 
 fn to_py(e: Error) -> PyErr {
-    match e {
-        Error::Numeric(s) => PyRuntimeError::new_err(s),
-        other => PyValueError::new_err(other.to_string()),
-    }
+    let class = match e {
+        Error::Mesh(_) => "MeshError",
+        Error::Param(_) => "ParamError",
+        Error::Input(_) => "InputError",
+        Error::Numeric(_) => "SimulationError",
+    };
+    crackle_err(class, e.to_string())
+}
+
+fn mesh_err(msg: String) -> PyErr {
+    crackle_err("MeshError", msg)
+}
+
+fn param_err(msg: String) -> PyErr {
+    crackle_err("ParamError", msg)
 }
 
 fn read_mesh(
@@ -22,7 +50,7 @@ fn read_mesh(
 ) -> PyResult<(Vec<[f64; 3]>, Vec<[i64; 3]>)> {
     let v = vertices.as_array();
     if v.ncols() != 3 {
-        return Err(PyValueError::new_err(format!(
+        return Err(mesh_err(format!(
             "vertices must have shape (n, 3), got {:?}",
             v.shape()
         )));
@@ -31,10 +59,10 @@ fn read_mesh(
     let f = np.call_method1("asarray", (faces, "int64"))?;
     let f: PyReadonlyArray2<'_, i64> = f
         .extract()
-        .map_err(|_| PyValueError::new_err("faces must be a 2-D integer array of shape (m, 3)"))?;
+        .map_err(|_| mesh_err("faces must be a 2-D integer array of shape (m, 3)".into()))?;
     let f = f.as_array();
     if f.ncols() != 3 {
-        return Err(PyValueError::new_err(format!(
+        return Err(mesh_err(format!(
             "faces must have shape (m, 3) (triangles only), got {:?}",
             f.shape()
         )));
@@ -116,11 +144,10 @@ fn read_params(params: Option<&Bound<'_, PyDict>>) -> PyResult<Params> {
 fn override_params(p: &mut Params, d: &Bound<'_, PyDict>) -> PyResult<()> {
     for (k, v) in d.iter() {
         let name: String = k.extract()?;
-        let value: f64 = v.extract().map_err(|_| {
-            PyValueError::new_err(format!("parameter '{name}' must be a number, got {v}"))
-        })?;
-        p.set(&name, value)
-            .map_err(|e| PyValueError::new_err(e.to_string()))?;
+        let value: f64 = v
+            .extract()
+            .map_err(|_| param_err(format!("parameter '{name}' must be a number, got {v}")))?;
+        p.set(&name, value).map_err(|e| param_err(e.to_string()))?;
     }
     Ok(())
 }
@@ -222,10 +249,13 @@ impl Simulation {
     fn add_stress(&mut self, tensors: PyReadonlyArray2<'_, f64>) -> PyResult<()> {
         let a = tensors.as_array();
         if a.ncols() != 6 {
-            return Err(PyValueError::new_err(format!(
-                "stress tensors must have shape (n_faces, 6), got {:?}",
-                a.shape()
-            )));
+            return Err(crackle_err(
+                "InputError",
+                format!(
+                    "stress tensors must have shape (n_faces, 6), got {:?}",
+                    a.shape()
+                ),
+            ));
         }
         let t: Vec<[f64; 6]> = a
             .rows()
@@ -322,7 +352,10 @@ impl Simulation {
     }
 
     fn validate(&self) -> PyResult<()> {
-        self.inner.mesh.validate().map_err(PyRuntimeError::new_err)
+        self.inner
+            .mesh
+            .validate()
+            .map_err(|e| crackle_err("SimulationError", e))
     }
 
     fn result(&self, py: Python<'_>) -> PyResult<PyObject> {
@@ -380,6 +413,9 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(param_specs, m)?)?;
     m.add_function(wrap_pyfunction!(check_mesh, m)?)?;
     m.add_function(wrap_pyfunction!(triad_bandwidth, m)?)?;
+    // Constants Python needs; the package reads them here instead of copying them.
+    m.add("MEAN_EDGE", crackle_core::sim::SIM_MEAN_EDGE)?;
+    m.add("MAX_SETS", crackle_core::joints::MAX_SETS)?;
     m.add(
         "RELAX_BYTES_PER_TRI_STEP",
         crackle_core::bench::RELAX_BYTES_PER_TRI_STEP,

@@ -1,0 +1,2 @@
+"""The bottom layer: errors, atomic files, geometry helpers, suggestions, progress.
+Imports nothing else of crackle."""
