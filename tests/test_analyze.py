@@ -1,6 +1,6 @@
 """Known-answer tests for `crackle analyze`: networks built here (square grid, brick, honeycomb,
 Voronoi), their jagged versions (each edge subdivided and wiggled at the "mesh" scale), the same
-networks drawn into images, and the CLI (`register`).
+networks drawn into images, and the CLI (`crackle.cli.analyze.register`).
 
 Tolerances, and why:
 * smooth networks: exact counts; lengths and areas to 1e-9 (pure geometry);
@@ -22,10 +22,11 @@ import numpy as np
 import pytest
 
 try:
-    import crackle.analyze as A
+    import crackle.analysis.network as A
 except ImportError:  # running from a checkout without `maturin develop`
     sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "python"))
-    import crackle.analyze as A
+    import crackle.analysis.network as A
+from crackle.cli import analyze as analyze_cli  # noqa: E402
 
 
 # ----------------------------------------------------------------------------- builders
@@ -533,7 +534,7 @@ def cli():
     from typer.testing import CliRunner
 
     app = typer.Typer()
-    A.register(app)
+    analyze_cli.register(app)
     runner = CliRunner()
     return lambda *args: runner.invoke(app, [str(a) for a in args])
 
@@ -579,4 +580,4 @@ def test_cli_errors(tmp_path, cli):
         assert r.exit_code == 2, (args, r.output)
         text = r.output if "error:" in r.output else getattr(r, "stderr", "")
         lines = [ln for ln in text.splitlines() if ln.strip()]
-        assert len(lines) == 1 and lines[0].startswith("error: ") and "Traceback" not in text, text
+        assert len(lines) == 1 and lines[0].startswith("crackle: error: ") and "Traceback" not in text, text

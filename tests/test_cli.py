@@ -1,6 +1,8 @@
 """The crackle command line: errors (exit 2, one message, no traceback), presets, and end to end
 runs over the Rust core (those are skipped until it is built)."""
 
+import crackle.outputs.folder
+import crackle.outputs.ply
 import importlib
 import json
 import os
@@ -12,7 +14,7 @@ import types
 import pytest
 from typer.testing import CliRunner
 
-from crackle import cli, io
+import crackle.cli.main as cli
 
 runner = CliRunner()
 SMALL = "builtin:plane?triangles=2000"
@@ -72,13 +74,13 @@ def test_python_dash_m_crackle_runs_the_cli():
 
 
 def test_a_broken_analysis_module_does_not_break_the_cli(monkeypatch, capsys):
-    broken = types.ModuleType("crackle.analyze")
+    broken = types.ModuleType("crackle.cli.analyze")
 
     def register(app):
         raise RuntimeError("boom")
 
     broken.register = register
-    monkeypatch.setitem(sys.modules, "crackle.analyze", broken)
+    monkeypatch.setitem(sys.modules, "crackle.cli.analyze", broken)
     try:
         fresh = importlib.reload(cli)
         assert "analysis commands unavailable" in capsys.readouterr().err
@@ -90,7 +92,7 @@ def test_a_broken_analysis_module_does_not_break_the_cli(monkeypatch, capsys):
 
 
 def test_analysis_commands_are_registered_when_the_module_provides_them(monkeypatch):
-    mod = types.ModuleType("crackle.analyze")
+    mod = types.ModuleType("crackle.cli.analyze")
 
     def register(app):
         @app.command("analyze")
@@ -98,7 +100,7 @@ def test_analysis_commands_are_registered_when_the_module_provides_them(monkeypa
             print("analysed")
 
     mod.register = register
-    monkeypatch.setitem(sys.modules, "crackle.analyze", mod)
+    monkeypatch.setitem(sys.modules, "crackle.cli.analyze", mod)
     try:
         fresh = importlib.reload(cli)
         r = runner.invoke(fresh.app, ["analyze"])
@@ -161,7 +163,7 @@ def first_run(tmp_path_factory):
 @needs_core
 def test_run_writes_all_files(first_run):
     out, r = first_run
-    assert sorted(os.listdir(out)) == sorted(io.OUTPUT_FILES)
+    assert sorted(os.listdir(out)) == sorted(crackle.outputs.folder.OUTPUT_FILES)
     summary = json.loads((out / "summary.json").read_text())
     assert summary["seed"] == 5 and summary["preset"] == "mud"
     assert summary["counts"]["iterations"] <= 12 and summary["counts"]["triangles_in"] == 2000
@@ -174,7 +176,7 @@ def test_run_writes_all_files(first_run):
     assert params["seed"] == 5 and params["mesh"].startswith("builtin:plane") and params["scale"] > 0
     cracks = json.loads((out / "cracks.json").read_text())
     assert len(cracks["edges"]) == summary["counts"]["crack_edges"]
-    ply = io.read_ply(out / "cracked.ply")
+    ply = crackle.outputs.ply.read_ply(out / "cracked.ply")
     assert len(ply["face"]) == summary["counts"]["triangles_out"]
     assert str(summary["counts"]["crack_edges"]) in r.stdout
 
@@ -203,11 +205,11 @@ def test_default_output_folder_is_named_after_the_preset(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     r = invoke("run", SMALL, "--set", "iterations=2")
     assert r.exit_code == 0, r.output
-    assert sorted(os.listdir(tmp_path / "crackle-out" / "mud")) == sorted(io.OUTPUT_FILES)
+    assert sorted(os.listdir(tmp_path / "crackle-out" / "mud")) == sorted(crackle.outputs.folder.OUTPUT_FILES)
 
 
 def test_a_missing_analysis_module_is_silent(monkeypatch, capsys):
-    monkeypatch.setitem(sys.modules, "crackle.analyze", None)  # import raises ModuleNotFoundError
+    monkeypatch.setitem(sys.modules, "crackle.cli.analyze", None)  # import raises ModuleNotFoundError
     try:
         fresh = importlib.reload(cli)
         assert capsys.readouterr().err == ""

@@ -5,7 +5,8 @@ import numpy as np
 import pytest
 
 import crackle
-from crackle import meshes, presets
+from crackle.mesh import meshes
+from crackle.config import presets
 
 from netstats import measures
 
@@ -63,7 +64,7 @@ def mud():
 
 
 def test_mud_fills_the_plane_with_cells_meeting_at_t_junctions(mud):
-    from crackle.analyze import analyze_network
+    from crackle.analysis.network import analyze_network
 
     s = analyze_network(mud)
     assert mud["counts"]["crack_events"] > 2000

@@ -1,17 +1,26 @@
 """Each stress heuristic (crackle.heuristics, thesis §4.2) at a few triangles against values
 computed by hand, how the core takes the tensors, stages, and the checks of the tables."""
 
+import crackle.base.geometry
+import crackle.config.schema
+import crackle.mesh.curvature
+import crackle.mesh.surface
+import crackle.sim.driver
+import crackle.sim.images
+import crackle.sim.stress
 import math
 
 import numpy as np
 import pytest
 
 import crackle
-from crackle import CrackleError, heuristics as H, meshes, params
+from crackle.base.errors import CrackleError
+from crackle.mesh import meshes
+from crackle.config import params
 
 
 def sym(T):
-    return H.unpack(np.atleast_2d(T))[0]
+    return crackle.base.geometry.unpack(np.atleast_2d(T))[0]
 
 
 # --- the heuristics ----------------------------------------------------------------------------
@@ -19,29 +28,29 @@ def sym(T):
 
 def test_shrinkage_is_c_times_the_plane_identity():
     n = np.array([[0.0, 0.0, 1.0], [0.0, math.sqrt(0.5), math.sqrt(0.5)]])
-    T = H.shrinkage(n, 0.4)
+    T = crackle.sim.stress.shrinkage(n, 0.4)
     assert np.allclose(sym(T[0]), 0.4 * np.diag([1.0, 1.0, 0.0]))
     # tilted 45° about x: I - n n^T = [[1,0,0],[0,.5,-.5],[0,-.5,.5]]
     assert np.allclose(sym(T[1]), 0.4 * np.array([[1, 0, 0], [0, 0.5, -0.5], [0, -0.5, 0.5]]))
 
 
 def test_direction_is_s_d_dT_and_directions_add():
-    T = H.direction(2, [[2.0, 0.0, 0.0]], [0.6])  # the direction is normalised
+    T = crackle.sim.stress.direction(2, [[2.0, 0.0, 0.0]], [0.6])  # the direction is normalised
     assert np.allclose(sym(T[1]), np.diag([0.6, 0.0, 0.0]))
-    T = H.direction(1, [[1, 0, 0], [0, 1, 0]], [0.5, 0.2])
+    T = crackle.sim.stress.direction(1, [[1, 0, 0], [0, 1, 0]], [0.5, 0.2])
     assert np.allclose(sym(T[0]), np.diag([0.5, 0.2, 0.0]))
-    T = H.direction(1, [[1, 1, 0]], [1.0])
+    T = crackle.sim.stress.direction(1, [[1, 1, 0]], [1.0])
     assert np.allclose(sym(T[0]), [[0.5, 0.5, 0], [0.5, 0.5, 0], [0, 0, 0]])
 
 
 def test_concentric_stress_follows_the_rings():
     c = np.array([[0.5, 0.0, 0.0], [0.0, 0.3, 7.0], [0.0, 0.0, 1.0]])
-    T = H.concentric(c, [0, 0, 0], [0, 0, 1], 0.6)
+    T = crackle.sim.stress.concentric(c, [0, 0, 0], [0, 0, 1], 0.6)
     assert np.allclose(sym(T[0]), np.diag([0.0, 0.6, 0.0]))  # at +x the ring runs along y
     assert np.allclose(sym(T[1]), np.diag([0.6, 0.0, 0.0]))  # at +y along x (height does not matter)
     assert np.allclose(T[2], 0.0)  # on the axis: nothing
     # power 1: the hoop stress grows linearly from the axis to the reach
-    T = H.concentric(c, [0, 0, 0], [0, 0, 1], 0.6, power=1.0, reach=1.0)
+    T = crackle.sim.stress.concentric(c, [0, 0, 0], [0, 0, 1], 0.6, power=1.0, reach=1.0)
     assert np.allclose(sym(T[0]), np.diag([0.0, 0.3, 0.0])) and np.allclose(sym(T[1]), np.diag([0.18, 0, 0]))
 
 
@@ -49,7 +58,7 @@ def test_impact_weights_radial_and_hoop_parts_by_hand():
     r = 0.8
     n = np.array([[0.0, 0.0, 1.0]] * 4)
     c = np.array([[0.4, 0.0, 0.0], [0.0, 0.2, 0.0], [0.8, 0.0, 0.0], [0.0, 0.0, 0.0]])
-    T = H.impact(c, n, [0, 0, 0], r, amount=1.0, hoop=1.25)
+    T = crackle.sim.stress.impact(c, n, [0, 0, 0], r, amount=1.0, hoop=1.25)
     # d = r/2: w = 2 cos(pi/4) = sqrt 2; v_rad = sqrt2 x, v_circ = 1.25 sqrt2 y
     assert np.allclose(sym(T[0]), np.diag([2.0, 2 * 1.5625, 0.0]))
     # d = r/4 along y: w = 2 cos(pi/8)
@@ -57,12 +66,12 @@ def test_impact_weights_radial_and_hoop_parts_by_hand():
     assert np.allclose(sym(T[1]), np.diag([1.5625 * w * w, w * w, 0.0]))
     assert np.allclose(T[2], 0.0)  # the falloff reaches zero at r (the corrected eq. 4.10)
     assert np.allclose(T[3], 0.0)  # at the impact point there is no radial direction
-    assert H.impact_weight(np.array([0.0, 0.8, 2.0]), 0.8) == pytest.approx([2.0, 0.0, 0.0], abs=1e-12)
+    assert crackle.sim.stress.impact_weight(np.array([0.0, 0.8, 2.0]), 0.8) == pytest.approx([2.0, 0.0, 0.0], abs=1e-12)
 
 
 def test_image_stress_is_darkness_times_shrinkage():
     n = np.array([[0.0, 0.0, 1.0]] * 2)
-    T = H.image_stress(np.array([1.0, 0.25]), n, 0.8)
+    T = crackle.sim.stress.image_stress(np.array([1.0, 0.25]), n, 0.8)
     assert np.allclose(sym(T[0]), np.diag([0.8, 0.8, 0.0]))
     assert np.allclose(sym(T[1]), np.diag([0.2, 0.2, 0.0]))
 
@@ -70,19 +79,19 @@ def test_image_stress_is_darkness_times_shrinkage():
 def test_image_lookup_planar_projection_and_uvs():
     img = np.ones((2, 2))
     img[:, 0] = 0.0  # left half black
-    uv = H.planar_uv(np.array([[-1.0, -1, 0], [1, 1, 0]]), np.array([[-0.9, 0.0, 0.0], [0.9, 0.5, 0.0]]))
+    uv = crackle.mesh.surface.planar_uv(np.array([[-1.0, -1, 0], [1, 1, 0]]), np.array([[-0.9, 0.0, 0.0], [0.9, 0.5, 0.0]]))
     assert np.allclose(uv, [[0.05, 0.5], [0.95, 0.75]])
-    assert H.sample_image(img, np.array([[0.0, 0.3], [1.0, 0.3]])) == pytest.approx([0.0, 1.0])
+    assert crackle.sim.images.sample_image(img, np.array([[0.0, 0.3], [1.0, 0.3]])) == pytest.approx([0.0, 1.0])
     # rows run top-down: v = 1 is the top row
     img2 = np.zeros((2, 2))
     img2[1, :] = 1.0
-    assert H.sample_image(img2, np.array([[0.5, 1.0], [0.5, 0.0]])) == pytest.approx([0.0, 1.0])
-    letters = H.load_image("builtin:letters")
+    assert crackle.sim.images.sample_image(img2, np.array([[0.5, 1.0], [0.5, 0.0]])) == pytest.approx([0.0, 1.0])
+    letters = crackle.sim.images.load_image("builtin:letters")
     assert letters.shape == (1024, 1024) and 0.1 < (letters < 0.5).mean() < 0.5
     with pytest.raises(CrackleError, match="builtin:letters"):
-        H.load_image("builtin:bricks")
+        crackle.sim.images.load_image("builtin:bricks")
     with pytest.raises(CrackleError, match="not found"):
-        H.load_image("no/such/image.png")
+        crackle.sim.images.load_image("no/such/image.png")
 
 
 def test_normal_cycle_tensor_of_a_fold_by_hand():
@@ -93,18 +102,18 @@ def test_normal_cycle_tensor_of_a_fold_by_hand():
     beta = 0.3
     V = np.array([[-1.0, 0, 0], [1, 0, 0], [0, 1, 0], [0, -math.cos(beta), -math.sin(beta)]])
     F = np.array([[0, 1, 2], [1, 0, 3]])  # both normals: +z for face 0, tilted down for face 1
-    K = H.curvature_tensors(V, F)
-    N, A = H.face_normals(V, F)
+    K = crackle.mesh.curvature.curvature_tensors(V, F)
+    N, A = crackle.base.geometry.face_normals(V, F, areas=True)
     assert np.allclose(N[0], [0, 0, 1])
     k = beta * 2.0 / A.sum()
     assert np.allclose(K[0], np.diag([0.0, k, 0.0]), atol=1e-12)
-    k1, k2, e1, e2 = H.principal_curvatures(K, N)
+    k1, k2, e1, e2 = crackle.mesh.curvature.principal_curvatures(K, N)
     assert k1[0] == pytest.approx(k) and k2[0] == pytest.approx(0.0, abs=1e-12)
     assert abs(e1[0] @ [0, 1, 0]) == pytest.approx(1.0)
     # folded the other way (concave): the same, negative
     V2 = V.copy()
     V2[3, 2] *= -1
-    assert np.allclose(H.curvature_tensors(V2, F)[0], np.diag([0.0, -k, 0.0]), atol=1e-12)
+    assert np.allclose(crackle.mesh.curvature.curvature_tensors(V2, F)[0], np.diag([0.0, -k, 0.0]), atol=1e-12)
 
 
 @pytest.fixture(scope="module")
@@ -115,7 +124,7 @@ def torus():
 def test_curvature_tensors_on_a_torus_match_its_principal_curvatures(torus):
     """R = 1, r = 0.4: around the tube kappa = 1/r = 2.5; along the ring kappa = cos v/(R + r cos v),
     +0.71 on the outer equator, -1.67 on the inner one."""
-    S = H.InputSurface(torus.vertices, torus.faces)
+    S = crackle.mesh.surface.InputSurface(torus.vertices, torus.faces)
     k1, k2 = S.principal()
     c = S.centroids
     cosv = (np.hypot(c[:, 0], c[:, 1]) - 1.0) / 0.4
@@ -123,7 +132,7 @@ def test_curvature_tensors_on_a_torus_match_its_principal_curvatures(torus):
     assert np.median(k1) == pytest.approx(2.5, rel=0.03)
     assert np.median(k2[outer]) == pytest.approx(1 / 1.4, rel=0.08)
     assert np.median(k2[inner]) == pytest.approx(-1 / 0.6, rel=0.08)
-    m = {name: H.curvature_measure(S._K_raw, S.normals, name) for name in
+    m = {name: crackle.mesh.curvature.curvature_measure(S._K_raw, S.normals, name) for name in
          ("frobenius", "sum_squares", "mean_positive", "convex", "max_positive")}
     assert np.median(m["sum_squares"][inner]) == pytest.approx(2.5**2 + (1 / 0.6) ** 2, rel=0.06)
     assert np.median(m["frobenius"][outer]) == pytest.approx(math.hypot(2.5, 1 / 1.4), rel=0.05)
@@ -133,8 +142,8 @@ def test_curvature_tensors_on_a_torus_match_its_principal_curvatures(torus):
     # the dimensionless K the heuristics use: divided by the 95th percentile of ||K||
     assert np.percentile(np.sqrt(np.einsum("nij,nij->n", S.K, S.K)), 95) == pytest.approx(1.0)
     # stress from curvature: k K; its positive part drops the concave ring direction inside
-    T = H.curvature_stress(S.K[inner], S.normals[inner], 0.5, positive=True)
-    Kp = H.unpack(T) / 0.5
+    T = crackle.sim.stress.curvature_stress(S.K[inner], S.normals[inner], 0.5, positive=True)
+    Kp = crackle.base.geometry.unpack(T) / 0.5
     ring = np.cross([0, 0, 1.0], c[inner])
     ring /= np.linalg.norm(ring, axis=1, keepdims=True)
     assert np.allclose(np.einsum("ni,nij,nj->n", ring, Kp, ring), 0.0, atol=1e-3)
@@ -143,9 +152,9 @@ def test_curvature_tensors_on_a_torus_match_its_principal_curvatures(torus):
 
 def test_separation_scale_by_its_percentile():
     m = np.linspace(0.0, 1.0, 101)
-    s = H.separation_scale(m, 2.0, base=0.1)
+    s = crackle.sim.stress.separation_scale(m, 2.0, base=0.1)
     assert s[0] == pytest.approx(0.1) and s[95] == pytest.approx(2.1)
-    assert np.all(H.separation_scale(m, 1.0, base=-0.5) >= 0.0)
+    assert np.all(crackle.sim.stress.separation_scale(m, 1.0, base=-0.5) >= 0.0)
 
 
 # --- how the core takes them -------------------------------------------------------------------
@@ -164,7 +173,7 @@ def test_core_projects_world_tensors_into_each_triangle(torus):
     sim = crackle.Simulation(torus, cfg)
     _, n = sim._sim.face_frames()
     d = np.array([1.0, 2, 3]) / math.sqrt(14)
-    expect = H.project(0.7 * H.outer(d)[0][None, :].repeat(len(n), 0), np.asarray(n))
+    expect = crackle.base.geometry.project(0.7 * crackle.base.geometry.outer(d)[0][None, :].repeat(len(n), 0), np.asarray(n))
     assert np.allclose(world_stress(sim), expect, atol=1e-12)
 
 
@@ -217,7 +226,7 @@ def test_a_pending_stage_keeps_a_quiet_run_going():
 
 def test_separation_scale_reaches_the_core_per_input_vertex(torus):
     cfg = {"params": QUIET, "stress": [{"kind": "scale", "measure": "convex", "amount": 1.0}]}
-    d = H.Driver(H.plan(params.simulation_params(cfg)), torus, cfg)
+    d = crackle.sim.driver.Driver(crackle.sim.driver.plan(params.simulation_params(cfg)), torus, cfg)
     s = d.initial_sep_scale()
     rho = np.hypot(torus.vertices[:, 0], torus.vertices[:, 1])
     assert len(s) == len(torus.vertices)
@@ -232,7 +241,7 @@ def test_current_faces_are_located_in_the_input_face_they_came_from():
     sim.run(progress=False)
     res = sim.result()
     assert res.counts["triangles_out"] > res.counts["triangles_in"]
-    S = H.InputSurface(plane.vertices, plane.faces)
+    S = crackle.mesh.surface.InputSurface(plane.vertices, plane.faces)
     P = res.vertices[res.faces]  # (m, 3, 3)
     f, _ = S.locate(P.mean(axis=1))
     for k in range(3):  # each corner of the current face is inside (or on) the input face
@@ -261,14 +270,14 @@ def test_current_faces_are_located_in_the_input_face_they_came_from():
 ])
 def test_bad_tables_are_refused_with_a_hint(entry, message):
     with pytest.raises(CrackleError, match=message):
-        H.check_entry(entry, "stress.0")
+        crackle.config.schema.check_entry(entry, "stress.0")
 
 
 def test_bad_stages_and_regions_are_refused():
     with pytest.raises(CrackleError, match="after must be"):
-        H.check_stage({"after": -1}, "stages.0")
+        crackle.config.schema.check_stage({"after": -1}, "stages.0")
     with pytest.raises(CrackleError, match="did you mean 'reset_stress'"):
-        H.check_stage({"after": 3, "reset_stres": True}, "stages.0")
+        crackle.config.schema.check_stage({"after": 3, "reset_stres": True}, "stages.0")
     cfg = {"params": QUIET, "stress": [{"kind": "shrinkage", "where": "q > 1"}]}
     with pytest.raises(CrackleError, match="unknown name 'q'"):
         crackle.Simulation(meshes.plane(triangles=2000), cfg)

@@ -1,6 +1,11 @@
 """Writers of the output folder and the mesh loader, on synthetic results of the contract's shape
 (crackle/_core.pyi, Result): no Rust extension needed."""
 
+import crackle.base.files
+import crackle.mesh.read
+import crackle.outputs.folder
+import crackle.outputs.ply
+import crackle.outputs.records
 import json
 import os
 import tomllib
@@ -10,7 +15,8 @@ import pytest
 import trimesh
 from PIL import Image
 
-from crackle import CrackleError, crackmap, io
+from crackle.base.errors import CrackleError
+from crackle.outputs import crackmap
 
 
 def synthetic_result(seed=0):
@@ -54,8 +60,8 @@ CONFIG = {"name": "mud", "figure": "Fig. 5.4", "description": "d", "preset": "mu
 
 def test_ply_round_trip_through_our_reader(tmp_path):
     r = synthetic_result()
-    io.write_ply(tmp_path / "c.ply", r)
-    ply = io.read_ply(tmp_path / "c.ply")
+    crackle.outputs.ply.write_ply(tmp_path / "c.ply", r)
+    ply = crackle.outputs.ply.read_ply(tmp_path / "c.ply")
     assert list(ply) == ["vertex", "face", "crack_edge"]
     v = ply["vertex"]
     assert v.dtype.names == ("x", "y", "z", "origin")
@@ -72,14 +78,14 @@ def test_ply_round_trip_through_our_reader(tmp_path):
 
 def test_ply_is_read_by_trimesh(tmp_path):
     r = synthetic_result()
-    io.write_ply(tmp_path / "c.ply", r)
+    crackle.outputs.ply.write_ply(tmp_path / "c.ply", r)
     m = trimesh.load(tmp_path / "c.ply", process=False)
     assert np.allclose(m.vertices, r["vertices"])
     assert np.array_equal(m.faces, r["faces"])
 
 
 def test_ply_header_is_exactly_the_documented_one():
-    data = io.ply_bytes(synthetic_result())
+    data = crackle.outputs.ply.ply_bytes(synthetic_result())
     header = data[: data.index(b"end_header\n")].decode().splitlines()
     assert header[:2] == ["ply", "format binary_little_endian 1.0"]
     body = [h for h in header if not h.startswith("comment")][2:]
@@ -95,15 +101,15 @@ def test_ply_header_is_exactly_the_documented_one():
 
 
 def test_ply_bytes_are_deterministic_and_follow_the_data():
-    assert io.ply_bytes(synthetic_result(0)) == io.ply_bytes(synthetic_result(0))
-    assert io.ply_bytes(synthetic_result(0)) != io.ply_bytes(synthetic_result(1))
+    assert crackle.outputs.ply.ply_bytes(synthetic_result(0)) == crackle.outputs.ply.ply_bytes(synthetic_result(0))
+    assert crackle.outputs.ply.ply_bytes(synthetic_result(0)) != crackle.outputs.ply.ply_bytes(synthetic_result(1))
 
 
 def test_ply_refuses_inconsistent_arrays():
     r = synthetic_result()
     r["origin"] = r["origin"][:-1]
     with pytest.raises(CrackleError, match="origins"):
-        io.ply_bytes(r)
+        crackle.outputs.ply.ply_bytes(r)
 
 
 # --- atomic writes ------------------------------------------------------------------------
@@ -112,7 +118,7 @@ def test_ply_refuses_inconsistent_arrays():
 def test_atomic_write_replaces_and_leaves_no_temporary_files(tmp_path):
     p = tmp_path / "a.txt"
     p.write_text("old")
-    io.atomic_write(p, "new")
+    crackle.base.files.atomic_write(p, "new")
     assert p.read_text() == "new"
     assert os.listdir(tmp_path) == ["a.txt"]
 
@@ -121,7 +127,7 @@ def test_atomic_write_keeps_the_old_file_when_writing_fails(tmp_path):
     p = tmp_path / "a.txt"
     p.write_text("old")
     with pytest.raises(TypeError):
-        io.atomic_write(p, 12345)  # not bytes: fails while writing the temporary file
+        crackle.base.files.atomic_write(p, 12345)  # not bytes: fails while writing the temporary file
     assert p.read_text() == "old"
     assert os.listdir(tmp_path) == ["a.txt"]
 
@@ -132,7 +138,7 @@ def test_atomic_write_keeps_the_old_file_when_writing_fails(tmp_path):
 def test_cracks_json_content(tmp_path):
     r = synthetic_result()
     r["nodes"][0] = [1 / 3, -0.0, 2.0]
-    io.write_cracks_json(tmp_path / "c.json", r)
+    crackle.outputs.records.write_cracks_json(tmp_path / "c.json", r)
     d = json.loads((tmp_path / "c.json").read_text())
     assert list(d) == ["nodes", "normals", "edges", "tips", "outline", "area", "scale"]
     assert d["nodes"][0] == [0.333333333, 0.0, 2.0]  # 9 significant digits, no -0
@@ -147,26 +153,26 @@ def test_cracks_json_refuses_nan(tmp_path):
     r = synthetic_result()
     r["nodes"][2, 1] = np.nan
     with pytest.raises(CrackleError, match="NaN"):
-        io.write_cracks_json(tmp_path / "c.json", r)
+        crackle.outputs.records.write_cracks_json(tmp_path / "c.json", r)
     assert not (tmp_path / "c.json").exists()
 
 
 def test_params_toml_round_trips_exactly():
-    text = io.params_toml(CONFIG, seed=42, mesh="builtin:plane?triangles=2000&seed=0", scale=1.25)
+    text = crackle.outputs.records.params_toml(CONFIG, seed=42, mesh="builtin:plane?triangles=2000&seed=0", scale=1.25)
     d = tomllib.loads(text)
     assert d["params"] == CONFIG["params"]  # floats exact (1/3 survives)
     assert type(d["params"]["iterations"]) is int
     assert (d["seed"], d["mesh"], d["scale"], d["preset"], d["name"]) == (
         42, "builtin:plane?triangles=2000&seed=0", 1.25, "mud", "mud")
     assert d["stress"] == CONFIG["stress"] and d["version"]
-    assert text == io.params_toml(dict(CONFIG), seed=42, mesh="builtin:plane?triangles=2000&seed=0", scale=1.25)
+    assert text == crackle.outputs.records.params_toml(dict(CONFIG), seed=42, mesh="builtin:plane?triangles=2000&seed=0", scale=1.25)
 
 
 def test_save_writes_the_whole_folder(tmp_path):
     r = synthetic_result()
-    paths = io.save(tmp_path / "out", r, CONFIG, 5, "builtin:x", {"mesh": 0.5, "setup": 0.1, "total": 1.0})
-    assert sorted(paths) == sorted(io.OUTPUT_FILES)
-    assert sorted(os.listdir(tmp_path / "out")) == sorted(io.OUTPUT_FILES)
+    paths = crackle.outputs.folder.save(tmp_path / "out", r, CONFIG, 5, "builtin:x", {"mesh": 0.5, "setup": 0.1, "total": 1.0})
+    assert sorted(paths) == sorted(crackle.outputs.folder.OUTPUT_FILES)
+    assert sorted(os.listdir(tmp_path / "out")) == sorted(crackle.outputs.folder.OUTPUT_FILES)
     s = json.loads((tmp_path / "out" / "summary.json").read_text())
     assert s["counts"] == r["counts"] and s["seed"] == 5 and s["preset"] == "mud" and s["version"]
     secs = s["seconds"]
@@ -175,7 +181,7 @@ def test_save_writes_the_whole_folder(tmp_path):
     assert list(secs) == ["mesh", "setup", "output", "total"]  # phases in order, total last
     assert list(s["counts"]) == list(r["counts"])  # the contract's order
     # same inputs, same bytes (everything except the timings in summary.json)
-    io.save(tmp_path / "again", r, CONFIG, 5, "builtin:x", {"total": 1.0})
+    crackle.outputs.folder.save(tmp_path / "again", r, CONFIG, 5, "builtin:x", {"total": 1.0})
     for name in ("cracked.ply", "cracks.json", "params.toml", "crackmap.png"):
         assert (tmp_path / "out" / name).read_bytes() == (tmp_path / "again" / name).read_bytes(), name
 
@@ -183,7 +189,7 @@ def test_save_writes_the_whole_folder(tmp_path):
 def test_save_into_a_file_path_is_a_clear_error(tmp_path):
     (tmp_path / "f").write_text("x")
     with pytest.raises(CrackleError, match="output"):
-        io.save(tmp_path / "f", synthetic_result(), CONFIG, 0, "builtin:x")
+        crackle.outputs.folder.save(tmp_path / "f", synthetic_result(), CONFIG, 0, "builtin:x")
 
 
 # --- crackmap.png -------------------------------------------------------------------------
@@ -234,7 +240,7 @@ def test_load_obj_merges_exact_duplicates(tmp_path):
     (tmp_path / "soup.obj").write_text(
         "v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 0 0\nv 1 1 0\nv 0 1 0\nf 1 2 3\nf 4 5 6\n"
     )
-    m = io.load(tmp_path / "soup.obj")
+    m = crackle.mesh.read.load(tmp_path / "soup.obj")
     assert m.vertices.shape == (4, 3) and m.faces.shape == (2, 3)
     assert np.array_equal(m.vertices, [[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0]])  # first-occurrence order
     assert np.array_equal(m.faces, [[0, 1, 2], [0, 2, 3]])
@@ -246,7 +252,7 @@ def test_load_other_formats(tmp_path, ext):
     box = trimesh.creation.box()
     path = tmp_path / f"box.{ext}"
     box.export(path)
-    m = io.load(path)
+    m = crackle.mesh.read.load(path)
     assert m.faces.shape == (12, 3) and m.vertices.shape == (8, 3)  # stl's soup merged back
     assert np.allclose(np.sort(m.vertices, axis=0), np.sort(box.vertices, axis=0))
 
@@ -257,16 +263,16 @@ def test_load_refuses_what_is_not_a_triangle_mesh(tmp_path):
         "end_header\n0 0 0\n1 0 0\n0 1 0\n"
     )
     with pytest.raises(CrackleError, match="not a triangle mesh|no triangle|empty"):
-        io.load(tmp_path / "pc.ply")
+        crackle.mesh.read.load(tmp_path / "pc.ply")
     (tmp_path / "empty.obj").write_text("")
     with pytest.raises(CrackleError, match="no triangle|empty"):
-        io.load(tmp_path / "empty.obj")
+        crackle.mesh.read.load(tmp_path / "empty.obj")
     with pytest.raises(CrackleError, match="not found"):
-        io.load(tmp_path / "missing.obj")
+        crackle.mesh.read.load(tmp_path / "missing.obj")
     (tmp_path / "x.dae").write_text("")
     with pytest.raises(CrackleError, match="unsupported"):
-        io.load(tmp_path / "x.dae")
+        crackle.mesh.read.load(tmp_path / "x.dae")
 
 
 def test_params_toml_without_a_mesh_source_names_no_mesh():
-    assert "mesh" not in tomllib.loads(io.params_toml(CONFIG, seed=1, mesh=""))
+    assert "mesh" not in tomllib.loads(crackle.outputs.records.params_toml(CONFIG, seed=1, mesh=""))

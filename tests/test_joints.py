@@ -2,13 +2,15 @@
 T-junctions measured on the network, widening of every set, the [[sets]] format, and
 reproducibility from params.toml."""
 
+import crackle.outputs.ply
 import json
 
 import numpy as np
 import pytest
 
-from crackle import CrackleError, joints
-from crackle import params as P
+from crackle.base.errors import CrackleError
+from crackle.sim import joints
+from crackle.config import params as P
 
 
 from conftest import needs_core
@@ -74,7 +76,7 @@ def test_rock_crosscut_sets_cross_and_rock_interacting_sets_end_on_each_other(cr
 
 
 def test_rock_interacting_preset_makes_t_junctions():
-    from crackle import presets
+    from crackle.config import presets
 
     if "rock-interacting" not in presets.names():
         pytest.skip("no rock-interacting preset")
@@ -90,7 +92,7 @@ def test_rock_interacting_preset_makes_t_junctions():
 
 
 def test_both_sets_widen_and_every_crack_vertex_moves(crosscut):
-    from crackle import post
+    from crackle.outputs import post
 
     _, r = crosscut
     sides = np.asarray(r["crack_sides"])
@@ -135,7 +137,7 @@ def test_result_carries_sets_and_bitmasks(crosscut):
 def test_outputs_record_each_edges_set_and_params_toml_reruns_exactly(tmp_path):
     from typer.testing import CliRunner
 
-    from crackle import cli, io
+    import crackle.cli.main as cli
 
     runner = CliRunner()
     args = ["run", SMALL, "--preset", "rock-crosscut", "--set", "iterations=40", "--seed", "3"]
@@ -147,7 +149,7 @@ def test_outputs_record_each_edges_set_and_params_toml_reruns_exactly(tmp_path):
         assert (tmp_path / "a" / name).read_bytes() == (tmp_path / "b" / name).read_bytes(), name
     cj = json.loads((tmp_path / "a" / "cracks.json").read_text())
     assert {row[2] for row in cj["edges"]} == {0, 1}
-    ply = io.read_ply(tmp_path / "a" / "cracked.ply")
+    ply = crackle.outputs.ply.read_ply(tmp_path / "a" / "cracked.ply")
     assert set(np.unique(ply["crack_edge"]["set"])) == {0, 1}
     saved = P.read_toml(tmp_path / "a" / "params.toml")
     assert saved["sets"][0]["cross"] is True

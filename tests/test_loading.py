@@ -1,6 +1,8 @@
 """Real meshes in: every test mesh loads (repairs reported) or fails with a message naming the
 problem; regular meshes warn; --remesh gives meshes the core accepts; the vase and the teacup."""
 
+import crackle.base.geometry
+import crackle.mesh.read
 import math
 from pathlib import Path
 
@@ -9,11 +11,13 @@ import pytest
 import trimesh
 
 import crackle
-from crackle import CrackleError, io, meshes, repair
+from crackle.base.errors import CrackleError
+from crackle.mesh import meshes
+from crackle.mesh import repair
 from crackle._core import check_mesh
 
 DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data"
-FILES = sorted(p for p in DATA.glob("*") if p.suffix.lower() in io.MESH_SUFFIXES) if DATA.is_dir() else []
+FILES = sorted(p for p in DATA.glob("*") if p.suffix.lower() in crackle.mesh.read.MESH_SUFFIXES) if DATA.is_dir() else []
 
 
 @pytest.mark.skipif(not FILES, reason="../shared/data not present")
@@ -143,7 +147,7 @@ def test_remesh_carries_texture_coordinates(tmp_path):
 def test_cli_remesh_option_and_clean_errors(tmp_path):
     from typer.testing import CliRunner
 
-    from crackle import cli
+    import crackle.cli.main as cli
 
     g = meshes.grid48(20)
     path = _obj(tmp_path / "grid.obj", g.vertices, g.faces)
@@ -175,7 +179,7 @@ def test_surfaces_of_revolution(name):
     assert np.allclose(np.hypot(rim[:, 0], rim[:, 1]), rz[0]) and np.allclose(rim[:, 2], rz[1])
     # outward normals: a vase's point away from the axis on its belly; a cup's out of the
     # ceramic (into the cup on the inside wall, away from the axis on the outside)
-    N, _ = crackle.heuristics.face_normals(m.vertices, m.faces)
+    N, _ = crackle.base.geometry.face_normals(m.vertices, m.faces, areas=True)
     c = m.vertices[m.faces].mean(axis=1)
     radial = np.einsum("ij,ij->i", N[:, :2], c[:, :2] / np.linalg.norm(c[:, :2], axis=1, keepdims=True))
     if name == "vase":

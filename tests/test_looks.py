@@ -2,11 +2,16 @@
 heuristic must make the pattern its thesis figure shows. Smaller meshes than the presets' own
 where the measure allows, to keep the suite fast."""
 
+import crackle.mesh.curvature
+import crackle.mesh.surface
+import crackle.sim.driver
+import crackle.sim.images
 import numpy as np
 import pytest
 
 import crackle
-from crackle import heuristics as H, params, presets
+from crackle.config import params
+from crackle.config import presets
 
 from lookstats import length_by, node_degrees, pieces, radial_cos, weighted_abs_cos
 from netstats import chains
@@ -28,7 +33,7 @@ def test_every_preset_names_a_figure_and_a_mesh():
         assert want in names
         raw = presets.raw(want)
         assert raw["figure"].startswith("Fig") and raw["mesh"].startswith("builtin:")
-        H.plan(presets.load(want))  # its heuristics check
+        crackle.sim.driver.plan(presets.load(want))  # its heuristics check
 
 
 def test_wood_grain_cracks_run_along_the_grain():
@@ -92,7 +97,7 @@ def test_expanding_torus_has_no_crack_where_it_is_not_convex():
 
 def _density_ratio(res, sim, per_face_measure):
     """Crack length per area on the faces with the top 30% of a measure over the bottom 30%."""
-    S = H.InputSurface(sim.mesh.vertices, sim.mesh.faces)
+    S = crackle.mesh.surface.InputSurface(sim.mesh.vertices, sim.mesh.faces)
     m = per_face_measure(S)
     L, mid = length_by(res, None)
     f, _ = S.locate(mid)
@@ -102,7 +107,7 @@ def _density_ratio(res, sim, per_face_measure):
 
 def test_curvature_concentration_cracks_where_the_measure_is_high():
     def measure(S):
-        return H.curvature_measure(S.K, S.normals, "sum_squares")
+        return crackle.mesh.curvature.curvature_measure(S.K, S.normals, "sum_squares")
 
     mesh = "mesh=builtin:torus?r=0.5&triangles=8000"
     res, sim = run("curvature-concentration", mesh)
@@ -115,10 +120,10 @@ def test_curvature_concentration_cracks_where_the_measure_is_high():
 def test_image_stress_crack_density_follows_darkness():
     res, sim = run("image-stress", "mesh=builtin:plane?triangles=30000")
     after = presets.load("image-stress")["stages"][0]["after"]
-    img = H.load_image("builtin:letters")
-    S = H.InputSurface(sim.mesh.vertices, sim.mesh.faces)
+    img = crackle.sim.images.load_image("builtin:letters")
+    S = crackle.mesh.surface.InputSurface(sim.mesh.vertices, sim.mesh.faces)
     allf = np.arange(len(S.F))
-    dark = 1.0 - H.sample_image(img, S.uv_at(allf, np.full((len(allf), 3), 1 / 3), "auto"))
+    dark = 1.0 - crackle.sim.images.sample_image(img, S.uv_at(allf, np.full((len(allf), 3), 1 / 3), "auto"))
     L, mid = length_by(res, None)
     it = np.asarray(res.edges)[:, 3]
     f, _ = S.locate(mid)
@@ -176,7 +181,7 @@ def test_any_preset_runs_on_any_mesh(name):
 def test_gallery_writes_a_contact_sheet(tmp_path):
     from PIL import Image
 
-    from crackle.gallery import run_gallery
+    from crackle.cli.gallery import run_gallery
 
     sheet = run_gallery(tmp_path, names=["wood-grain", "expanding"], size=160,
                         sets=["iterations=3"])

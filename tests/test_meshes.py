@@ -17,10 +17,10 @@ import numpy as np
 import pytest
 
 try:
-    from crackle import meshes
+    from crackle.mesh import meshes
 except ImportError:  # running from a checkout without the package installed
     sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "python"))
-    from crackle import meshes
+    from crackle.mesh import meshes
 
 
 @pytest.fixture(autouse=True, scope="module")

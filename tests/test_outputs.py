@@ -1,6 +1,9 @@
 """The output folder's meshes (cracked/widened/curled/underlayer as PLY, GLB, OBJ), their round
 trip through trimesh, atomic writes, and the run options --curl --obj --frames --finish."""
 
+import crackle.base.files
+import crackle.outputs.folder
+import crackle.outputs.ply
 import json
 import os
 import signal
@@ -12,11 +15,12 @@ import numpy as np
 import pytest
 import trimesh
 
-from crackle import export, io, post
+from crackle.outputs import export
+from crackle.outputs import post
 
 core = pytest.importorskip("crackle._core")
 import crackle  # noqa: E402
-from crackle.cli import app  # noqa: E402
+from crackle.cli.app import app  # noqa: E402
 
 SMALL = "builtin:plane?triangles=2000"
 FEW = {"iterations": 30, "cracks_per_iteration": 6, "toughness": 0.1, "initial_shrinkage": 0.5, "relax_rate": 0.05,
@@ -41,7 +45,7 @@ def ply_raw(path):
 def test_all_files_are_written(saved):
     _, out, paths = saved
     names = set(os.listdir(out))
-    assert set(io.OUTPUT_FILES) | set(io.CURL_FILES) <= names
+    assert set(crackle.outputs.folder.OUTPUT_FILES) | set(crackle.outputs.folder.CURL_FILES) <= names
     assert {"cracked.obj", "widened.obj", "curled.obj", "underlayer.obj", "animation.gif", "frames"} <= names
     assert not [n for n in names if n.endswith(".tmp") or ".tmp." in n]
 
@@ -152,7 +156,7 @@ def assert_complete(out):
     for name in os.listdir(out):
         p = out / name
         if name.endswith(".ply"):
-            io.read_ply(p)
+            crackle.outputs.ply.read_ply(p)
         elif name.endswith(".json"):
             json.loads(p.read_text())
         elif name.endswith(".glb"):
@@ -178,10 +182,10 @@ def test_an_interrupted_save_leaves_every_file_old_or_new(tmp_path, monkeypatch,
             raise KeyboardInterrupt  # killed between writing a temporary file and renaming it
         return real(src, dst)
 
-    monkeypatch.setattr(io.os, "replace", flaky)
+    monkeypatch.setattr(crackle.base.files.os, "replace", flaky)
     with pytest.raises(KeyboardInterrupt):
         new.save(tmp_path)
-    monkeypatch.setattr(io.os, "replace", real)
+    monkeypatch.setattr(crackle.base.files.os, "replace", real)
     after = folder_bytes(tmp_path)
     assert set(after) == set(before)  # no temporary file left, nothing missing
     assert sum(after[k] != before[k] for k in after) == nth - 1  # the files renamed before the kill

@@ -3,11 +3,14 @@
 Most tests pass a small spec list explicitly (the resolution logic does not depend on which
 parameters exist); the tests at the end check the real specs of the Rust core."""
 
+import crackle.outputs.records
 import math
 
 import pytest
 
-from crackle import CrackleError, params, presets
+from crackle.base.errors import CrackleError
+from crackle.config import params
+from crackle.config import presets
 
 SPECS = [
     {"name": "toughness", "symbol": "τ", "default": 0.5, "kind": "float", "equation": "5.2", "doc": "d"},
@@ -214,7 +217,6 @@ def test_mud_preset_follows_fig_5_4(core):
 def test_finish_is_a_recorded_boolean(core):
     assert params.resolve("mud")["finish"] is True  # Fig. 5.4 was finished (§6.4)
     assert "must be true or false" in error_of(params.check_config, {"finish": "yes"})
-    from crackle import io
 
-    d = io.params_dict(params.resolve("mud"), 0, "builtin:plane", 1.0)
+    d = crackle.outputs.records.params_dict(params.resolve("mud"), 0, "builtin:plane", 1.0)
     assert d["finish"] is True

@@ -1,10 +1,11 @@
 """Post-processing (thesis Chapter 6, crackle.post): shading split, crack distance and the glaze
 falloff (§6.1), widening with side walls (§6.2), curling (§6.3), finishing (§6.4)."""
 
+import crackle.base.geometry
 import numpy as np
 import pytest
 
-from crackle import post
+from crackle.outputs import post
 
 core = pytest.importorskip("crackle._core")
 import crackle  # noqa: E402
@@ -96,7 +97,7 @@ def test_split_keeps_the_result_consistent(result, shaded):
     def area(vv, ff):
         return 0.5 * np.linalg.norm(np.cross(vv[ff[:, 1]] - vv[ff[:, 0]], vv[ff[:, 2]] - vv[ff[:, 0]]), axis=1)
     assert np.isclose(area(v, f).sum(), area(result["vertices"], np.asarray(result["faces"], np.int64)).sum())
-    assert (post.face_normals(v, f)[:, 2] > 0).all()
+    assert (crackle.base.geometry.face_normals(v, f)[:, 2] > 0).all()
     # crack sides are still boundary edges; no edge is used by more than two faces
     e, c = np.unique(undirected(f), axis=0, return_counts=True)
     assert c.max() == 2

@@ -1,6 +1,7 @@
 """Renders (Mitsuba, crackle.render), texture maps (crackle.textures) and the animation
 (crackle.animation) of an output folder."""
 
+import crackle.outputs.ply
 import json
 
 import numpy as np
@@ -9,8 +10,10 @@ from PIL import Image, ImageDraw
 
 core = pytest.importorskip("crackle._core")
 import crackle  # noqa: E402
-from crackle import crackmap, render, textures  # noqa: E402
-from crackle.cli import app  # noqa: E402
+from crackle.outputs import crackmap
+from crackle.outputs import render
+from crackle.outputs import textures  # noqa: E402
+from crackle.cli.app import app  # noqa: E402
 
 SMALL = "builtin:plane?triangles=2000"
 FEW = {"iterations": 30, "cracks_per_iteration": 6, "toughness": 0.1, "initial_shrinkage": 0.5, "relax_rate": 0.05,
@@ -219,7 +222,7 @@ def test_animation_frames_show_the_cracks_growing(folder):
         dark.append((centre < 0.7 * np.median(centre)).mean())
     assert dark[0] < 0.002 and all(b > a for a, b in zip(dark, dark[1:]))
     # the last frame shows the final cracks where the render camera puts them
-    cam = render.camera(crackle.io.read_ply(folder / "cracked.ply")["vertex"][["x", "y", "z"]].tolist(), (512, 512))
+    cam = render.camera(crackle.outputs.ply.read_ply(folder / "cracked.ply")["vertex"][["x", "y", "z"]].tolist(), (512, 512))
     last = np.asarray(Image.open(frames[-1]).convert("L"), float)
     lines = crack_lines(folder, cam)
     far = ~dilate(lines, 4)

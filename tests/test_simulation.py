@@ -1,11 +1,13 @@
 """crackle.Simulation / crackle.Result over the Rust core (skipped until it is built)."""
 
+import crackle.outputs.folder
+import crackle.outputs.ply
 import numpy as np
 import pytest
 
 import crackle
-from crackle import CrackleError
-from crackle.simulation import RESULT_KEYS
+from crackle.base.errors import CrackleError
+from crackle.api.simulation import RESULT_KEYS
 
 core = pytest.importorskip("crackle._core")
 
@@ -103,9 +105,9 @@ def test_core_errors_surface_with_the_core_message():
 
 def test_save_writes_the_output_folder(result, tmp_path):
     paths = result.save(tmp_path / "o")
-    assert sorted(p.name for p in (tmp_path / "o").iterdir()) == sorted(crackle.io.OUTPUT_FILES)
-    ply = crackle.io.read_ply(paths["cracked.ply"])
-    from crackle import post
+    assert sorted(p.name for p in (tmp_path / "o").iterdir()) == sorted(crackle.outputs.folder.OUTPUT_FILES)
+    ply = crackle.outputs.ply.read_ply(paths["cracked.ply"])
+    from crackle.outputs import post
 
     shaded = post.shaded(result, result.config)  # cracked.ply is the shading split (§6.1)
     assert np.array_equal(ply["face"]["vertex_indices"], shaded["faces"])

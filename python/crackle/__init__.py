@@ -3,6 +3,13 @@
     import crackle
     sim = crackle.Simulation("builtin:plane?triangles=2000", crackle.presets.load("mud"), seed=1)
     sim.run(); sim.result().save("out")
+
+The package is layered; a folder imports only from the folders below it:
+
+    base/ (0)  mesh/ (1)  config/ (2)  sim/ (3)  outputs/ (4)  analysis/, api/ (5)  cli/ (6)
+
+The short names below (``crackle.presets``, ``crackle.post`` ...) are lazy aliases of the modules'
+homes in those folders.
 """
 
 import os as _os
@@ -12,11 +19,34 @@ import os as _os
 # light. Effective only if numpy is not imported yet; an explicit setting wins.
 _os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
-__version__ = "0.1.0"
-
-
 from crackle.base.errors import CrackleError  # noqa: E402  (one error family, core errors included)
+from crackle.base.version import __version__  # noqa: E402
 
+#: short name -> the module's home
+MODULES = {
+    "presets": "crackle.config.presets",
+    "params": "crackle.config.params",
+    "meshes": "crackle.mesh.meshes",
+    "repair": "crackle.mesh.repair",
+    "io": "crackle.outputs.folder",
+    "crackmap": "crackle.outputs.crackmap",
+    "post": "crackle.outputs.post",
+    "render": "crackle.outputs.render",
+    "textures": "crackle.outputs.textures",
+    "animation": "crackle.outputs.animation",
+    "export": "crackle.outputs.export",
+    "looks": "crackle.outputs.looks",
+    "heuristics": "crackle.sim.stress",
+    "joints": "crackle.sim.joints",
+    "selection": "crackle.sim.selection",
+    "simulation": "crackle.api.simulation",
+    "analyze": "crackle.analysis.network",
+    "analyze_image": "crackle.analysis.image",
+    "cli": "crackle.cli.main",
+    "bench": "crackle.cli.bench",
+    "gallery": "crackle.cli.gallery",
+    "_core": "crackle._core",
+}
 
 __all__ = ["CrackleError", "Simulation", "Result", "load", "presets", "meshes", "params", "__version__"]
 
@@ -25,15 +55,9 @@ def __getattr__(name):  # lazy: `import crackle` works before the Rust extension
     import importlib
 
     if name in ("Simulation", "Result"):
-        from crackle import simulation
-
-        return getattr(simulation, name)
+        return getattr(importlib.import_module("crackle.api.simulation"), name)
     if name == "load":
-        from crackle.io import load
-
-        return load
-    if name in ("presets", "meshes", "params", "io", "crackmap", "simulation", "cli", "analyze", "_core",
-                "heuristics", "joints", "post", "render", "textures", "animation", "export", "bench",
-                "gallery", "selection", "repair", "looks"):
-        return importlib.import_module(f"crackle.{name}")
+        return importlib.import_module("crackle.mesh.read").load
+    if name in MODULES:
+        return importlib.import_module(MODULES[name])
     raise AttributeError(f"module 'crackle' has no attribute {name!r}")

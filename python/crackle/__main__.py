@@ -1,5 +1,5 @@
 """``python -m crackle`` is the ``crackle`` command."""
 
-from crackle.cli import main
+from crackle.cli.main import main
 
 main()

@@ -1,2 +1,2 @@
-"""The bottom layer: errors, atomic files, geometry helpers, suggestions, progress.
+"""Layer 0: errors, atomic files, geometry helpers, "did you mean" suggestions, progress bars.
 Imports nothing else of crackle."""

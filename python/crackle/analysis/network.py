@@ -1,0 +1,958 @@
+"""Crack-pattern statistics (`crackle analyze`, `crackle compare`).
+
+The thesis judged realism by eye against photographs; these are the numbers physicists and
+geologists use for real crack networks, computed by one code path for a simulated pattern
+(`cracks.json` or a result dict with its keys) and for a photograph (which
+`crackle.analyze_image` first turns into a network of the same form).
+
+Definitions (the parameters used are echoed in the result's `params`):
+
+* Directions at a node are measured in its tangent plane (the node normal), from the node to the
+  centroid of the segment's points within arc length `dir_len` (default 5 median edge lengths;
+  for images 2 x merge_px, at least 8 px), never further than the segment's other end: a crack is
+  jagged at the mesh (or pixel) scale, and its first edge says little about its direction.
+* Nodes of degree 2 are interior points of segments, not junctions. A node on the outline (within
+  `border_tol`) is a **border junction** whatever its degree: a crack ending on the surface's
+  boundary makes a junction with the boundary, not a free end; border junctions are reported apart
+  (`junctions.border`) and left out of the T/Y/X fractions and the angle histogram (the outline is
+  not a crack). Free ends are degree-1 nodes not on the outline.
+* T: degree 3 with one angle >= `t_angle` (160 deg); Y: degree 3, all angles < 160; X: degree >= 4.
+* Segments run between junctions, free ends and border junctions. Their lengths are measured on
+  the polyline simplified (Douglas-Peucker) with tolerance `dir_len` / 5 (one edge length by
+  default), so zig-zag at the mesh scale and the pixel staircase do not count as crack length
+  while real bends do (`segments.length_raw_total` keeps the unsimplified length); tortuosity =
+  that length over the chord (closed loops are left out).
+* Cells (planar inputs only; the network is in the plane z = const): the faces that the network
+  plus the outline cut the domain into (shapely polygonize). Cells touching the outline are
+  reported apart under `cells.border`. A corner is a place where a cell's outline turns by more
+  than `corner_turn` (20 deg), measured at junctions, border junctions and outline vertices with
+  the same `dir_len` rule; so a T-junction is a corner of two of its three cells only, and bends
+  inside a segment are not corners. Non-planar inputs get `cells` values of None.
+* Orientation: length-weighted <cos 2 theta> of the simplified pieces against `axis` (or, when
+  none is given, the principal axis of the pieces' orientation tensor); +1 all along the axis,
+  -1 all across, 0 isotropic. Radial alignment is the same against the direction from `center`
+  (default: the centre of the outline's bounding box): +1 radial cracks, -1 concentric ones.
+* crack_length_per_area = total (simplified) crack length / surface area; spacing_mean =
+  2 area / length, which is the side of a square grid and the width across flats of a honeycomb
+  with that crack density (the outline is not counted as crack).
+"""
+
+import json
+import math
+from pathlib import Path
+from typing import Optional
+
+from collections.abc import Mapping
+
+import numpy as np
+
+from crackle.analysis.image import ImageError, image_network
+from crackle.base.errors import AnalyzeError
+from crackle.base.geometry import is_flat_in_z, tangent_basis
+from crackle.outputs.records import cracks_dict
+
+T_ANGLE_DEG = 160.0
+CORNER_TURN_DEG = 20.0
+DIR_EDGES = 5.0
+BIN_DEG = 10.0
+AREA_BINS = np.arange(0.0, 3.01, 0.25)  # cell area / mean area; the last bin also takes larger cells
+
+TYPE_NONE, TYPE_T, TYPE_Y, TYPE_X, TYPE_FREE, TYPE_BORDER = range(6)
+TYPE_NAMES = {TYPE_T: "T", TYPE_Y: "Y", TYPE_X: "X", TYPE_FREE: "free end", TYPE_BORDER: "border"}
+
+
+# ----------------------------------------------------------------------------- input
+
+
+def parse_vector(v, name: str) -> Optional[np.ndarray]:
+    """A 3-vector from None, a sequence or a "x,y,z" string (2 components get z = 0)."""
+    if v is None:
+        return None
+    if isinstance(v, str):
+        try:
+            v = [float(c) for c in v.replace(" ", "").split(",") if c != ""]
+        except ValueError:
+            raise AnalyzeError(f"--{name} must be numbers like 1,0,0, got {v!r}") from None
+    a = np.asarray(v, dtype=np.float64).ravel()
+    if a.size == 2:
+        a = np.append(a, 0.0)
+    if a.size != 3 or not np.isfinite(a).all():
+        raise AnalyzeError(f"{name} must have 2 or 3 finite components, got {v!r}")
+    return a
+
+
+class _Net:
+    """A validated network: unique undirected edges, degrees, outline loops (all 3-D float)."""
+
+    def __init__(self, cracks: dict):
+        if not isinstance(cracks, dict):
+            raise AnalyzeError("a network must be a dict with the cracks.json keys")
+        if "nodes" not in cracks or "edges" not in cracks:
+            raise AnalyzeError("cracks data needs 'nodes' and 'edges'")
+        try:
+            nodes = np.asarray(cracks["nodes"], dtype=np.float64)
+            edges = np.asarray(cracks["edges"], dtype=np.float64)
+        except (TypeError, ValueError):
+            raise AnalyzeError("'nodes' and 'edges' must be numeric arrays") from None
+        if nodes.size == 0:
+            nodes = np.zeros((0, 3))
+        if nodes.ndim != 2 or nodes.shape[1] not in (2, 3):
+            raise AnalyzeError(f"'nodes' must be a list of [x, y, z], got shape {nodes.shape}")
+        if nodes.shape[1] == 2:
+            nodes = np.column_stack([nodes, np.zeros(len(nodes))])
+        if not np.isfinite(nodes).all():
+            raise AnalyzeError("'nodes' holds NaN or infinite coordinates")
+        if edges.size == 0:
+            edges = np.zeros((0, 2))
+        if edges.ndim != 2 or edges.shape[1] < 2:
+            raise AnalyzeError(f"'edges' must be a list of [i, j, set, iteration], got shape {edges.shape}")
+        ij = edges[:, :2]
+        if not np.isfinite(ij).all() or (ij != np.round(ij)).any():
+            raise AnalyzeError("'edges' node ids must be integers")
+        ij = ij.astype(np.int64)
+        n = len(nodes)
+        if len(ij) and (ij.min() < 0 or ij.max() >= n):
+            raise AnalyzeError(f"'edges' refer to node ids outside 0..{n - 1}")
+        a, b = ij.min(axis=1), ij.max(axis=1)
+        keep = a != b
+        key = np.unique(a[keep] * n + b[keep])
+        self.edges = np.column_stack([key // max(n, 1), key % max(n, 1)]).astype(np.int64)
+        self.pos = nodes
+        self.n = n
+        self.deg = np.bincount(self.edges.ravel(), minlength=n)
+
+        normals = cracks.get("normals")
+        self.normals = None
+        if normals is not None:
+            nr = np.asarray(normals, dtype=np.float64)
+            if nr.shape == (n, 3) and np.isfinite(nr).all():
+                ln = np.linalg.norm(nr, axis=1, keepdims=True)
+                self.normals = np.where(ln > 1e-12, nr / np.where(ln > 1e-12, ln, 1.0), 0.0)
+
+        loops = []
+        for lp in cracks.get("outline") or []:
+            arr = np.asarray(lp, dtype=np.float64)
+            if arr.ndim != 2 or arr.shape[1] not in (2, 3) or not np.isfinite(arr).all():
+                raise AnalyzeError("'outline' must be a list of loops, each a list of [x, y, z]")
+            if arr.shape[1] == 2:
+                arr = np.column_stack([arr, np.zeros(len(arr))])
+            if len(arr) > 1 and np.allclose(arr[0], arr[-1]):
+                arr = arr[:-1]
+            if len(arr) >= 2:
+                loops.append(arr)
+        self.loops = loops
+        area = cracks.get("area")
+        self.area = float(area) if area is not None and np.isfinite(float(area)) and float(area) > 0 else None
+
+        allp = np.vstack([nodes] + loops) if (n or loops) else np.zeros((1, 3))
+        self.diag = float(np.linalg.norm(allp.max(axis=0) - allp.min(axis=0))) or 1.0
+        self.planar = is_flat_in_z(allp)
+        el = np.linalg.norm(nodes[self.edges[:, 0]] - nodes[self.edges[:, 1]], axis=1)
+        self.h = float(np.median(el)) if len(el) else 0.0
+
+
+def _on_loops(p: np.ndarray, loops: list, tol: float):
+    """Which points lie within `tol` of the closed polylines (3-D), and where: (on, segment, t).
+
+    `segment` indexes the loops' sides in order (loop after loop), t in [0, 1] along it. A KD-tree
+    of short sub-segments keeps this fast for long outlines and many nodes.
+    """
+    from scipy.spatial import cKDTree
+
+    on = np.zeros(len(p), bool)
+    seg = np.full(len(p), -1, np.int64)
+    tt = np.zeros(len(p))
+    if not loops or not len(p):
+        return on, seg, tt
+    A = np.vstack(loops)
+    B = np.vstack([np.roll(lp, -1, axis=0) for lp in loops])
+    L = np.linalg.norm(B - A, axis=1)
+    cap = 4.0 * max(float(np.median(L)), 1e-300)
+    k = np.maximum(1, np.ceil(L / cap)).astype(np.int64)  # split long sides so the search radius stays small
+    sid = np.repeat(np.arange(len(A)), k)
+    kk = np.repeat(k, k)
+    t0 = (np.arange(len(sid)) - np.repeat(np.cumsum(k) - k, k)) / kk
+    a = A[sid] + (B[sid] - A[sid]) * t0[:, None]
+    b = A[sid] + (B[sid] - A[sid]) * (t0 + 1.0 / kk)[:, None]
+    r = 0.5 * float(np.linalg.norm(b - a, axis=1).max()) + tol
+    tree = cKDTree(0.5 * (a + b))
+    dmid, _ = tree.query(p)
+    near = np.flatnonzero(dmid <= r)  # a point within tol of a piece is within r of its midpoint
+    if not len(near):
+        return on, seg, tt
+    cand = tree.query_ball_point(p[near], r)
+    cnt = np.fromiter((len(c) for c in cand), np.int64, len(near))
+    pi = np.repeat(near, cnt)
+    si = np.fromiter((j for c in cand for j in c), np.int64, int(cnt.sum()))
+    ab = b[si] - a[si]
+    t = np.clip(np.einsum("ij,ij->i", p[pi] - a[si], ab) / np.maximum(np.einsum("ij,ij->i", ab, ab), 1e-300), 0, 1)
+    d = np.linalg.norm(p[pi] - (a[si] + t[:, None] * ab), axis=1)
+    order = np.lexsort((d, pi))
+    first = np.concatenate([[True], pi[order][1:] != pi[order][:-1]])
+    best = order[first]
+    hit = d[best] <= tol
+    q = pi[best][hit]
+    on[q] = True
+    seg[q] = sid[si[best][hit]]
+    tt[q] = t0[si[best][hit]] + t[best][hit] / kk[si[best][hit]]
+    return on, seg, tt
+
+
+def _noded_loops(loops: list, pos: np.ndarray, seg: np.ndarray, t: np.ndarray, tol: float) -> list:
+    """The outline loops with the border nodes put into them at their own coordinates.
+
+    Nodes a simulation puts "on" the boundary are off it by rounding; without this the noding in
+    polygonize would leave such cells open. A node within tol of a loop vertex replaces it.
+    """
+    out, o = [], 0
+    for lp in loops:
+        m = len(lp)
+        V = [lp[i].copy() for i in range(m)]
+        extra = [[] for _ in range(m)]
+        sel = np.flatnonzero((seg >= o) & (seg < o + m))
+        for v in sel[np.lexsort((t[sel], seg[sel]))]:
+            s = int(seg[v]) - o
+            side = float(np.linalg.norm(lp[(s + 1) % m] - lp[s]))
+            if t[v] * side <= tol:
+                V[s] = pos[v].copy()
+            elif (1 - t[v]) * side <= tol:
+                V[(s + 1) % m] = pos[v].copy()
+            else:
+                extra[s].append(pos[v])
+        pts = []
+        for i in range(m):
+            pts.append(V[i])
+            pts.extend(extra[i])
+        out.append(np.asarray(pts))
+        o += m
+    return out
+
+
+def _walk_segments(n: int, edges: np.ndarray, key: np.ndarray):
+    """Chains of edges between key nodes (plus closed cycles without any key node), as node-id lists."""
+    E = len(edges)
+    if E == 0:
+        return []
+    src = np.concatenate([edges[:, 0], edges[:, 1]])
+    dst = np.concatenate([edges[:, 1], edges[:, 0]])
+    eid = np.concatenate([np.arange(E), np.arange(E)])
+    order = np.argsort(src, kind="stable")
+    nb = dst[order].tolist()
+    ne = eid[order].tolist()
+    ip = np.concatenate([[0], np.cumsum(np.bincount(src, minlength=n))]).tolist()
+    keyl = key.tolist()
+    used = bytearray(E)
+    segs = []
+    for v in np.flatnonzero(key).tolist():
+        for k in range(ip[v], ip[v + 1]):
+            ed = ne[k]
+            if used[ed]:
+                continue
+            used[ed] = 1
+            path = [v]
+            w = nb[k]
+            while True:
+                path.append(w)
+                if keyl[w]:
+                    break
+                a = ip[w]
+                k2 = a + 1 if ne[a] == ed else a
+                ed = ne[k2]
+                if used[ed]:
+                    break
+                used[ed] = 1
+                w = nb[k2]
+            segs.append(path)
+    # what is left are cycles through degree-2 nodes only
+    for e0 in range(E):
+        if used[e0]:
+            continue
+        used[e0] = 1
+        u, w = int(edges[e0, 0]), int(edges[e0, 1])
+        path = [u, w]
+        ed = e0
+        while w != u:
+            a = ip[w]
+            k2 = a + 1 if ne[a] == ed else a
+            ed = ne[k2]
+            if used[ed]:
+                break
+            used[ed] = 1
+            w = nb[k2]
+            path.append(w)
+        segs.append(path)
+    return segs
+
+
+def _simplify(P: np.ndarray, offs: np.ndarray, eps: float) -> np.ndarray:
+    """Douglas-Peucker on every polyline at once (3-D): which points to keep.
+
+    Zig-zag at the mesh or pixel scale (deviation < eps) goes, real bends stay. All open ranges
+    are split in one vectorised pass per level.
+    """
+    M = len(P)
+    keep = np.zeros(M, bool)
+    keep[offs[:-1]] = True
+    keep[offs[1:] - 1] = True
+    lo, hi = offs[:-1], offs[1:] - 1
+    act = hi - lo >= 2
+    lo, hi = lo[act], hi[act]
+    while len(lo):
+        cnt = hi - lo - 1
+        rid = np.repeat(np.arange(len(lo)), cnt)
+        idx = np.arange(int(cnt.sum())) - np.repeat(np.cumsum(cnt) - cnt, cnt) + lo[rid] + 1
+        a, ab = P[lo[rid]], P[hi[rid]] - P[lo[rid]]
+        t = np.clip(np.einsum("ij,ij->i", P[idx] - a, ab) / np.maximum(np.einsum("ij,ij->i", ab, ab), 1e-300), 0, 1)
+        d = np.linalg.norm(P[idx] - a - t[:, None] * ab, axis=1)
+        order = np.lexsort((-d, rid))
+        first = order[np.concatenate([[True], rid[order][1:] != rid[order][:-1]])]
+        split = d[first] > eps
+        k = idx[first][split]
+        keep[k] = True
+        lo2 = np.concatenate([lo[split], k])
+        hi2 = np.concatenate([k, hi[split]])
+        act = hi2 - lo2 >= 2
+        lo, hi = lo2[act], hi2[act]
+    return keep
+
+
+class _Paths:
+    """Segments as one concatenated point array, with the per-segment measures used everywhere."""
+
+    def __init__(self, segs, pos, L):
+        ns = np.array([len(s) for s in segs], dtype=np.int64)
+        self.ns = ns
+        self.offs = np.concatenate([[0], np.cumsum(ns)])
+        self.flat = np.fromiter((v for s in segs for v in s), np.int64, int(ns.sum()))
+        S, M = len(ns), len(self.flat)
+        self.S = S
+        ref = pos.mean(axis=0) if len(pos) else np.zeros(3)
+        P = pos[self.flat] - ref
+        self.P = P
+        sid = np.repeat(np.arange(S), ns)
+        local = np.arange(M) - self.offs[sid]
+        d = np.linalg.norm(P[1:] - P[:-1], axis=1)
+        if S > 1:
+            d[self.offs[1:-1] - 1] = 0.0
+        C = np.concatenate([[0.0], np.cumsum(d)])
+        first, last = self.offs[:-1], self.offs[1:] - 1
+        a = C - C[first][sid]
+        total = C[last] - C[first]
+        b = total[sid] - a
+        CP = np.vstack([np.zeros((1, 3)), np.cumsum(P, axis=0)])
+        # start direction: centroid of the points after the start within arc L (at least one)
+        cnt = np.bincount(sid, weights=((local >= 1) & (a < L)).astype(float), minlength=S).astype(np.int64)
+        m = np.clip(cnt + 1, 1, ns - 1)
+        self.dir_start = CP[first + 1 + m] - CP[first + 1] - m[:, None] * P[first]
+        cnt = np.bincount(sid, weights=((local <= ns[sid] - 2) & (b < L)).astype(float), minlength=S).astype(np.int64)
+        m = np.clip(cnt + 1, 1, ns - 1)
+        self.dir_end = CP[last] - CP[last - m] - m[:, None] * P[last]
+        self.start = self.flat[first]
+        self.end = self.flat[last]
+        self.raw_length = total
+        # Douglas-Peucker with tolerance L / 5: the pieces carry length and orientation
+        keep = _simplify(P, self.offs, 0.2 * L)
+        pi = np.flatnonzero(keep)
+        same = sid[pi[1:]] == sid[pi[:-1]]
+        i0, i1 = pi[:-1][same], pi[1:][same]
+        self.piece_vec = P[i1] - P[i0]
+        self.piece_len = np.linalg.norm(self.piece_vec, axis=1)
+        self.piece_mid = 0.5 * (P[i0] + P[i1]) + ref
+        self.piece_node = self.flat[i0]
+        self.length = np.bincount(sid[i0], weights=self.piece_len, minlength=S)
+        self.chord = np.linalg.norm(P[last] - P[first], axis=1)
+        self.closed = self.start == self.end
+
+
+def _node_normals(net: _Net, nodes: np.ndarray, dirs_by_node=None) -> np.ndarray:
+    """Normals at `nodes`: the given ones, +z for planar inputs, else fitted to the branch directions."""
+    if net.normals is not None:
+        nr = net.normals[nodes].copy()
+        bad = np.linalg.norm(nr, axis=1) < 0.5
+        if bad.any():
+            nr[bad] = [0.0, 0.0, 1.0]
+        return nr
+    if net.planar or dirs_by_node is None:
+        return np.tile([0.0, 0.0, 1.0], (len(nodes), 1))
+    out = np.tile([0.0, 0.0, 1.0], (len(nodes), 1))
+    for i, v in enumerate(nodes.tolist()):
+        D = dirs_by_node.get(v)
+        if D is not None and len(D) >= 2:
+            out[i] = np.linalg.svd(np.asarray(D))[2][-1]
+    return out
+
+
+def _ring_corners(R: np.ndarray, K: np.ndarray, L: float, turn_deg: float) -> int:
+    """Corners of one CCW ring: key vertices where the outline turns by more than `turn_deg`.
+
+    Directions from a key vertex go to the centroid of the ring points within arc L, stopping at
+    the next key vertex (the same rule as junction directions).
+    """
+    m = len(R)
+    ks = np.flatnonzero(K)
+    if m < 3 or len(ks) == 0:
+        return 0
+
+    def forward(Rr, kidx):
+        R2 = np.vstack([Rr, Rr, Rr[:1]])
+        d = np.linalg.norm(np.diff(R2, axis=0), axis=1)
+        c2 = np.concatenate([[0.0], np.cumsum(d)])
+        CS = np.vstack([np.zeros((1, 2)), np.cumsum(R2, axis=0)])
+        keys2 = np.sort(np.concatenate([kidx, kidx + m]))
+        nk = keys2[np.searchsorted(keys2, kidx, side="right")]
+        sa = np.searchsorted(c2, c2[kidx] + L, side="left")
+        j = np.minimum(np.minimum(nk, sa), kidx + m)
+        cnt = j - kidx
+        return CS[j + 1] - CS[kidx + 1] - cnt[:, None] * Rr[kidx]
+
+    f = forward(R, ks)
+    rk = np.sort(m - 1 - ks)
+    b_r = forward(R[::-1], rk)
+    # map reversed-ring results back to ks order
+    b = np.empty_like(f)
+    b[np.searchsorted(ks, m - 1 - rk)] = b_r
+    ang = np.degrees(np.arctan2(f[:, 0] * b[:, 1] - f[:, 1] * b[:, 0], np.einsum("ij,ij->i", f, b))) % 360.0
+    return int(np.sum(np.abs(ang - 180.0) > turn_deg))
+
+
+def _cells(net: _Net, paths, loops: list, key_xy: np.ndarray, L: float, tol: float, turn_deg: float):
+    """Cells of a planar network: (areas, corners, border flags, polygons) via shapely polygonize."""
+    import shapely
+    from scipy.spatial import cKDTree
+    from shapely.ops import unary_union
+
+    geoms = []
+    if paths is not None:
+        for s in range(paths.S):
+            if paths.length[s] > 0:
+                geoms.append(shapely.LineString(net.pos[paths.flat[paths.offs[s]:paths.offs[s + 1]], :2]))
+    loops = [np.vstack([lp[:, :2], lp[:1, :2]]) for lp in loops if len(lp) >= 3]
+    geoms += [shapely.LineString(lp) for lp in loops]
+    if not geoms:
+        return np.zeros(0), np.zeros(0, np.int64), np.zeros(0, bool), []
+    merged = unary_union(geoms)
+    polys = shapely.get_parts(shapely.polygonize(shapely.get_parts(merged)))
+    if len(polys) == 0:
+        return np.zeros(0), np.zeros(0, np.int64), np.zeros(0, bool), []
+    if loops:
+        domain = None
+        for lp in loops:
+            pg = shapely.make_valid(shapely.Polygon(lp))
+            domain = pg if domain is None else shapely.symmetric_difference(domain, pg)
+        shapely.prepare(domain)
+        polys = polys[shapely.contains(domain, shapely.point_on_surface(polys))]
+        outline = shapely.MultiLineString(loops)
+        shapely.prepare(outline)
+        border = shapely.dwithin(shapely.get_exterior_ring(polys), outline, tol)
+    else:
+        border = np.zeros(len(polys), bool)
+    areas = shapely.area(polys)
+    rings = [shapely.get_coordinates(shapely.get_exterior_ring(p))[:-1] for p in polys]
+    corners = np.zeros(len(polys), np.int64)
+    if len(key_xy) and rings:
+        tree = cKDTree(key_xy)
+        allc = np.vstack(rings)
+        dist, _ = tree.query(allc, distance_upper_bound=tol)
+        iskey = np.isfinite(dist)
+        o = 0
+        for i, R in enumerate(rings):
+            K = iskey[o:o + len(R)]
+            o += len(R)
+            x, y = R[:, 0], R[:, 1]
+            if np.dot(x, np.roll(y, -1)) - np.dot(np.roll(x, -1), y) < 0:  # make it CCW
+                R, K = R[::-1], K[::-1]
+            corners[i] = _ring_corners(R, K, L, turn_deg)
+    return areas, corners, np.asarray(border, bool), list(polys)
+
+
+def _mean(x):
+    return float(np.mean(x)) if len(x) else None
+
+
+def _analyze_network(cracks: dict, axis=None, center=None, dir_len=None, t_angle=T_ANGLE_DEG,
+                     corner_turn=CORNER_TURN_DEG, border_tol=None, units="input"):
+    """(stats, geometry for plotting) of a network; see the module docstring for the definitions."""
+    net = _Net(cracks)
+    axis = parse_vector(axis, "axis")
+    center = parse_vector(center, "center")
+    L = float(dir_len) if dir_len is not None else DIR_EDGES * net.h
+    if not L > 0:
+        L = 1e-9 * net.diag
+    tol = float(border_tol) if border_tol is not None else max(1e-9 * net.diag, 1e-3 * net.h)
+
+    active = net.deg > 0
+    on_outline = np.zeros(net.n, bool)
+    seg_of = np.full(net.n, -1, np.int64)
+    t_of = np.zeros(net.n)
+    if net.loops and active.any():
+        idx = np.flatnonzero(active)
+        on_outline[idx], seg_of[idx], t_of[idx] = _on_loops(net.pos[idx], net.loops, tol)
+    key = active & ((net.deg != 2) | on_outline)
+    segs = _walk_segments(net.n, net.edges, key)
+    paths = _Paths(segs, net.pos, L) if segs else None
+
+    # ---- junctions: branch directions at each interior node of degree >= 3
+    junction = active & (net.deg >= 3) & ~on_outline
+    types = np.full(net.n, TYPE_NONE, np.int8)
+    types[active & (net.deg == 1) & ~on_outline] = TYPE_FREE
+    types[active & on_outline] = TYPE_BORDER
+    types[junction & (net.deg >= 4)] = TYPE_X
+    gaps_all = np.zeros(0)
+    gap_type = np.zeros(0, np.int8)
+    if paths is not None and junction.any():
+        end_node = np.concatenate([paths.start, paths.end])
+        end_dir = np.vstack([paths.dir_start, paths.dir_end])
+        sel = junction[end_node]
+        end_node, end_dir = end_node[sel], end_dir[sel]
+        jn = np.unique(end_node)
+        dirs_by_node = None
+        if net.normals is None and not net.planar:
+            dirs_by_node = {}
+            for v, d in zip(end_node.tolist(), end_dir):
+                dirs_by_node.setdefault(v, []).append(d)
+        nrm = _node_normals(net, jn, dirs_by_node)
+        e1, e2 = tangent_basis(nrm)
+        row = np.searchsorted(jn, end_node)
+        phi = np.arctan2(np.einsum("ij,ij->i", end_dir, e2[row]), np.einsum("ij,ij->i", end_dir, e1[row]))
+        order = np.lexsort((phi, row))
+        row, phi = row[order], phi[order]
+        first = np.concatenate([[True], row[1:] != row[:-1]])
+        gstart = np.flatnonzero(first)
+        gid = np.cumsum(first) - 1
+        nxt = np.concatenate([phi[1:], [0.0]])
+        last = np.concatenate([row[1:] != row[:-1], [True]])
+        nxt[last] = phi[gstart[gid[last]]] + 2 * np.pi
+        gaps_all = np.degrees(nxt - phi)
+        gmax = np.maximum.reduceat(gaps_all, gstart)
+        gdeg = np.diff(np.concatenate([gstart, [len(row)]]))
+        v3 = jn[gdeg == 3]
+        isT = gmax[gdeg == 3] >= t_angle
+        types[v3[isT]] = TYPE_T
+        types[v3[~isT]] = TYPE_Y
+        gap_type = types[jn[row]]
+
+    counts = {name: int(np.sum(types == t)) for t, name in ((TYPE_T, "T"), (TYPE_Y, "Y"), (TYPE_X, "X"))}
+    n_junc = sum(counts.values())
+    junctions = dict(counts, free_ends=int(np.sum(types == TYPE_FREE)), border=int(np.sum(types == TYPE_BORDER)),
+                     total=n_junc)
+    fractions = {k: (counts[k] / n_junc if n_junc else None) for k in ("T", "Y", "X")}
+    edges_deg = np.arange(0.0, 360.0 + BIN_DEG / 2, BIN_DEG)
+    hist = np.histogram(np.round(gaps_all, 6), bins=edges_deg)[0]  # rounded: 90.0 - 1e-14 is 90
+    angles = {"histogram_deg": hist.tolist(), "bin_edges_deg": edges_deg.tolist(), "count": int(len(gaps_all))}
+
+    # ---- segments, lengths, orientation
+    if paths is not None:
+        open_ = (~paths.closed) & (paths.chord > 1e-12 * net.diag)
+        tort = paths.length[open_] / paths.chord[open_]
+        crack_length = float(paths.length.sum())
+        segments = {"count": int(paths.S), "length_mean": float(paths.length.mean()),
+                    "tortuosity": _mean(tort), "length_total": crack_length,
+                    "length_raw_total": float(paths.raw_length.sum()),
+                    "closed_loops": int(paths.closed.sum())}
+    else:
+        crack_length = 0.0
+        segments = {"count": 0, "length_mean": None, "tortuosity": None, "length_total": 0.0,
+                    "length_raw_total": 0.0, "closed_loops": 0}
+
+    orientation = _orientation(net, paths, axis, center)
+
+    # ---- cells
+    cells = {"count": None, "area_mean": None, "area_cv": None, "corners_mean": None, "total": None,
+             "border": {"count": None, "area_mean": None, "corners_mean": None}, "computed": False}
+    geom_cells = (np.zeros(0), np.zeros(0, bool), [])
+    domain_area = None
+    if net.planar:
+        loops = _noded_loops(net.loops, net.pos, seg_of, t_of, tol)
+        key_xy = np.vstack([net.pos[junction | on_outline, :2]] + [lp[:, :2] for lp in loops])
+        areas, corners, border, polys = _cells(net, paths, loops, key_xy, L, tol, corner_turn)
+        inner = ~border
+        ai = areas[inner]
+        cells = {"count": int(inner.sum()), "area_mean": _mean(ai),
+                 "area_cv": (float(np.std(ai) / np.mean(ai)) if len(ai) and np.mean(ai) > 0 else None),
+                 "corners_mean": _mean(corners[inner]), "total": int(len(areas)),
+                 "border": {"count": int(border.sum()), "area_mean": _mean(areas[border]),
+                            "corners_mean": _mean(corners[border])},
+                 "computed": True}
+        if len(ai) and np.mean(ai) > 0:
+            r = np.minimum(np.round(ai / np.mean(ai), 6), AREA_BINS[-1] - 1e-9)
+            cells["area_histogram"] = {"bin_edges_rel": AREA_BINS.tolist(),
+                                       "counts": np.histogram(r, bins=AREA_BINS)[0].tolist()}
+        if len(areas) and net.loops:
+            domain_area = float(areas.sum())
+        geom_cells = (areas, border, polys)
+    else:
+        cells["reason"] = "cells are computed for planar inputs only"
+
+    area = net.area if net.area is not None else domain_area
+    lpa = crack_length / area if area else None
+    spacing = 2.0 / lpa if lpa else None
+    # scale-free versions, so that a pattern (input units) and a photo (pixels) compare directly
+    if spacing:
+        segments["length_per_spacing"] = segments["length_mean"] / spacing if segments["length_mean"] else None
+        if cells["computed"]:
+            cells["area_per_spacing2"] = cells["area_mean"] / spacing**2 if cells["area_mean"] else None
+    stats = {
+        "units": units,
+        "junctions": junctions,
+        "fractions": fractions,
+        "angles": angles,
+        "segments": segments,
+        "cells": cells,
+        "orientation": orientation,
+        "crack_length_per_area": lpa,
+        "spacing_mean": spacing,
+        "crack_length": crack_length,
+        "area": area,
+        "network": {"nodes": int(active.sum()), "edges": int(len(net.edges)), "planar": net.planar,
+                    "tips_listed": int(len(cracks.get("tips") or []))},
+        "params": {"dir_len": L, "t_angle_deg": float(t_angle), "corner_turn_deg": float(corner_turn),
+                   "border_tol": tol, "spacing": "2 * area / crack_length",
+                   "border_junctions": "nodes on the outline; not free ends, not in T/Y/X fractions"},
+    }
+    geom = {"net": net, "types": types, "gaps": gaps_all, "gap_type": gap_type, "cells": geom_cells, "units": units}
+    return stats, geom
+
+
+def _orientation(net: _Net, paths, axis, center):
+    """Length-weighted <cos 2 theta> of simplified pieces against an axis, and against the radial direction."""
+    out = {"order_cos2": None, "axis": None, "axis_source": "given" if axis is not None else "principal",
+           "radial_cos2": None, "center": None}
+    if paths is None or not len(paths.piece_len) or paths.piece_len.sum() <= 0:
+        if axis is not None:
+            out["axis"] = axis.tolist()
+        return out
+    w = paths.piece_len
+    ok = w > 0
+    d = paths.piece_vec[ok] / w[ok, None]
+    w = w[ok]
+    nodes = paths.piece_node[ok]
+    nrm = _node_normals(net, nodes) if (net.normals is not None or net.planar) else None
+
+    def proj(v):
+        if nrm is None:
+            return v
+        return v - np.einsum("ij,ij->i", v, nrm)[:, None] * nrm
+
+    dt = proj(d)
+
+    def cos2(ref):
+        rt = proj(ref)
+        nd, nr, n0 = np.linalg.norm(dt, axis=1), np.linalg.norm(rt, axis=1), np.linalg.norm(ref, axis=1)
+        good = (nd > 1e-9) & (n0 > 0) & (nr > 1e-6 * n0)  # skip a reference along the normal
+        if not good.any():
+            return None
+        c = np.einsum("ij,ij->i", dt[good], rt[good]) / (nd[good] * nr[good])
+        return float(np.sum(w[good] * (2 * c * c - 1)) / np.sum(w[good]))
+
+    if axis is None:
+        T = (dt * w[:, None]).T @ dt
+        if net.planar:
+            T[2, :] = T[:, 2] = 0.0
+        axis = np.linalg.eigh(T)[1][:, -1]
+        axis = axis * (1 if axis[np.argmax(np.abs(axis))] >= 0 else -1)
+    out["axis"] = np.asarray(axis, float).tolist()
+    out["order_cos2"] = cos2(np.tile(axis, (len(d), 1)))
+    if center is None:
+        pts = np.vstack(net.loops) if net.loops else net.pos[net.deg > 0]
+        center = 0.5 * (pts.min(axis=0) + pts.max(axis=0))
+    out["center"] = np.asarray(center, float).tolist()
+    out["radial_cos2"] = cos2(paths.piece_mid[ok] - center)
+    return out
+
+
+# ----------------------------------------------------------------------------- public API
+
+
+def analyze_network(cracks: dict, axis=None, center=None, dir_len=None, t_angle=T_ANGLE_DEG,
+                    corner_turn=CORNER_TURN_DEG, border_tol=None) -> dict:
+    """Statistics of a crack network given as a dict with the `cracks.json` keys (input units),
+    or a simulation result (``crackle.Result`` / the core's result dict)."""
+    return _analyze_network(_as_cracks(cracks), axis, center, dir_len, t_angle, corner_turn, border_tol)[0]
+
+
+def _as_cracks(data):
+    """A simulation result (outline as node ids, arrays) → the cracks.json dict."""
+    if isinstance(data, Mapping) and "faces" in data and "origin" in data:
+        return cracks_dict(data)
+    return data
+
+
+def _analyze_image(image, axis=None, center=None, invert=False, merge_px=None, threshold=None, dir_len=None):
+    try:
+        cracks, meta = image_network(image, invert=invert, merge_px=merge_px, threshold=threshold)
+    except ImageError as exc:
+        raise AnalyzeError(str(exc)) from None
+    L = float(dir_len) if dir_len is not None else max(8.0, 2.0 * meta["merge_px"])
+    stats, geom = _analyze_network(cracks, axis, center, dir_len=L, border_tol=1e-6, units="px")
+    stats["image"] = meta
+    return stats, geom
+
+
+def analyze_image(image, axis=None, center=None, invert=False, merge_px=None, threshold=None, dir_len=None) -> dict:
+    """Statistics of a photograph or mask (path or array), in pixels: area = image area.
+
+    Dark cracks on a light ground unless `invert`; Otsu threshold unless `threshold` (0-1, or
+    0-255 when > 1); `merge_px` joins junction pairs closer than that into one (default: twice the
+    measured crack width). See `crackle.analyze_image`.
+    """
+    return _analyze_image(image, axis, center, invert, merge_px, threshold, dir_len)[0]
+
+
+def _load(source):
+    """('network' | 'image' | 'stats', payload) for a path, a dict or an array."""
+    if isinstance(source, np.ndarray):
+        return "image", source
+    if isinstance(source, dict):
+        if "nodes" in source:
+            return "network", source
+        if "junctions" in source:
+            return "stats", source
+        raise AnalyzeError("a dict to analyse needs the cracks.json keys ('nodes', 'edges', ...)")
+    p = Path(source)
+    if not p.exists():
+        raise AnalyzeError(f"{p}: no such file or directory")
+    if p.is_dir():
+        cj = p / "cracks.json"
+        if not cj.is_file():
+            raise AnalyzeError(f"{p}: no cracks.json in this directory")
+        p = cj
+    if p.suffix.lower() == ".json":
+        try:
+            data = json.loads(p.read_text())
+        except json.JSONDecodeError as exc:
+            raise AnalyzeError(f"{p}: not valid JSON ({exc.msg} at line {exc.lineno})") from None
+        except (OSError, UnicodeDecodeError) as exc:
+            raise AnalyzeError(f"{p}: cannot read ({exc})") from None
+        if isinstance(data, dict) and "nodes" in data:
+            return "network", data
+        if isinstance(data, dict) and "junctions" in data:
+            return "stats", data
+        raise AnalyzeError(f"{p}: neither a cracks.json (no 'nodes'/'edges') nor an analysis (no 'junctions')")
+    return "image", p  # any other file is tried as an image; unreadable ones raise a clear error
+
+
+def measure(source, axis=None, center=None, invert=False, merge_px=None, threshold=None, dir_len=None):
+    kind, payload = _load(source)
+    if kind == "stats":
+        return payload, None
+    if kind == "image":
+        stats, geom = _analyze_image(payload, axis, center, invert, merge_px, threshold, dir_len)
+    else:
+        stats, geom = _analyze_network(payload, axis, center, dir_len)
+    stats["source"] = {"kind": kind, "path": None if isinstance(source, (dict, np.ndarray)) else str(source)}
+    return stats, geom
+
+
+def analyze(source, axis=None, center=None, invert=False, merge_px=None, threshold=None, dir_len=None) -> dict:
+    """Statistics of an output directory, a cracks.json, an image, a network dict or an image array.
+
+    A JSON file written by `crackle analyze --json` is returned as it is (so `compare` takes both).
+    """
+    return measure(source, axis, center, invert, merge_px, threshold, dir_len)[0]
+
+
+# ----------------------------------------------------------------------------- compare
+
+_DIMENSIONED = {"segments.length_mean", "segments.length_total", "segments.length_raw_total", "cells.area_mean",
+                "cells.border.area_mean", "crack_length_per_area", "spacing_mean", "crack_length", "area"}
+
+
+def _flatten(stats: dict, prefix=""):
+    """(dotted key, value) for every scalar statistic, in the order they are reported."""
+    skip = {"params", "source", "image", "network", "units", "axis", "center", "axis_source", "computed", "reason"}
+    for k, v in stats.items():
+        if k in skip:
+            continue
+        key = prefix + k
+        if isinstance(v, dict):
+            yield from _flatten(v, key + ".")
+        elif isinstance(v, bool) or isinstance(v, (list, str)):
+            continue
+        elif v is None or isinstance(v, (int, float, np.integer, np.floating)):
+            yield key, (None if v is None else float(v) if isinstance(v, (float, np.floating)) else int(v))
+
+
+def _hist_tv(a, b):
+    """Total-variation distance of two histograms (0 equal shapes, 1 disjoint)."""
+    if a is None or b is None:
+        return None
+    a, b = np.asarray(a, float), np.asarray(b, float)
+    if a.shape != b.shape or a.sum() <= 0 or b.sum() <= 0:
+        return None
+    return float(0.5 * np.abs(a / a.sum() - b / b.sum()).sum())
+
+
+def compare(a: dict, b: dict) -> dict:
+    """Two analyses side by side: per metric a, b, b - a and (b - a) / |a|, plus histogram distances.
+
+    Inputs may also be anything `analyze` takes. Length and area metrics carry units: they are
+    flagged `dimensioned`, and when the two analyses are in different units (a pattern in input
+    units against a photo in pixels) their differences are None; the scale-free
+    `segments.length_per_spacing` and `cells.area_per_spacing2` compare instead.
+    """
+    a = a if isinstance(a, dict) and "junctions" in a else analyze(a)
+    b = b if isinstance(b, dict) and "junctions" in b else analyze(b)
+    fa, fb = dict(_flatten(a)), dict(_flatten(b))
+    mixed = a.get("units") != b.get("units")
+    metrics = {}
+    for key in list(fa) + [k for k in fb if k not in fa]:
+        va, vb = fa.get(key), fb.get(key)
+        dim = key in _DIMENSIONED
+        diff = vb - va if va is not None and vb is not None and not (dim and mixed) else None
+        rel = diff / abs(va) if diff is not None and va else None
+        metrics[key] = {"a": va, "b": vb, "diff": diff, "rel": rel, "dimensioned": dim}
+    ha = (a.get("cells") or {}).get("area_histogram") or {}
+    hb = (b.get("cells") or {}).get("area_histogram") or {}
+    return {
+        "units": {"a": a.get("units"), "b": b.get("units")},
+        "metrics": metrics,
+        "histogram_distance": {
+            "angles": _hist_tv((a.get("angles") or {}).get("histogram_deg"),
+                               (b.get("angles") or {}).get("histogram_deg")),
+            "cell_areas": _hist_tv(ha.get("counts"), hb.get("counts")),
+        },
+    }
+
+
+# ----------------------------------------------------------------------------- output
+
+
+def _jsonable(x):
+    if isinstance(x, dict):
+        return {str(k): _jsonable(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_jsonable(v) for v in x]
+    if isinstance(x, np.ndarray):
+        return _jsonable(x.tolist())
+    if isinstance(x, (bool, np.bool_)):
+        return bool(x)
+    if isinstance(x, (np.integer,)):
+        return int(x)
+    if isinstance(x, (float, np.floating)):
+        return float(x) if math.isfinite(float(x)) else None
+    return x
+
+
+def _fmt(v) -> str:
+    if v is None:
+        return "-"
+    if isinstance(v, int):
+        return str(v)
+    return f"{v:.4g}"
+
+
+def stats_table(stats: dict, title: str):
+    from rich.table import Table
+
+    t = Table(title=title)
+    t.add_column("statistic")
+    t.add_column(f"value ({stats.get('units', '?')} units)", justify="right")
+    for key, v in _flatten(stats):
+        t.add_row(key, _fmt(v))
+    o = stats.get("orientation") or {}
+    if o.get("axis") is not None:
+        t.add_row("orientation.axis", ", ".join(f"{c:.3g}" for c in o["axis"]) + f" ({o.get('axis_source')})")
+    return t
+
+
+def compare_table(cmp: dict, name_a: str, name_b: str):
+    from rich.table import Table
+
+    t = Table(title=f"{name_a}  vs  {name_b}")
+    t.add_column("statistic")
+    t.add_column("A", justify="right")
+    t.add_column("B", justify="right")
+    t.add_column("B - A", justify="right")
+    t.add_column("rel", justify="right")
+    mixed = cmp["units"]["a"] != cmp["units"]["b"]
+    for key, m in cmp["metrics"].items():
+        label = key + (" *" if mixed and m["dimensioned"] else "")
+        rel = "-" if m["rel"] is None else f"{100 * m['rel']:+.1f}%"
+        t.add_row(label, _fmt(m["a"]), _fmt(m["b"]), _fmt(m["diff"]), rel)
+    for key, v in cmp["histogram_distance"].items():
+        t.add_row(f"{key} histogram (TV distance)", "", "", _fmt(v), "")
+    if mixed:
+        t.caption = f"* in different units (A: {cmp['units']['a']}, B: {cmp['units']['b']})"
+    return t
+
+
+def plot(source, path, axis=None, center=None, invert=False, merge_px=None, threshold=None, dir_len=None) -> Path:
+    """PNG: the network coloured by junction type, the junction-angle and the cell-area histograms."""
+    stats, geom = measure(source, axis, center, invert, merge_px, threshold, dir_len)
+    if geom is None:
+        raise AnalyzeError("a plot needs a network or an image, not a stored analysis")
+    return plot_figure(stats, geom, path)
+
+
+def plot_figure(stats, geom, path) -> Path:
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.collections import LineCollection
+    from matplotlib.figure import Figure
+
+    net, types = geom["net"], geom["types"]
+    P = net.pos
+    if not net.planar and len(P) > 2:  # draw 3-D networks on their best-fit plane
+        c = P - P.mean(axis=0)
+        Vt = np.linalg.svd(c, full_matrices=False)[2]
+        xy = c @ Vt[:2].T
+        loops = [(lp - P.mean(axis=0)) @ Vt[:2].T for lp in net.loops]
+    else:
+        xy = P[:, :2]
+        loops = [lp[:, :2] for lp in net.loops]
+    colours = {TYPE_T: "tab:red", TYPE_Y: "tab:blue", TYPE_X: "tab:green", TYPE_FREE: "tab:orange",
+               TYPE_BORDER: "0.5"}
+    fig = Figure(figsize=(16, 5.2), dpi=110)
+    FigureCanvasAgg(fig)
+    ax0, ax1, ax2 = fig.subplots(1, 3, gridspec_kw={"width_ratios": [1.3, 1, 1]})
+    for lp in loops:
+        c = np.vstack([lp, lp[:1]])
+        ax0.plot(c[:, 0], c[:, 1], color="0.75", lw=0.8)
+    if len(net.edges):
+        ax0.add_collection(LineCollection(xy[net.edges], colors="k", linewidths=0.6))
+    for t, col in colours.items():
+        sel = types == t
+        if sel.any():
+            ax0.scatter(xy[sel, 0], xy[sel, 1], s=14, c=col, label=f"{TYPE_NAMES[t]} ({int(sel.sum())})", zorder=3)
+    ax0.set_aspect("equal")
+    ax0.autoscale_view()
+    ax0.set_title(f"network ({stats.get('units')} units)")
+    if (types > 0).any():
+        ax0.legend(loc="upper right", fontsize=7, framealpha=0.8)
+
+    edges = np.arange(0.0, 360.0 + BIN_DEG / 2, BIN_DEG)
+    gaps, gt = geom["gaps"], geom["gap_type"]
+    data = [np.round(gaps[gt == t], 6) for t in (TYPE_T, TYPE_Y, TYPE_X)]
+    ax1.hist(data, bins=edges, stacked=True, color=[colours[t] for t in (TYPE_T, TYPE_Y, TYPE_X)],
+             label=["T", "Y", "X"])
+    hi = float(gaps.max()) if len(gaps) else 180.0
+    ax1.set_xlim(0, max(180.0, BIN_DEG * math.ceil(hi / BIN_DEG)))
+    ax1.set_xlabel("angle between neighbouring branches (deg)")
+    ax1.set_ylabel("count")
+    ax1.set_title("junction angles")
+    ax1.legend(fontsize=8)
+
+    areas, border, _ = geom["cells"]
+    if len(areas):
+        mean = float(np.mean(areas[~border])) if (~border).any() else float(np.mean(areas))
+        ax2.hist([areas[~border] / mean, areas[border] / mean], bins=30, stacked=True,
+                 color=["tab:purple", "0.7"], label=["interior", "border"])
+        ax2.set_xlabel("cell area / mean interior area")
+        ax2.legend(fontsize=8)
+    else:
+        ax2.text(0.5, 0.5, "cells not computed\n(non-planar input)" if not net.planar else "no cells",
+                 ha="center", va="center", transform=ax2.transAxes)
+    ax2.set_title("cell areas")
+    fig.tight_layout()
+    path = Path(path)
+    try:
+        fig.savefig(path, format="png")
+    except OSError as exc:
+        raise AnalyzeError(f"{path}: cannot write plot ({exc})") from None
+    return path
+
+
+def write_json(data, path):
+    try:
+        Path(path).write_text(json.dumps(_jsonable(data), indent=2) + "\n")
+    except OSError as exc:
+        raise AnalyzeError(f"{path}: cannot write JSON ({exc})") from None

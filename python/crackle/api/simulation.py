@@ -1,0 +1,224 @@
+"""The Python face of the simulation: ``crackle.Simulation`` and ``crackle.Result``.
+
+    sim = crackle.Simulation("builtin:plane?triangles=2000", {"toughness": 0.1}, seed=1)
+    sim.run()
+    res = sim.result()          # numpy arrays as attributes: res.vertices, res.edges, ...
+    res.save("out")             # the output folder (DESIGN §4)
+
+Errors found by the Rust core arrive unchanged (ValueError / RuntimeError with the core's
+message); errors found here are :class:`crackle.CrackleError` (a ValueError).
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from collections.abc import Mapping
+from typing import Any, Callable, Iterator
+
+import numpy as np
+
+from crackle.base.errors import InputError
+from crackle.base.progress import progress_callback
+from crackle.config import params as _params
+from crackle.mesh import meshes
+from crackle.mesh.read import load
+from crackle.outputs import folder as _folder
+from crackle.sim import driver as _driver
+from crackle.sim.frames import capture, snapshot
+from crackle.sim.selection import fixed_mask
+
+#: the keys of a core result (crackle/_core.pyi, class Result)
+RESULT_KEYS = (
+    "vertices", "faces", "origin", "face_stress", "crack_sides", "side_sets", "nodes", "normals", "edges",
+    "edge_sets", "tips", "outline", "displacement", "area", "scale", "counts", "seconds", "stability_dt",
+)
+
+
+def as_mesh(mesh: Any):
+    """A :class:`crackle.mesh.meshes.Mesh` from a Mesh, a (vertices, faces) pair, a ``builtin:``
+    spec or a mesh file path."""
+    if isinstance(mesh, meshes.Mesh):
+        return mesh
+    if isinstance(mesh, (str, os.PathLike)):
+        text = os.fspath(mesh)
+        if text.startswith("builtin:"):
+            return meshes.from_spec(text)
+        return load(text)
+    if isinstance(mesh, tuple) and len(mesh) == 2:
+        v = np.ascontiguousarray(mesh[0], dtype=np.float64)
+        f = np.asarray(mesh[1])
+        if v.ndim != 2 or v.shape[1] != 3:
+            raise InputError(f"vertices must be an (N, 3) array, got shape {v.shape}")
+        if f.ndim != 2 or f.shape[1] != 3:
+            raise InputError(f"faces must be an (M, 3) array of triangles, got shape {f.shape}")
+        if not np.issubdtype(f.dtype, np.integer):
+            raise InputError(f"faces must hold integer vertex indices, got dtype {f.dtype}")
+        return meshes.Mesh(vertices=v, faces=np.ascontiguousarray(f, dtype=np.int64), source="")  # no source: params.toml then names no mesh
+    raise InputError(
+        f"mesh must be a crackle.mesh.meshes.Mesh, a (vertices, faces) pair, a 'builtin:' spec or a file path, "
+        f"got {type(mesh).__name__}"
+    )
+
+
+class Result(Mapping):
+    """A finished (or current) simulation state: the core's arrays as attributes and keys
+    (``vertices faces origin face_stress crack_sides nodes normals edges tips outline
+    displacement area scale counts seconds stability_dt``) plus what a re-run needs
+    (``config``, ``seed``, ``mesh_source``)."""
+
+    def __init__(self, data: Mapping[str, Any], config: Mapping[str, Any] | None = None, seed: int = 0,
+                 mesh_source: str = "", seconds: Mapping[str, float] | None = None):
+        self._data = dict(data)
+        self.config = dict(config) if config is not None else {"params": {}}
+        self.seed = int(seed)
+        self.mesh_source = mesh_source
+        #: timings of the whole run so far: python phases (mesh) + the core's phases + total
+        self.timings = dict(seconds if seconds is not None else self._data.get("seconds", {}))
+        #: [(iteration, state)] captured by Simulation.run(frames=K), for the animation
+        self.frames: list = []
+
+    def __getitem__(self, key: str) -> Any:
+        return self._data[key]
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self._data)
+
+    def __len__(self) -> int:
+        return len(self._data)
+
+    def __getattr__(self, name: str) -> Any:
+        data = self.__dict__.get("_data")
+        if data is not None and name in data:
+            return data[name]
+        raise AttributeError(f"Result has no attribute {name!r}")
+
+    def __dir__(self):
+        return sorted(set(super().__dir__()) | set(self._data))
+
+    def __repr__(self) -> str:
+        c = self._data.get("counts", {})
+        return (f"<crackle.Result {c.get('triangles_out', '?')} triangles, {c.get('crack_edges', '?')} crack edges, "
+                f"{c.get('iterations', '?')} iterations>")
+
+    def save(self, out_dir: str | os.PathLike, curl: bool = False, obj: bool = False):
+        """Writes the output folder (cracked.ply/.glb, widened.ply/.glb, cracks.json,
+        params.toml, summary.json, crackmap.png; with ``curl`` curled.* and underlayer.*, with
+        ``obj`` OBJ files, with ``frames`` the animation); returns {file name: path}."""
+        import json
+
+        paths = _folder.save(out_dir, self, self.config, self.seed, self.mesh_source, self.timings, curl=curl, obj=obj)
+        # the timings now include writing the files (what summary.json says)
+        self.timings = json.loads(paths["summary.json"].read_text())["seconds"]
+        return paths
+
+
+class Simulation:
+    """A crack simulation on a mesh (wraps ``crackle._core.Simulation``).
+
+    ``mesh``: a :class:`crackle.mesh.meshes.Mesh`, a (vertices, faces) pair, a ``builtin:`` spec or a
+    file path. ``params``: None (defaults), a dict of parameter overrides, or a resolved
+    configuration such as ``crackle.presets.load("mud")``. ``fixed``: optional per-vertex bools;
+    without it, the configuration's ``[[fixed]]`` selections (see :mod:`crackle.sim.selection`).
+    """
+
+    def __init__(self, mesh: Any, params: Mapping[str, Any] | None = None, seed: int = 0,
+                 fixed: Any = None, threads: int = 0):
+        t0 = time.perf_counter()
+        if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+            raise InputError(f"seed must be a non-negative integer, got {seed!r}")
+        self.config = _params.simulation_params(params)
+        self.seed = int(seed)
+        self.mesh = as_mesh(mesh)
+        t_mesh = time.perf_counter()
+        core = _params.core()
+        vertices = np.ascontiguousarray(self.mesh.vertices, dtype=np.float64)
+        faces = np.ascontiguousarray(self.mesh.faces, dtype=np.int64)
+        if fixed is None:
+            fixed = fixed_mask(self.config.get("fixed"), vertices, faces)
+        if fixed is not None:
+            fixed = np.ascontiguousarray(fixed, dtype=bool).reshape(-1)
+            if len(fixed) != len(vertices):
+                raise InputError(f"fixed has {len(fixed)} entries for {len(vertices)} vertices")
+        # heuristics (§4.2, crackle.sim.driver): checked first, the scale goes in with the mesh
+        plan = _driver.plan(self.config)
+        driver = None if plan.empty else _driver.Driver(plan, self.mesh, self.config)
+        sep_scale = None if driver is None else driver.initial_sep_scale()
+        self._sim = core.Simulation(vertices, faces, _params.as_core_params(self.config),
+                                    seed=self.seed, fixed=fixed, threads=threads, sep_scale=sep_scale)
+        #: what steps: the core itself, or the core plus the heuristics between iterations
+        self._stepper = self._sim
+        if driver is not None:
+            driver.apply_initial(self._sim)
+            if plan.needs_hook:
+                self._stepper = _driver.HookedCore(self._sim, driver, self.config["params"]["iterations"])
+        if self.config.get("sets"):  # joint sets after set 0 (§7, crackle.sim.joints)
+            from crackle.sim import joints  # only runs with [[sets]] import it
+
+            self._stepper = joints.SetRunner(self._sim, self.mesh, self.config, self._stepper)
+        self._t0 = t0
+        self._seconds_mesh = t_mesh - t0
+
+    # the core's state
+    @property
+    def iteration(self) -> int:
+        return self._sim.iteration
+
+    @property
+    def done(self) -> bool:
+        return self._sim.done
+
+    @property
+    def warnings(self) -> list[str]:
+        """The core's warnings (e.g. relax_rate above the estimated stability limit)."""
+        return list(self._sim.warnings)
+
+    @property
+    def mesh_source(self) -> str:
+        return getattr(self.mesh, "source", "") or ""
+
+    def step(self) -> bool:
+        """One iteration; False once the run is over."""
+        return self._stepper.step()
+
+    def run(self, progress: bool | Callable[[int, int], None] | None = None,
+            frames: int | None = None) -> "Simulation":
+        """Steps until done. ``progress``: None shows a rich progress bar when stderr is a
+        terminal, True always, False never; a callable gets (iteration, total) per iteration.
+        ``frames=K`` captures the crack state every K iterations (and the last) for the
+        animation (Fig. 8.6) that ``result().save()`` writes."""
+        cb, ctx = progress_callback(progress)
+        with ctx:
+            if not frames:
+                self._stepper.run(cb)
+            else:
+                if int(frames) < 1:
+                    raise InputError(f"frames must be at least 1, got {frames}")
+                self._frames = capture(self._stepper, int(frames), cb, total=int(self.config["params"]["iterations"]),
+                                       core=self._sim)
+        return self
+
+    def finish(self, max_rounds: int = 1000) -> int:
+        """Finishing (§6.4): every crack tip continues in its last direction until it ends on
+        a crack or the boundary (at most ``max_rounds`` rounds); returns the rounds taken."""
+        if not hasattr(self._sim, "finish"):
+            raise InputError("this build of the core has no finishing phase (rebuild with `make build`)")
+        rounds = int(self._stepper.finish(max_rounds=max_rounds))  # joint sets: before re-opening
+        if getattr(self, "_frames", None):
+            self._frames.append((self._sim.iteration, snapshot(self._sim)))
+        return rounds
+
+    def validate(self) -> None:
+        self._sim.validate()
+
+    def result(self) -> Result:
+        if hasattr(self._stepper, "reopen"):  # joint sets: re-open the merged sets once done
+            self._stepper.reopen()
+        data = self._sim.result()
+        core_seconds = dict(data.get("seconds", {}))
+        seconds = {"mesh": self._seconds_mesh}
+        seconds.update({k: v for k, v in core_seconds.items() if k != "total"})
+        seconds["total"] = time.perf_counter() - self._t0
+        res = Result(data, self.config, self.seed, self.mesh_source, seconds)
+        res.frames = list(getattr(self, "_frames", None) or [])
+        return res

@@ -1,0 +1,168 @@
+"""Geometry helpers with one home each: face and vertex normals, tangent frames, the
+planarity test, packed symmetric tensors and barycentric point location."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from crackle.base.errors import ParamError
+
+# --------------------------------------------------------------------------- normals
+
+
+def face_normals(V: np.ndarray, F: np.ndarray, unit: bool = True, areas: bool = False):
+    """Normals of the faces by their winding: unit vectors (``unit``) or the raw cross products
+    (length twice the area). With ``areas`` returns (normals, areas)."""
+    n = np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]])
+    if not (unit or areas):
+        return n
+    a = np.linalg.norm(n, axis=1)
+    if unit:
+        n = n / np.maximum(a, 1e-300)[:, None]
+    return (n, 0.5 * a) if areas else n
+
+
+def face_areas(V: np.ndarray, F: np.ndarray) -> np.ndarray:
+    """Area of each face."""
+    return 0.5 * np.linalg.norm(face_normals(V, F, unit=False), axis=1)
+
+
+def vertex_normals(V: np.ndarray, F: np.ndarray) -> np.ndarray:
+    """Area-weighted unit vertex normals (zero for vertices no face uses)."""
+    fn = face_normals(V, F, unit=False)
+    n = np.zeros_like(V)
+    for k in range(3):
+        np.add.at(n, F[:, k], fn)
+    return n / np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-300)
+
+
+def unit_rows(a: np.ndarray) -> np.ndarray:
+    """Each row (last axis) scaled to unit length (zero rows stay zero)."""
+    return a / np.maximum(np.linalg.norm(a, axis=-1, keepdims=True), 1e-300)
+
+
+def unit_vector(v, what: str) -> np.ndarray:
+    """A [x, y, z] vector of a configuration scaled to unit length; a ParamError naming ``what``
+    when it is zero or not finite."""
+    v = np.asarray(v, dtype=np.float64).reshape(3)
+    n = float(np.linalg.norm(v))
+    if not np.isfinite(n) or n == 0.0:
+        raise ParamError(f"{what} must be a non-zero [x, y, z] vector, got {v.tolist()}")
+    return v / n
+
+
+# --------------------------------------------------------------------------- frames
+
+
+def tangent_basis(normals: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Two unit vectors (u, v) per unit normal n spanning the plane orthogonal to it, with
+    (u, v, n) right-handed; u is n × x (or n × y where n is close to x)."""
+    n = np.asarray(normals, dtype=np.float64)
+    ref = np.where(np.abs(n[:, [0]]) < 0.9, np.array([[1.0, 0, 0]]), np.array([[0, 1.0, 0]]))
+    u = np.cross(n, ref)
+    u /= np.linalg.norm(u, axis=1, keepdims=True)
+    return u, np.cross(n, u)
+
+
+#: a point set is planar when its thickness across its best-fit plane is at most this share of
+#: its largest extent (the one tolerance of crackle's planarity test)
+PLANAR_TOLERANCE = 1e-7
+
+_Z_FRAME = np.eye(3)
+
+
+def plane_frame(points: np.ndarray) -> tuple[bool, np.ndarray, np.ndarray]:
+    """(planar?, axes, centre) for (N, 3) points: ``axes`` rows u, v, n. Points in a plane
+    z = const get the axes x, y, z and centre 0 (so 2-D coordinates are x and y); otherwise
+    the principal axes (largest first, signs fixed so that each axis's largest component is
+    positive) about the centroid. Planar: the thickness along n is at most
+    :data:`PLANAR_TOLERANCE` times the largest bounding-box extent."""
+    p = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    if len(p) == 0:
+        return True, _Z_FRAME.copy(), np.zeros(3)
+    extent = float(np.ptp(p, axis=0).max()) or 1.0
+    if np.ptp(p[:, 2]) <= PLANAR_TOLERANCE * extent:
+        return True, _Z_FRAME.copy(), np.zeros(3)
+    centre = p.mean(axis=0)
+    c = p - centre
+    _, _, vt = np.linalg.svd(c, full_matrices=False)
+    for i in range(3):  # deterministic signs: largest component of each axis positive
+        if vt[i, np.argmax(np.abs(vt[i]))] < 0:
+            vt[i] = -vt[i]
+    axes = np.array([vt[0], vt[1], np.cross(vt[0], vt[1])])
+    planar = bool(np.ptp(c @ axes[2]) <= PLANAR_TOLERANCE * extent)
+    return planar, axes, centre
+
+
+def is_planar(points: np.ndarray) -> bool:
+    """Whether the points lie in one plane (:func:`plane_frame`)."""
+    return plane_frame(points)[0]
+
+
+def is_flat_in_z(points: np.ndarray) -> bool:
+    """Whether the points lie in a plane z = const (the planarity test of :func:`plane_frame`
+    with the axes x, y, z)."""
+    return bool(np.array_equal(plane_frame(points)[1], _Z_FRAME)) and is_planar(points)
+
+
+# --------------------------------------------------------------------------- point location
+
+
+def barycentric(P: np.ndarray, T: np.ndarray) -> np.ndarray:
+    """Barycentric coordinates (..., 3) of points P (..., 3) in the planes of triangles
+    T (..., 3 corners, 3), broadcasting; degenerate triangles give large values, not NaN."""
+    a, b, c = T[..., 0, :], T[..., 1, :], T[..., 2, :]
+    v0, v1, v2 = b - a, c - a, P - a
+    d00 = np.einsum("...i,...i", v0, v0)
+    d01 = np.einsum("...i,...i", v0, v1)
+    d11 = np.einsum("...i,...i", v1, v1)
+    d20 = np.einsum("...i,...i", v2, v0)
+    d21 = np.einsum("...i,...i", v2, v1)
+    den = np.maximum(d00 * d11 - d01 * d01, 1e-300)
+    l1 = (d11 * d20 - d01 * d21) / den
+    l2 = (d00 * d21 - d01 * d20) / den
+    return np.stack([1.0 - l1 - l2, l1, l2], axis=-1)
+
+
+
+# ------------------------------------------------------------------------- Symmetric tensors packed as (n, 6): xx xy xz yy yz zz
+
+
+_IJ = ((0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2))
+
+
+def pack(M: np.ndarray) -> np.ndarray:
+    """(n, 3, 3) symmetric matrices -> (n, 6)."""
+    M = np.asarray(M, dtype=np.float64)
+    return np.stack([0.5 * (M[:, i, j] + M[:, j, i]) for i, j in _IJ], axis=1)
+
+
+def unpack(T: np.ndarray) -> np.ndarray:
+    """(n, 6) -> (n, 3, 3)."""
+    T = np.asarray(T, dtype=np.float64).reshape(-1, 6)
+    M = np.empty((len(T), 3, 3))
+    for k, (i, j) in enumerate(_IJ):
+        M[:, i, j] = T[:, k]
+        M[:, j, i] = T[:, k]
+    return M
+
+
+def outer(v: np.ndarray) -> np.ndarray:
+    """v vᵀ per row, packed."""
+    v = np.asarray(v, dtype=np.float64).reshape(-1, 3)
+    return np.stack([v[:, i] * v[:, j] for i, j in _IJ], axis=1)
+
+
+def tangent_identity(normals: np.ndarray) -> np.ndarray:
+    """I − n nᵀ per face, packed: the identity of each triangle's plane."""
+    eye = np.array([1.0, 0.0, 0.0, 1.0, 0.0, 1.0])
+    return eye[None, :] - outer(normals)
+
+
+def project(T: np.ndarray, normals: np.ndarray) -> np.ndarray:
+    """P T P with P = I − n nᵀ: what a world tensor is once the core has projected it into each
+    face's plane and written it back in world space (E σ Eᵀ)."""
+    P = unpack(tangent_identity(normals))
+    return pack(P @ unpack(T) @ P)
+
+

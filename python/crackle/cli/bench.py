@@ -1,0 +1,270 @@
+"""The benchmark suite behind ``crackle bench`` (performance issue; DESIGN §4).
+
+Each scene is a look on a fixed mesh with fixed parameters written here, run in its own
+process (so that its peak memory is its own). A scene reports, beside its time, the work it
+did — crack events, T-junction fraction, cells per area — so that no goal is met by doing
+less. The machine's memory bandwidth is measured in the same run (a STREAM-like triad) and
+relaxation's effective bandwidth is given as a ratio of it:
+
+    effective bandwidth = RELAX_BYTES_PER_TRI_STEP × triangle-steps ÷ relaxation seconds
+
+with the byte model of ``crackle_core::bench::RELAX_BYTES_PER_TRI_STEP`` (what the kernel
+must read and write per triangle and step). Crack events per second = events ÷ total
+simulation seconds.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+#: goals of the performance issue, on these 2-core machines
+GOALS = {
+    "mud-19602": {"total": 0.5},
+    "mud-100k": {"total": 5.0},
+    "mud-1m": {"total": 90.0, "peak_bytes": 2e9},
+    "glaze-bunny-56k": {"crack_events_per_s": 5000.0},
+}
+BANDWIDTH_GOAL = 0.5  # relaxation at ≥ 50% of the measured bandwidth (meshes beyond cache)
+
+_MUD_TRIANGLES = 19602
+_MUD_ETA = 18  # the mud preset's η on its 19,602-triangle plane
+
+
+def _data(name: str) -> Path:
+    return Path(__file__).resolve().parents[2].parent / "shared" / "data" / name
+
+
+@dataclass
+class Scene:
+    name: str
+    mesh: str
+    preset: str
+    params: dict[str, Any]
+    quick: bool = True
+    #: world-space stress per face added at the start: ("direction", [x, y, z], amount)
+    direction: tuple | None = None
+    notes: str = ""
+    extra: dict[str, Any] = field(default_factory=dict)
+
+
+def _mud(name: str, triangles: int, quick: bool) -> Scene:
+    # η scales with the triangle count: in simulation units (mean edge crackle._core.MEAN_EDGE) a finer plane is
+    # a larger plane, and cells keep their size in edges, so the events needed grow with it.
+    eta = max(1, round(_MUD_ETA * triangles / _MUD_TRIANGLES))
+    return Scene(name, f"builtin:plane?triangles={triangles}", "mud", {"cracks_per_iteration": eta}, quick,
+                 notes=f"mud preset, η = {eta}")
+
+
+def scenes() -> list[Scene]:
+    bunny = _data("bunny-56k.obj")
+    glaze_mesh = str(bunny) if bunny.exists() else "builtin:sphere?triangles=56172"
+    return [
+        _mud("mud-19602", 19602, True),
+        _mud("mud-100k", 100000, True),
+        Scene("glaze-bunny-56k", glaze_mesh, "mud",
+              {"toughness": 0.1, "initial_shrinkage": 0.3, "shrinkage_rate": 0.004, "residual_boost": 0.25,
+               "propagation": 0.6, "iterations": 200, "cracks_per_iteration": 30, "relax_steps": 3,
+               "relax_rate": 0.05, "stress_noise": 0.03},
+              True, notes="crackle glaze: shrinkage, tension every iteration, boost 0.25 (§5.1), free boundary",
+              extra={"free": True}),
+        Scene("wood-grain-79202", "builtin:plane?triangles=79202", "mud",
+              {"toughness": 0.1, "initial_shrinkage": 0.0, "iterations": 200, "cracks_per_iteration": 15,
+               "relax_steps": 3, "relax_rate": 0.05, "propagation": 0.85, "stress_noise": 0.03},
+              True, direction=((1.0, 0.0, 0.0), 0.6), notes="stress across the grain (x), cracks along y (Fig. 4.5), η 15"),
+        _mud("mud-1m", 1_000_000, False),
+    ]
+
+
+def run_scene(scene: Scene) -> dict[str, Any]:
+    """Runs one scene in this process and returns its figures."""
+    import numpy as np
+
+    from crackle.api.simulation import Simulation
+    from crackle.config import presets
+    from crackle.mesh import meshes
+    from crackle.mesh.read import load
+
+    base_rss = _peak_rss()
+    t0 = time.perf_counter()
+    mesh = meshes.from_spec(scene.mesh) if scene.mesh.startswith("builtin:") else load(scene.mesh)
+    t_mesh = time.perf_counter() - t0
+    cfg = presets.load(scene.preset)
+    cfg["params"].update(scene.params)
+    if scene.extra.get("free"):
+        cfg["fixed"] = []
+    t1 = time.perf_counter()
+    sim = Simulation(mesh, cfg, seed=1)
+    if scene.direction is not None:
+        (d, amount) = scene.direction
+        d = np.asarray(d, float)
+        t = np.zeros((sim._sim.n_faces, 6))
+        t[:, [0, 1, 2, 3, 4, 5]] = amount * np.array([d[0] * d[0], d[0] * d[1], d[0] * d[2], d[1] * d[1], d[1] * d[2], d[2] * d[2]])
+        sim._sim.add_stress(t)
+    sim.run(progress=False)
+    t_sim = time.perf_counter() - t1
+    peak_sim = _peak_rss()
+    res = sim.result()
+    t2 = time.perf_counter()
+    with tempfile.TemporaryDirectory() as tmp:
+        res.save(tmp)
+    t_out = time.perf_counter() - t2
+    peak = _peak_rss()
+    core = res["seconds"]
+    counts = res["counts"]
+    sim_seconds = core["setup"] + core["relax"] + core["separation"] + core["crack"]
+    tri_steps = counts["relax_tri_steps"]
+    work = _work(res)
+    return {
+        "name": scene.name,
+        "mesh": scene.mesh,
+        "notes": scene.notes,
+        "triangles_in": counts["triangles_in"],
+        "triangles_out": counts["triangles_out"],
+        "seconds": {
+            "mesh": t_mesh,
+            "setup": core["setup"] + (t_sim - sim_seconds if t_sim > sim_seconds else 0.0),
+            "relaxation": core["relax"],
+            "separation": core["separation"],
+            "cracking": core["crack"],
+            "output": t_out,
+            "total": t_sim + t_out,
+        },
+        "relax_tri_steps": tri_steps,
+        "relax_tri_steps_per_s": tri_steps / core["relax"] if core["relax"] > 0 else None,
+        "crack_events": counts["crack_events"],
+        "crack_events_per_s": counts["crack_events"] / sim_seconds if sim_seconds > 0 else None,
+        "peak_bytes": peak,
+        "peak_bytes_simulation": peak_sim,
+        "peak_bytes_per_triangle": (peak - base_rss) / counts["triangles_in"],
+        **work,
+    }
+
+
+def _peak_rss() -> int:
+    """This process's peak resident memory in bytes (VmHWM: unlike ru_maxrss it is not
+    inherited from the parent across exec)."""
+    try:
+        for line in Path("/proc/self/status").read_text().splitlines():
+            if line.startswith("VmHWM:"):
+                return int(line.split()[1]) * 1024
+    except OSError:
+        pass
+    import resource
+
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
+
+
+def _work(res) -> dict[str, Any]:
+    """What the run did: T-junction fraction and cells per area (crackle analyze)."""
+    try:
+        from crackle.analysis.network import analyze_network
+
+        s = analyze_network(res)
+        cells = s.get("cells", {}).get("count")
+        return {"t_fraction": s["fractions"]["T"],
+                "cells_per_area": (cells / res["area"]) if cells is not None else None}
+    except Exception as exc:  # the statistics are context, not the benchmark
+        return {"t_fraction": None, "cells_per_area": None, "work_error": str(exc)}
+
+
+def bandwidth_gbs() -> float:
+    from crackle import _core
+
+    return _core.triad_bandwidth(1 << 24, 5, 0)  # 3 × 128 MiB: far beyond any cache
+
+
+def run_suite(quick: bool = False, names: list[str] | None = None, echo=print) -> dict[str, Any]:
+    from crackle import _core
+
+    bw = bandwidth_gbs()
+    echo(f"memory bandwidth (triad, all cores): {bw:.2f} GB/s")
+    out = {"bandwidth_gbs": bw, "relax_bytes_per_tri_step": _core.RELAX_BYTES_PER_TRI_STEP, "scenes": []}
+    for sc in scenes():
+        if (quick and not sc.quick) or (names and sc.name not in names):
+            continue
+        echo(f"running {sc.name} ({sc.notes}) ...")
+        with tempfile.NamedTemporaryFile("r", suffix=".json", delete=False) as tf:
+            path = tf.name
+        try:
+            proc = subprocess.run([sys.executable, "-m", "crackle.cli.bench", "_scene", sc.name, path],
+                                  capture_output=True, text=True)
+            if proc.returncode != 0:
+                raise RuntimeError(f"scene {sc.name} failed:\n{proc.stderr[-2000:]}")
+            r = json.loads(Path(path).read_text())
+        finally:
+            os.unlink(path)
+        if r["relax_tri_steps_per_s"]:
+            r["relax_bandwidth_ratio"] = r["relax_tri_steps_per_s"] * _core.RELAX_BYTES_PER_TRI_STEP / (bw * 1e9)
+        else:
+            r["relax_bandwidth_ratio"] = None
+        r["goals"] = _goal_check(sc.name, r)
+        out["scenes"].append(r)
+        echo(f"  {sc.name}: {r['seconds']['total']:.2f} s, {r['crack_events']} events")
+    return out
+
+
+def _goal_check(name: str, r: dict) -> dict[str, Any]:
+    got = {"total": r["seconds"]["total"], "peak_bytes": r["peak_bytes"],
+           "crack_events_per_s": r["crack_events_per_s"]}
+    checks = {}
+    for key, goal in GOALS.get(name, {}).items():
+        v = got[key]
+        ok = v <= goal if key != "crack_events_per_s" else v >= goal
+        checks[key] = {"goal": goal, "value": v, "met": bool(ok)}
+    if r["triangles_in"] >= 50000 and r.get("relax_bandwidth_ratio") is not None:
+        checks["relax_bandwidth_ratio"] = {"goal": BANDWIDTH_GOAL, "value": r["relax_bandwidth_ratio"],
+                                           "met": r["relax_bandwidth_ratio"] >= BANDWIDTH_GOAL}
+    return checks
+
+
+def table(report: dict[str, Any]):
+    """A rich table of a suite report: one row per figure, one column per scene."""
+    from rich.table import Table
+
+    t = Table(title=f"crackle bench — triad bandwidth {report['bandwidth_gbs']:.2f} GB/s")
+    t.add_column("figure")
+    for r in report["scenes"]:
+        t.add_column(r["name"], justify="right")
+
+    def f(x, d=2):
+        return "-" if x is None else f"{x:.{d}f}"
+
+    rows = [("triangles in → out", lambda r: f"{r['triangles_in']} → {r['triangles_out']}")]
+    for k in ("setup", "relaxation", "separation", "cracking", "output", "total"):
+        rows.append((f"seconds: {k}", lambda r, k=k: f(r["seconds"][k])))
+    rows += [
+        ("relax Mtri-steps/s", lambda r: f(r["relax_tri_steps_per_s"] / 1e6 if r["relax_tri_steps_per_s"] else None, 1)),
+        ("relax bandwidth / triad", lambda r: f(r["relax_bandwidth_ratio"])),
+        ("crack events", lambda r: str(r["crack_events"])),
+        ("crack events/s", lambda r: f(r["crack_events_per_s"], 0)),
+        ("peak MB", lambda r: f(r["peak_bytes"] / 1e6, 0)),
+        ("peak MB before output", lambda r: f(r.get("peak_bytes_simulation", 0) / 1e6, 0)),
+        ("peak bytes/triangle", lambda r: f(r["peak_bytes_per_triangle"], 0)),
+        ("T-junction fraction", lambda r: f(r["t_fraction"])),
+        ("cells per area", lambda r: f(r["cells_per_area"], 1)),
+        ("goals", lambda r: ", ".join(f"{k} {'met' if g['met'] else 'MISSED'}" for k, g in r["goals"].items()) or "-"),
+    ]
+    for label, get in rows:
+        t.add_row(label, *[get(r) for r in report["scenes"]])
+    return t
+
+
+def _main(argv: list[str]) -> int:
+    if len(argv) == 3 and argv[0] == "_scene":
+        sc = next(s for s in scenes() if s.name == argv[1])
+        Path(argv[2]).write_text(json.dumps(run_scene(sc)))
+        return 0
+    print("usage: crackle bench [--quick] [--json FILE]", file=sys.stderr)
+    return 2
+
+
+if __name__ == "__main__":
+    sys.exit(_main(sys.argv[1:]))

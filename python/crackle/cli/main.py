@@ -1,0 +1,274 @@
+"""The ``crackle`` command line (DESIGN §4).
+
+    crackle run [MESH] [--preset NAME] [--params FILE] [--set KEY=VALUE]... [--seed N] [--out DIR]
+                [--finish] [--curl] [--frames K] [--obj]
+    crackle demo [--out DIR]
+    crackle render DIR [--out FILE] [--size WxH] [--spp N] [--look mud|glaze|glass]
+    crackle textures DIR [--size N] [--bits 8|16] [--out DIR]
+    crackle presets [--keys]
+
+Errors print one line on stderr and exit with status 2.
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+from typing import Annotated, Any, Optional
+
+import typer
+
+from crackle.base.errors import InputError
+from crackle.base.files import atomic_write
+from crackle.cli.app import app, clean_errors, fail  # noqa: F401
+from crackle.config import catalog
+from crackle.config import params as _params
+
+def run_job(mesh: Optional[str], preset: Optional[str], params_file: Optional[Path], sets: list[str],
+            seed: Optional[int], out: Optional[Path], default_out: Optional[str] = None, finish: bool = False,
+            curl: bool = False, frames: Optional[int] = None, obj: bool = False,
+            remesh: Optional[str] = None) -> tuple[Any, Path]:
+    """Resolves, runs and saves one simulation; prints warnings first and a summary after."""
+    from crackle.api.simulation import Simulation  # lazy: the core loads only for a run
+
+    config = _params.resolve(preset=preset, params_file=params_file, sets=sets)
+    if seed is None:
+        seed = config.get("seed", 0)
+    if seed < 0:
+        raise InputError(f"--seed must not be negative, got {seed}")
+    spec = mesh if mesh is not None else config.get("mesh")
+    if not spec:
+        raise InputError("no mesh: give MESH (a file or builtin:NAME) or use a preset that names one")
+    out_dir = out if out is not None else Path("crackle-out") / (default_out or config["name"])
+    sim = Simulation(load_mesh(spec, remesh), config, seed=seed)
+    for note in getattr(sim.mesh, "notes", ()):
+        kind, _, text = note.partition("warning: ")
+        typer.echo(f"crackle: warning: {text}" if not kind else f"crackle: note: {note}", err=True)
+    for w in sim.warnings:
+        typer.echo(f"crackle: warning: {w}", err=True)
+    if frames is not None and frames < 1:
+        raise InputError(f"--frames must be at least 1, got {frames}")
+    sim.run(frames=frames)
+    if finish or config.get("finish"):
+        # recorded in params.toml, so that --params re-runs it
+        sim.config["finish"] = True
+        sim.finish()
+    result = sim.result()
+    result.save(out_dir, curl=curl, obj=obj)
+    c = result.counts
+    typer.echo(
+        f"{config['name']} on {sim.mesh_source} (seed {seed}): "
+        f"{c.get('triangles_in', '?')} -> {c.get('triangles_out', '?')} triangles, "
+        f"{c.get('crack_edges', '?')} crack edges, {c.get('crack_events', '?')} crack events, "
+        f"{c.get('iterations', '?')} iterations, {result.timings.get('total', 0.0):.2f} s"
+    )
+    return result, out_dir
+
+
+def load_mesh(spec: str, remesh: Optional[str] = None):
+    """The mesh of a run: a ``builtin:`` spec or a file, remeshed with ``--remesh [EDGE]``."""
+    from crackle.api.simulation import as_mesh
+
+    if remesh is None:
+        return as_mesh(spec)
+    edge: Any = True
+    if remesh != "auto":
+        try:
+            edge = float(remesh)
+        except ValueError:
+            raise InputError(f"--remesh takes an edge length (input units) or nothing, got {remesh!r}") from None
+    if str(spec).startswith("builtin:"):
+        raise InputError("--remesh is for mesh files; built-in meshes are remeshed already "
+                           "(set their size with ?triangles=N)")
+    from crackle.mesh.read import load
+
+    return load(spec, remesh=edge)
+
+
+def _normalize_argv(argv: list[str]) -> list[str]:
+    """``--remesh`` takes an optional value: a bare ``--remesh`` (last, or before another option
+    or a non-number) becomes ``--remesh auto``."""
+    out = []
+    for i, tok in enumerate(argv):
+        out.append(tok)
+        if tok == "--remesh":
+            nxt = argv[i + 1] if i + 1 < len(argv) else None
+            try:
+                float(nxt) if nxt is not None else None
+                is_number = nxt is not None
+            except ValueError:
+                is_number = False
+            if not is_number:
+                out.append("auto")
+    return out
+
+
+OutOption = Annotated[Optional[Path], typer.Option("--out", "-o", help="Output folder.")]
+
+
+@app.command()
+@clean_errors
+def run(
+    mesh: Annotated[Optional[str], typer.Argument(
+        help="Mesh file (.obj .ply .stl .off .glb) or builtin:NAME[?options]; default: the preset's mesh.")] = None,
+    preset: Annotated[Optional[str], typer.Option("--preset", "-p", help="Preset name (default: mud).")] = None,
+    params_file: Annotated[Optional[Path], typer.Option(
+        "--params", help="A params.toml (re-runs that result) or any preset-shaped TOML file, "
+                         "applied over --preset (default: the preset the file names, else mud).")] = None,
+    set_: Annotated[Optional[list[str]], typer.Option(
+        "--set", help="KEY=VALUE override, dotted paths allowed (toughness=0.1, stress.0.amount=0.6).")] = None,
+    seed: Annotated[Optional[int], typer.Option("--seed", help="Random seed (default: the params file's, else 0).")] = None,
+    out: OutOption = None,
+    finish: Annotated[bool, typer.Option("--finish", help="Finish cracks (§6.4): tips run on until they end on a crack or the boundary.")] = False,
+    curl: Annotated[bool, typer.Option("--curl", help="Also write the curled layer and the under-layer (§6.3).")] = False,
+    frames: Annotated[Optional[int], typer.Option("--frames", help="Animation: the crack state every K iterations (frames/, animation.gif).")] = None,
+    obj: Annotated[bool, typer.Option("--obj", help="Also write OBJ files of the meshes.")] = False,
+    remesh: Annotated[Optional[str], typer.Option(
+        "--remesh", metavar="[EDGE]", help="Remesh the file isotropically (remesh_botsch) to edge length EDGE "
+                                           "(input units; default: its mean edge), breaking regular triangulations (§4.3).")] = None,
+):
+    """Crack a mesh with a preset and overrides; writes the output folder."""
+    _, out_dir = run_job(mesh, preset, params_file, set_ or [], seed, out, finish=finish, curl=curl, frames=frames,
+                         obj=obj, remesh=remesh)
+    typer.echo(f"files in {out_dir}/")
+
+
+@app.command()
+@clean_errors
+def demo(out: OutOption = None):
+    """Dried mud on the built-in plane (the mud preset): widened, animated and rendered, into crackle-out/demo."""
+    from crackle.outputs import render as _render  # lazy: rendering is heavy
+
+    _, out_dir = run_job(None, "mud", None, [], None, out, default_out="demo", frames=DEMO_FRAMES)
+    info = _render.render(out_dir, size=(512, 512), spp=16)
+    typer.echo(f"render.png: {info['triangles']} triangles, 512x512, 16 spp, {info['seconds']:.1f} s")
+    names = sorted(p.name + ("/" if p.is_dir() else "") for p in out_dir.iterdir() if not p.name.startswith("."))
+    typer.echo(f"files in {out_dir}/: {' '.join(names)}")
+
+
+DEMO_FRAMES = 10
+
+
+def _size(text: str) -> tuple[int, int]:
+    try:
+        w, h = (int(x) for x in text.lower().split("x"))
+    except ValueError:
+        raise InputError(f"--size must be WxH (e.g. 512x512), got {text!r}") from None
+    return w, h
+
+
+@app.command()
+@clean_errors
+def render(
+    folder: Annotated[Path, typer.Argument(help="An output folder of crackle run.")],
+    out: Annotated[Optional[Path], typer.Option("--out", "-o", help="Image file (default: FOLDER/render.png).")] = None,
+    size: Annotated[str, typer.Option("--size", help="Image size WxH.")] = "512x512",
+    spp: Annotated[int, typer.Option("--spp", help="Samples per pixel.")] = 16,
+    look: Annotated[Optional[str], typer.Option("--look", help="mud | glaze | glass (default: from the preset).")] = None,
+):
+    """Path-trace an output folder with Mitsuba 3 (CPU): render.png."""
+    from crackle.outputs import render as _render  # lazy: rendering is heavy
+
+    info = _render.render(folder, out, _size(size), spp, look)
+    typer.echo(f"{info['path']}: {info['look']} look, {info['triangles']} triangles, "
+               f"{size}, {spp} spp, {info['seconds']:.1f} s")
+
+
+@app.command()
+@clean_errors
+def textures(
+    folder: Annotated[Path, typer.Argument(help="An output folder of crackle run.")],
+    size: Annotated[int, typer.Option("--size", help="Texture size in pixels (square).")] = 1024,
+    bits: Annotated[int, typer.Option("--bits", help="8 or 16 bits per channel.")] = 8,
+    out: Annotated[Optional[Path], typer.Option("--out", "-o", help="Folder for the maps (default: FOLDER).")] = None,
+):
+    """Bake crack mask, height and normal maps (PNG) through the mesh's UVs, or top-down for planar meshes."""
+    from crackle.outputs import textures as _textures
+
+    paths = _textures.bake(folder, size=size, bits=bits, out_dir=out)
+    typer.echo(f"{size}x{size}, {bits}-bit: " + " ".join(str(p) for p in paths.values()))
+
+
+@app.command()
+@clean_errors
+def presets(keys: Annotated[bool, typer.Option("--keys", help="List every parameter instead.")] = False):
+    """List the presets (name, figure, description), or with --keys every parameter."""
+    if keys:
+        rows = [("name", "symbol", "default", "eq.", "doc")]
+        for s in _params.specs():
+            d = s["default"]
+            default = str(int(d)) if s["kind"] == "int" else f"{d:g}"
+            rows.append((s["name"], s["symbol"] or "-", default, s["equation"] or "-", s["doc"]))
+    else:
+        rows = []
+        for name in catalog.names():
+            data = _params.read_toml(catalog.path(name))
+            rows.append((name, str(data.get("figure", "")), str(data.get("description", ""))))
+    if not rows:
+        typer.echo("no presets found")
+        return
+    widths = [max(len(r[i]) for r in rows) for i in range(len(rows[0]) - 1)]
+    for r in rows:
+        typer.echo("  ".join(c.ljust(w) for c, w in zip(r, widths)) + "  " + r[-1])
+
+
+@app.command()
+@clean_errors
+def gallery(
+    out: Annotated[Path, typer.Option("--out", "-o", help="Output folder: gallery.png and one folder per preset.")] = Path("crackle-out/gallery"),
+    preset: Annotated[Optional[list[str]], typer.Option("--preset", "-p", help="Only these presets.")] = None,
+    seed: Annotated[int, typer.Option("--seed", help="Random seed for every run.")] = 0,
+    size: Annotated[int, typer.Option("--size", help="Tile size in pixels.")] = 480,
+):
+    """Every preset on its own mesh, one contact sheet (gallery.png) of line drawings."""
+    from crackle.cli.gallery import run_gallery
+
+    sheet = run_gallery(out, names=preset or None, seed=seed, size=size,
+                        log=lambda m: typer.echo(f"  {m}", err=True))
+    typer.echo(f"gallery: {sheet}")
+
+
+@app.command()
+@clean_errors
+def bench(
+    quick: Annotated[bool, typer.Option("--quick", help="Skip the 1M-triangle scene.")] = False,
+    json_out: Annotated[Optional[Path], typer.Option("--json", help="Write the report as JSON.")] = None,
+    scene: Annotated[Optional[list[str]], typer.Option("--scene", help="Run only these scenes.")] = None,
+):
+    """The benchmark suite: seconds per phase, relaxation throughput and bandwidth ratio,
+    crack events per second, peak memory per triangle, and the work each scene did."""
+    import json
+
+    from rich.console import Console
+
+    from crackle.cli import bench as _bench
+
+    report = _bench.run_suite(quick=quick, names=scene, echo=lambda m: typer.echo(m, err=True))
+    Console().print(_bench.table(report))
+    if json_out is not None:
+        atomic_write(json_out, json.dumps(report, indent=2))
+
+
+def _register_extras() -> None:
+    """The analysis commands (crackle.cli.analyze); if their libraries are missing the rest of
+    the CLI works without them, and if the module is broken a one-line note says why."""
+    import importlib
+
+    try:
+        importlib.import_module("crackle.cli.analyze").register(app)
+    except ModuleNotFoundError as exc:
+        if exc.name != "crackle.cli.analyze":
+            typer.echo(f"crackle: note: analysis commands unavailable ({exc})", err=True)
+    except Exception as exc:  # a broken optional module must not take the CLI down
+        typer.echo(f"crackle: note: analysis commands unavailable ({type(exc).__name__}: {exc})", err=True)
+
+
+_register_extras()
+
+
+def main() -> None:
+    app(args=_normalize_argv(sys.argv[1:]), prog_name="crackle")
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

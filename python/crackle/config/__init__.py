@@ -1,0 +1,1 @@
+"""Layer 2: a run's configuration: parameters (specs from the core), presets, schema checks."""

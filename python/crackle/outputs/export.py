@@ -1,0 +1,292 @@
+"""Mesh files for other tools: glTF binary (.glb), OBJ and attribute PLY.
+
+- :func:`glb_bytes` writes one glTF 2.0 binary with one node per part (e.g. a surface and its
+  crack walls), each with positions (float32), smooth normals, vertex colours (COLOR_0, RGBA
+  unsigned bytes) and application-specific attributes (``_CRACK_DISTANCE``, ``_GLAZE``,
+  ``_ORIGIN``, float32 as glTF requires for custom attributes). Coordinates are the input's;
+  meshes built by crackle (``builtin:``, z up) get a root-node rotation to glTF's y up, so that
+  a ground plane lies flat in viewers; files a user gave are written in their own frame.
+- :func:`ply_mesh_bytes` writes a binary little-endian PLY with any per-vertex and per-face
+  properties (``widened.ply`` and friends).
+- :func:`obj_bytes` writes positions and triangles (``g`` groups per part), exact to the double.
+
+Bytes depend only on the data (no timestamps), like every writer of the output folder.
+"""
+
+from __future__ import annotations
+
+import io as _io
+import json
+import struct
+from typing import Any, Mapping, Sequence
+
+import numpy as np
+
+from crackle.base.files import atomic_write
+from crackle.base.geometry import vertex_normals
+from crackle.base.version import __version__
+from crackle.outputs import looks, post
+
+#: glTF component types
+_FLOAT, _UBYTE, _UINT = 5126, 5121, 5125
+#: root rotation taking z-up to glTF's y-up: −90° about x (quaternion x y z w)
+Z_UP_TO_Y_UP = [-(0.5 ** 0.5), 0.0, 0.0, 0.5 ** 0.5]
+
+
+def part(name: str, vertices: np.ndarray, faces: np.ndarray, colors: np.ndarray | None = None,
+         attributes: Mapping[str, np.ndarray] | None = None, material: Mapping[str, Any] | None = None,
+         normals: np.ndarray | None = None, compact: bool = True) -> dict[str, Any]:
+    """One mesh of a GLB/OBJ: the vertices ``faces`` uses (``compact``: unused ones dropped and
+    faces renumbered), per-vertex colours (float [0, 1] RGB(A) or uint8) and attributes."""
+    v = np.asarray(vertices, dtype=np.float64).reshape(-1, 3)
+    f = np.asarray(faces, dtype=np.int64).reshape(-1, 3)
+    keep = np.arange(len(v))
+    if compact and len(f):
+        keep = np.unique(f)
+        remap = np.full(len(v), -1, dtype=np.int64)
+        remap[keep] = np.arange(len(keep))
+        f = remap[f]
+    elif compact:
+        keep = keep[:0]
+    out: dict[str, Any] = {"name": name, "vertices": v[keep], "faces": f,
+                           "material": dict(material or {}), "attributes": {}}
+    out["normals"] = (vertex_normals(v[keep], f) if normals is None
+                      else np.asarray(normals, dtype=np.float64).reshape(-1, 3)[keep])
+    if colors is not None:
+        c = np.asarray(colors)
+        if c.dtype != np.uint8:
+            c = np.round(np.clip(np.asarray(c, dtype=np.float64), 0.0, 1.0) * 255.0).astype(np.uint8)
+        if c.shape[1] == 3:
+            c = np.c_[c, np.full(len(c), 255, np.uint8)]
+        out["colors"] = c[keep]
+    for key, val in (attributes or {}).items():
+        out["attributes"][key] = np.asarray(val, dtype=np.float64).reshape(len(v), -1)[keep]
+    return out
+
+
+def _pad(b: bytes, fill: bytes) -> bytes:
+    return b + fill * (-len(b) % 4)
+
+
+def glb_bytes(parts: Sequence[Mapping[str, Any]], z_up: bool = False) -> bytes:
+    """A glTF 2.0 binary of ``parts`` (see :func:`part`)."""
+    blob = bytearray()
+    views, accessors, meshes, nodes, materials = [], [], [], [], []
+
+    def add(arr: np.ndarray, ctype: int, kind: str, target: int | None, minmax: bool = False,
+            normalized: bool = False) -> int:
+        data = np.ascontiguousarray(arr).tobytes()
+        while len(blob) % 4:
+            blob.append(0)
+        view = {"buffer": 0, "byteOffset": len(blob), "byteLength": len(data)}
+        if target is not None:
+            view["target"] = target
+        views.append(view)
+        blob.extend(data)
+        acc = {"bufferView": len(views) - 1, "componentType": ctype, "count": int(arr.shape[0]), "type": kind}
+        if normalized:
+            acc["normalized"] = True
+        if minmax and len(arr):
+            acc["min"] = [float(x) for x in arr.min(axis=0)]
+            acc["max"] = [float(x) for x in arr.max(axis=0)]
+        accessors.append(acc)
+        return len(accessors) - 1
+
+    for p in parts:
+        if len(p["faces"]) == 0:
+            continue
+        v = np.asarray(p["vertices"], dtype="<f4")
+        attrs = {"POSITION": add(v, _FLOAT, "VEC3", 34962, minmax=True)}
+        if p.get("normals") is not None:
+            attrs["NORMAL"] = add(np.asarray(p["normals"], dtype="<f4"), _FLOAT, "VEC3", 34962)
+        if p.get("colors") is not None:
+            attrs["COLOR_0"] = add(np.asarray(p["colors"], dtype=np.uint8), _UBYTE, "VEC4", 34962, normalized=True)
+        for key, val in p.get("attributes", {}).items():
+            val = np.asarray(val, dtype="<f4")
+            kind = {1: "SCALAR", 2: "VEC2", 3: "VEC3", 4: "VEC4"}[val.shape[1]]
+            attrs[key if key.startswith("_") else "_" + key.upper()] = add(val if val.shape[1] > 1 else val[:, 0],
+                                                                           _FLOAT, kind, 34962)
+        idx = add(np.asarray(p["faces"], dtype="<u4").reshape(-1), _UINT, "SCALAR", 34963)
+        prim = {"attributes": attrs, "indices": idx, "mode": 4}
+        mat = p.get("material") or {}
+        if mat:
+            m = {"name": mat.get("name", p["name"]), "pbrMetallicRoughness": {
+                "baseColorFactor": [float(x) for x in mat.get("base_color", (1.0, 1.0, 1.0, 1.0))],
+                "metallicFactor": float(mat.get("metallic", 0.0)),
+                "roughnessFactor": float(mat.get("roughness", 0.8))}}
+            if mat.get("double_sided", True):
+                m["doubleSided"] = True
+            if len(mat.get("base_color", ())) == 4 and float(mat["base_color"][3]) < 1.0:
+                m["alphaMode"] = "BLEND"
+            materials.append(m)
+            prim["material"] = len(materials) - 1
+        meshes.append({"name": p["name"], "primitives": [prim]})
+        nodes.append({"name": p["name"], "mesh": len(meshes) - 1})
+    root = {"name": "crackle", "children": list(range(len(nodes)))}
+    if z_up:
+        root["rotation"] = Z_UP_TO_Y_UP
+    nodes.append(root)
+    gltf: dict[str, Any] = {
+        "asset": {"version": "2.0", "generator": f"crackle {__version__}"},
+        "scene": 0,
+        "scenes": [{"nodes": [len(nodes) - 1]}],
+        "nodes": nodes,
+    }
+    if meshes:
+        gltf.update(meshes=meshes, accessors=accessors, bufferViews=views,
+                    buffers=[{"byteLength": len(_pad(bytes(blob), b"\0"))}])
+    if materials:
+        gltf["materials"] = materials
+    js = _pad(json.dumps(gltf, separators=(",", ":")).encode("utf-8"), b" ")
+    binary = _pad(bytes(blob), b"\0")
+    chunks = struct.pack("<II", len(js), 0x4E4F534A) + js
+    if meshes:
+        chunks += struct.pack("<II", len(binary), 0x004E4942) + binary
+    return struct.pack("<III", 0x46546C67, 2, 12 + len(chunks)) + chunks
+
+
+_PLY = {np.dtype("float64"): "double", np.dtype("float32"): "float", np.dtype("uint32"): "uint",
+        np.dtype("int32"): "int", np.dtype("uint8"): "uchar", np.dtype("int64"): "int"}
+
+
+def ply_mesh_bytes(vertices: np.ndarray, faces: np.ndarray, vertex_props: Mapping[str, np.ndarray] | None = None,
+                   face_props: Mapping[str, np.ndarray] | None = None) -> bytes:
+    """Binary little-endian PLY: vertex (x y z, then ``vertex_props``), face (vertex_indices,
+    then ``face_props``). Property types follow the arrays' dtypes (double, float, uint, int, uchar)."""
+    v = np.asarray(vertices, dtype="<f8").reshape(-1, 3)
+    f = np.asarray(faces).reshape(-1, 3)
+
+    def table(base: list, props: Mapping[str, np.ndarray], n: int):
+        fields, cols = list(base), []
+        for name, arr in (props or {}).items():
+            arr = np.asarray(arr)
+            dt = np.dtype("int32") if arr.dtype == np.int64 else arr.dtype.newbyteorder("=")
+            if dt not in _PLY:
+                raise ValueError(f"PLY property {name}: unsupported dtype {arr.dtype}")
+            if len(arr) != n:
+                raise ValueError(f"PLY property {name}: {len(arr)} values for {n} elements")
+            fields.append((name, dt.newbyteorder("<")))
+            cols.append((name, arr.astype(dt)))
+        return fields, cols
+
+    vf, vcols = table([("x", "<f8"), ("y", "<f8"), ("z", "<f8")], vertex_props or {}, len(v))
+    ff, fcols = table([("n", "u1"), ("vertex_indices", "<u4", (3,))], face_props or {}, len(f))
+    vert = np.empty(len(v), dtype=vf)
+    vert["x"], vert["y"], vert["z"] = v[:, 0], v[:, 1], v[:, 2]
+    for name, arr in vcols:
+        vert[name] = arr
+    face = np.empty(len(f), dtype=ff)
+    face["n"] = 3
+    face["vertex_indices"] = f
+    for name, arr in fcols:
+        face[name] = arr
+    lines = ["ply", "format binary_little_endian 1.0", f"comment crackle {__version__}",
+             f"element vertex {len(v)}", "property double x", "property double y", "property double z"]
+    lines += [f"property {_PLY[np.dtype(t).newbyteorder('=')]} {n}" for n, t in vf[3:]]
+    lines += [f"element face {len(f)}", "property list uchar uint vertex_indices"]
+    lines += [f"property {_PLY[np.dtype(t).newbyteorder('=')]} {n}" for n, t in ff[2:]]
+    header = "\n".join(lines + ["end_header"]) + "\n"
+    return header.encode("ascii") + vert.tobytes() + face.tobytes()
+
+
+def obj_bytes(parts: Sequence[Mapping[str, Any]]) -> bytes:
+    """Wavefront OBJ: ``v`` lines (17 significant digits: exact doubles) and ``f`` lines, one
+    ``g`` group per part; parts share nothing (each carries its own vertices)."""
+    buf = _io.StringIO()
+    buf.write(f"# crackle {__version__}\n")
+    base = 1
+    for p in parts:
+        v = np.asarray(p["vertices"], dtype=np.float64).reshape(-1, 3)
+        f = np.asarray(p["faces"], dtype=np.int64).reshape(-1, 3)
+        buf.write(f"g {p['name']}\n")
+        if len(v):
+            np.savetxt(buf, v, fmt="v %.17g %.17g %.17g")
+        if len(f):
+            np.savetxt(buf, f + base, fmt="f %d %d %d")
+        base += len(v)
+    return buf.getvalue().encode("ascii")
+
+
+# --------------------------------------------------------------------------- the output folder's meshes
+
+
+def _material(look: str, which: str) -> dict[str, Any]:
+    lk = looks.get(look)
+    base = (1.0, 1.0, 1.0, float(lk.get("alpha", 1.0)) if which == "surface" else 1.0)
+    return {"name": f"{look}-{which}", "base_color": base, "roughness": lk["roughness"], "metallic": 0.0}
+
+
+def _attrs(mesh: Mapping[str, Any]) -> dict[str, np.ndarray]:
+    out = {"_ORIGIN": np.asarray(mesh["origin"], dtype=np.float64)}
+    for key in ("crack_distance", "glaze"):
+        if key in mesh:
+            out["_" + key.upper()] = np.asarray(mesh[key], dtype=np.float64)
+    return out
+
+
+def layer_parts(mesh: Mapping[str, Any], look: str, name: str, colour: str = "surface") -> list[dict[str, Any]]:
+    """GLB/OBJ parts of a post-processed mesh (``post.widen``/``post.curl`` dicts, or the shaded
+    result, which has no walls): the surface, coloured by the glaze falloff (or plainly with
+    ``colour`` = "under"), and its walls, shading from the wall colour at the top to the crack
+    colour at the bottom."""
+    lk = looks.get(look)
+    v = np.asarray(mesh["vertices"], dtype=np.float64).reshape(-1, 3)
+    f = np.asarray(mesh["faces"], dtype=np.int64).reshape(-1, 3)
+    part_of = np.asarray(mesh.get("part", np.zeros(len(f), np.uint8)))
+    if colour == "under":
+        surf_col = np.tile(np.asarray(lk["under"]), (len(v), 1))
+    else:
+        surf_col = looks.surface_colors(look, mesh.get("glaze"), len(v))
+    parts = [part(f"{name}-surface", v, f[part_of == 0], colors=surf_col, attributes=_attrs(mesh),
+                  material=_material(look, "surface"))]
+    if (part_of == 1).any():
+        n_top = int(mesh.get("n_top", len(v)))
+        depth = np.zeros(len(v))
+        depth[n_top:] = 1.0
+        wall_col = np.asarray(lk["wall"])[None, :] * (1 - depth[:, None]) + np.asarray(lk["crack"])[None, :] * depth[:, None]
+        parts.append(part(f"{name}-walls", v, f[part_of == 1], colors=wall_col, attributes=_attrs(mesh),
+                          material=_material(look, "walls")))
+    return parts
+
+
+def layer_ply_bytes(mesh: Mapping[str, Any]) -> bytes:
+    """PLY of a post-processed mesh: vertex x y z origin [dx dy dz] [cx cy cz] [crack_distance
+    glaze]; face vertex_indices part (0 surface, 1 wall)."""
+    vp: dict[str, np.ndarray] = {"origin": np.asarray(mesh["origin"], dtype=np.uint32)}
+    for key, names in (("offset", ("dx", "dy", "dz")), ("curl", ("cx", "cy", "cz"))):
+        if key in mesh:
+            arr = np.asarray(mesh[key], dtype=np.float64)
+            for i, n in enumerate(names):
+                vp[n] = arr[:, i]
+    for key in ("crack_distance", "glaze"):
+        if key in mesh:
+            vp[key] = np.asarray(mesh[key], dtype=np.float64)
+    f = np.asarray(mesh["faces"])
+    fp = {"part": np.asarray(mesh.get("part", np.zeros(len(f), np.uint8)), dtype=np.uint8)}
+    return ply_mesh_bytes(mesh["vertices"], f, vp, fp)
+
+
+def write_post(out, shaded: Mapping[str, Any], config: Mapping[str, Any], z_up: bool, curl: bool = False,
+               obj: bool = False) -> dict[str, Any]:
+    """Writes cracked.glb, widened.ply/.glb, with ``curl`` curled.* and underlayer.*, with
+    ``obj`` an OBJ of each; returns {file name: path}."""
+    from pathlib import Path
+
+    out = Path(out)
+    look = looks.look_for(config)
+    params = config.get("params", {})
+    paths: dict[str, Any] = {}
+    sets = [("cracked", None, layer_parts(shaded, look, "cracked"))]
+    widened = post.widen(shaded, params)
+    sets.append(("widened", widened, layer_parts(widened, look, "widened")))
+    if curl:
+        curled, under = post.curl(shaded, widened, params)
+        sets.append(("curled", curled, layer_parts(curled, look, "curled")))
+        sets.append(("underlayer", under, layer_parts(under, look, "underlayer", colour="under")))
+    for stem, mesh, parts in sets:
+        if mesh is not None:
+            paths[f"{stem}.ply"] = atomic_write(out / f"{stem}.ply", layer_ply_bytes(mesh))
+        paths[f"{stem}.glb"] = atomic_write(out / f"{stem}.glb", glb_bytes(parts, z_up=z_up))
+        if obj:
+            paths[f"{stem}.obj"] = atomic_write(out / f"{stem}.obj", obj_bytes(parts))
+    return paths

@@ -1,0 +1,122 @@
+"""``cracked.ply`` and the other PLY files of the output folder: binary little-endian PLY with
+the per-face and per-vertex fields of a result (thesis Ch. 8 outputs), and reading them back."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import Any, Mapping
+
+import numpy as np
+
+from crackle.base.errors import InputError
+from crackle.base.files import atomic_write
+from crackle.base.version import __version__
+
+_STRESS = ("sxx", "sxy", "sxz", "syy", "syz", "szz")
+_PLY_TYPES = {
+    "char": "i1", "int8": "i1", "uchar": "u1", "uint8": "u1",
+    "short": "<i2", "int16": "<i2", "ushort": "<u2", "uint16": "<u2",
+    "int": "<i4", "int32": "<i4", "uint": "<u4", "uint32": "<u4",
+    "float": "<f4", "float32": "<f4", "double": "<f8", "float64": "<f8",
+}
+
+
+#: optional per-vertex properties of cracked.ply, written after origin where the result has them
+VERTEX_EXTRAS = ("crack_distance", "glaze")
+
+
+def ply_bytes(result: Mapping[str, Any]) -> bytes:
+    """The binary little-endian PLY of a result: vertex (x y z origin [crack_distance glaze]),
+    face (vertex_indices, world stress sxx sxy sxz syy syz szz), crack_edge (vertex1 vertex2
+    set iteration)."""
+    v = np.asarray(result["vertices"], dtype="<f8").reshape(-1, 3)
+    origin = np.asarray(result["origin"]).reshape(-1)
+    f = np.asarray(result["faces"]).reshape(-1, 3)
+    stress = np.asarray(result["face_stress"], dtype="<f8").reshape(-1, 6)
+    sides = np.asarray(result["crack_sides"]).reshape(-1, 4)
+    if len(origin) != len(v) or len(stress) != len(f):
+        raise InputError(
+            f"inconsistent result: {len(v)} vertices / {len(origin)} origins, {len(f)} faces / {len(stress)} stresses"
+        )
+    extra = [k for k in VERTEX_EXTRAS if k in result]  # §6.1 shading, where computed
+    vert = np.empty(len(v), dtype=[("x", "<f8"), ("y", "<f8"), ("z", "<f8"), ("origin", "<u4")]
+                    + [(k, "<f8") for k in extra])
+    vert["x"], vert["y"], vert["z"] = v[:, 0], v[:, 1], v[:, 2]
+    vert["origin"] = origin
+    for k in extra:
+        vert[k] = np.asarray(result[k], dtype="<f8").reshape(-1)
+    face = np.empty(len(f), dtype=[("n", "u1"), ("vertex_indices", "<u4", (3,))] + [(s, "<f8") for s in _STRESS])
+    face["n"] = 3
+    face["vertex_indices"] = f
+    for i, s in enumerate(_STRESS):
+        face[s] = stress[:, i]
+    edge = np.empty(len(sides), dtype=[(k, "<u4") for k in ("vertex1", "vertex2", "set", "iteration")])
+    for i, k in enumerate(("vertex1", "vertex2", "set", "iteration")):
+        edge[k] = sides[:, i]
+    header = "\n".join(
+        [
+            "ply",
+            "format binary_little_endian 1.0",
+            f"comment crackle {__version__}",
+            f"element vertex {len(v)}",
+            "property double x",
+            "property double y",
+            "property double z",
+            "property uint origin",
+            *[f"property double {k}" for k in extra],
+            f"element face {len(f)}",
+            "property list uchar uint vertex_indices",
+            *[f"property double {s}" for s in _STRESS],
+            f"element crack_edge {len(sides)}",
+            "property uint vertex1",
+            "property uint vertex2",
+            "property uint set",
+            "property uint iteration",
+            "end_header",
+        ]
+    ) + "\n"
+    return header.encode("ascii") + vert.tobytes() + face.tobytes() + edge.tobytes()
+
+
+def write_ply(path: str | os.PathLike, result: Mapping[str, Any]) -> Path:
+    return atomic_write(path, ply_bytes(result))
+
+
+def read_ply(path: str | os.PathLike) -> dict[str, np.ndarray]:
+    """Reads a binary little-endian PLY into {element: structured array}. List properties must
+    have the same length in every row (true of what :func:`write_ply` writes)."""
+    data = Path(path).read_bytes()
+    end = data.find(b"end_header\n")
+    if not data.startswith(b"ply\n") or end < 0:
+        raise InputError(f"{path} is not a PLY file")
+    lines = data[:end].decode("ascii").splitlines()
+    if "format binary_little_endian 1.0" not in lines:
+        raise InputError(f"{path}: only binary_little_endian PLY is supported")
+    elements: list[tuple[str, int, list]] = []
+    for line in lines:
+        words = line.split()
+        if words[:1] == ["element"]:
+            elements.append((words[1], int(words[2]), []))
+        elif words[:1] == ["property"]:
+            elements[-1][2].append(words[1:])
+    pos = end + len(b"end_header\n")
+    out = {}
+    for name, count, props in elements:
+        fields = []
+        for prop in props:
+            if prop[0] == "list":
+                n = int(np.frombuffer(data, dtype=_PLY_TYPES[prop[1]], count=1, offset=pos)[0]) if count else 0
+                fields += [(prop[3] + "_count", _PLY_TYPES[prop[1]]), (prop[3], _PLY_TYPES[prop[2]], (n,))]
+            else:
+                fields.append((prop[1], _PLY_TYPES[prop[0]]))
+        dtype = np.dtype(fields)
+        arr = np.frombuffer(data, dtype=dtype, count=count, offset=pos)
+        for prop in props:
+            if prop[0] == "list" and count and not (arr[prop[3] + "_count"] == arr[prop[3] + "_count"][0]).all():
+                raise InputError(f"{path}: list property {prop[3]} has rows of different lengths")
+        out[name] = arr
+        pos += dtype.itemsize * count
+    if pos != len(data):
+        raise InputError(f"{path}: {len(data) - pos} bytes after the last element")
+    return out

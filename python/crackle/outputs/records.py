@@ -1,0 +1,120 @@
+"""The text records of the output folder: ``cracks.json`` (the crack network), ``summary.json``
+(counts and timings) and ``params.toml`` (what re-runs the result exactly). Their bytes depend
+only on the result: no timestamps, no varying comments."""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+from typing import Any, Mapping
+
+import numpy as np
+
+from crackle.base.errors import InputError
+from crackle.base.files import atomic_write
+from crackle.base.version import __version__
+
+# --------------------------------------------------------------------------- JSON
+
+
+def _round(a: Any, digits: int = 9) -> Any:
+    """Nested lists of floats rounded to ``digits`` significant digits (-0.0 written as 0.0)."""
+    a = np.asarray(a, dtype=np.float64)
+    if not np.isfinite(a).all():
+        raise InputError("refusing to write NaN or infinity to cracks.json")
+    fmt = f"{{:.{digits}g}}".format
+    flat = [float(fmt(x)) + 0.0 for x in a.ravel().tolist()]
+    if a.ndim == 0:
+        return flat[0]
+    return np.array(flat, dtype=object).reshape(a.shape).tolist()
+
+
+def cracks_dict(result: Mapping[str, Any]) -> dict[str, Any]:
+    """cracks.json's content: nodes, normals, edges, tips, outline, area, scale."""
+    nodes = np.asarray(result["nodes"], dtype=np.float64).reshape(-1, 3)
+    return {
+        "nodes": _round(nodes),
+        "normals": _round(np.asarray(result["normals"]).reshape(-1, 3)),
+        "edges": np.asarray(result["edges"], dtype=np.int64).reshape(-1, 4).tolist(),
+        "tips": np.asarray(result["tips"], dtype=np.int64).reshape(-1).tolist(),
+        "outline": [_round(nodes[np.asarray(loop, dtype=np.int64)]) for loop in result["outline"]],
+        "area": _round(float(result["area"])),
+        "scale": _round(float(result["scale"])),
+    }
+
+
+def _json(obj: Any) -> str:
+    return json.dumps(obj, separators=(",", ":"), ensure_ascii=False, allow_nan=False) + "\n"
+
+
+def write_cracks_json(path: str | os.PathLike, result: Mapping[str, Any]) -> Path:
+    return atomic_write(path, _json(cracks_dict(result)))
+
+
+#: the order summary.json lists counts and phases in (others follow in the core's order)
+COUNT_ORDER = ("triangles_in", "triangles_out", "vertices_out", "crack_edges", "crack_events", "noops",
+               "iterations", "tips")
+PHASE_ORDER = ("mesh", "setup", "relax", "separation", "crack", "output", "total")
+
+
+def _ordered(d: Mapping[str, Any], order: tuple[str, ...]) -> dict[str, Any]:
+    first = [k for k in order if k in d]
+    return {k: d[k] for k in first + [k for k in d if k not in order]}
+
+
+def summary_dict(result: Mapping[str, Any], config: Mapping[str, Any], seed: int, mesh: str,
+                 seconds: Mapping[str, float]) -> dict[str, Any]:
+    seconds = _ordered(seconds, PHASE_ORDER)
+    if "total" in seconds:  # total last
+        seconds["total"] = seconds.pop("total")
+    return {
+        "version": __version__,
+        "preset": config.get("preset", config.get("name", "")),
+        "mesh": mesh,
+        "seed": int(seed),
+        "counts": {k: int(v) for k, v in _ordered(result["counts"], COUNT_ORDER).items()},
+        "seconds": {k: round(float(v), 6) for k, v in seconds.items()},
+    }
+
+
+def write_summary_json(path, result, config, seed, mesh, seconds) -> Path:
+    return atomic_write(path, json.dumps(summary_dict(result, config, seed, mesh, seconds), indent=2) + "\n")
+
+
+# --------------------------------------------------------------------------- params.toml
+
+_PARAMS_HEADER = (
+    "# crackle run parameters: `crackle run --params params.toml` reproduces this result.\n"
+    "# scale (simulation units per input unit) and version are recorded, not read.\n"
+)
+
+
+def params_dict(config: Mapping[str, Any], seed: int, mesh: str, scale: float | None) -> dict[str, Any]:
+    """params.toml's content: the resolved configuration with seed, mesh source, scale, version."""
+    out: dict[str, Any] = {}
+    for key in ("name", "figure", "description", "preset"):
+        if key in config:
+            out[key] = config[key]
+    if mesh:  # arrays passed from Python have no source to record
+        out["mesh"] = mesh
+    out["seed"] = int(seed)
+    if config.get("finish"):
+        out["finish"] = True
+    if scale is not None:
+        out["scale"] = float(scale)
+    out["version"] = __version__
+    out["params"] = dict(config["params"])
+    for key in ("stress", "fixed", "stages", "sets"):
+        out[key] = list(config.get(key, []))
+    return out
+
+
+def params_toml(config, seed, mesh, scale=None) -> str:
+    import tomli_w
+
+    return _PARAMS_HEADER + tomli_w.dumps(params_dict(config, seed, mesh, scale))
+
+
+def write_params_toml(path, config, seed, mesh, scale=None) -> Path:
+    return atomic_write(path, params_toml(config, seed, mesh, scale))
