@@ -30,7 +30,7 @@ FIG_8_14 = dict(iterations=150, cracks_per_iteration=3, relax_steps=7, relax_rat
 
 def test_fig_8_14_toughness_pins_the_units(plane):
     """τ 0.05 → 0.25: more jagged cracks (shorter runs between junctions, more turning);
-    τ = 0.5 exceeds the stress: no cracks (DESIGN: this pins mean edge 0.75)."""
+    τ = 0.5 exceeds the stress: no cracks (docs/thesis-notes.md, "Simulation units (mean edge 0.75)")."""
     low = measures(run(plane, dict(FIG_8_14, toughness=0.05)))
     high = measures(run(plane, dict(FIG_8_14, toughness=0.25)))
     none = measures(run(plane, dict(FIG_8_14, toughness=0.5)))

@@ -2,7 +2,7 @@
 
 Every statistic here is computed from the mesh, never compared with numbers copied from a run;
 the isotropy statistic is shown to reject a jittered grid, which is the failure it guards
-against (DESIGN.md §3, calibration notes).
+against (thesis §4.3).
 """
 
 from __future__ import annotations
@@ -441,7 +441,7 @@ def test_unwritable_cache_is_skipped(tmp_path, monkeypatch):
 
 
 def test_names_and_builtins():
-    # DESIGN §4's built-in meshes
+    # the built-in meshes (crackle.mesh.meshes)
     assert set(meshes.names()) == {"plane", "disk", "sphere", "cylinder", "torus", "grid48", "vase", "teacup"}
     assert set(meshes.BUILTINS) == set(meshes.names())
 

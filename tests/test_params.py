@@ -173,7 +173,7 @@ def test_unknown_preset_names_the_nearest():
 
 # --- against the real parameter specs of the Rust core ------------------------------------
 
-DESIGN_NAMES = [
+THESIS_NAMES = [
     "toughness", "iterations", "cracks_per_iteration", "relax_steps", "relax_rate", "initial_shrinkage",
     "shrinkage_rate", "propagation", "shrinkage_noise", "stress_noise", "residual_boost",
 ]
@@ -188,7 +188,7 @@ def test_core_specs_have_the_design_names_and_kinds(core):
     specs = core.param_specs()
     names = [s["name"] for s in specs]
     assert len(set(names)) == len(names)
-    for n in DESIGN_NAMES:
+    for n in THESIS_NAMES:
         assert n in names
     for s in specs:
         assert s["kind"] in ("float", "int") and math.isfinite(s["default"]) and s["doc"]

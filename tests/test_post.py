@@ -255,7 +255,7 @@ def test_curl_one_iteration_follows_eqs_6_4_and_6_5():
     expect0 = np.linalg.norm(avg0) * ((1 - w) * avg0 / np.linalg.norm(avg0) + w * n)  # eq. 6.4
     assert np.allclose(d[0], expect0)
     avg1 = c[[1, 0, 2, 6]].mean(axis=0)  # vertex 1: itself, the centre, 2 and 6
-    expect1 = w * avg1 + (1 - w) * np.linalg.norm(avg1) * n  # eq. 6.5 as DESIGN corrects it
+    expect1 = w * avg1 + (1 - w) * np.linalg.norm(avg1) * n  # eq. 6.5 as docs/thesis-notes.md, "Curling (eq. 6.5)" reads it
     assert np.allclose(d[1], expect1)
 
 

@@ -22,7 +22,7 @@ class ParamSpec(TypedDict):
     doc: str  # one line
 
 def param_specs() -> list[ParamSpec]:
-    """Every simulation parameter (Table 8.1 and the extras of DESIGN §4), in a stable order."""
+    """Every simulation parameter (Table 8.1 and crackle's extras), in a stable order."""
 
 def triad_bandwidth(n: int = 1 << 24, reps: int = 5, threads: int = 0) -> float:
     """STREAM-like triad a = b + s·c over n doubles, best of reps: GB/s (24 bytes/element)."""

@@ -3,7 +3,7 @@
     sim = crackle.Simulation("builtin:plane?triangles=2000", {"toughness": 0.1}, seed=1)
     sim.run()
     res = sim.result()          # numpy arrays as attributes: res.vertices, res.edges, ...
-    res.save("out")             # the output folder (DESIGN §4)
+    res.save("out")             # the output folder (crackle.outputs.folder)
 
 Errors found by the Rust core arrive unchanged (ValueError / RuntimeError with the core's
 message); errors found here are :class:`crackle.CrackleError` (a ValueError).

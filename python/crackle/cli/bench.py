@@ -1,4 +1,4 @@
-"""The benchmark suite behind ``crackle bench`` (performance issue; DESIGN §4).
+"""The benchmark suite behind ``crackle bench`` (performance issue).
 
 Each scene is a look on a fixed mesh with fixed parameters written here, run in its own
 process (so that its peak memory is its own). A scene reports, beside its time, the work it

@@ -1,4 +1,4 @@
-"""``crackle gallery``: every preset on its own mesh, one contact sheet (DESIGN §4).
+"""``crackle gallery``: every preset on its own mesh, one contact sheet.
 
 The tiles are plain line drawings, made here with numpy so that the gallery depends on nothing
 but matplotlib for the sheet: an orthographic z-buffer of the surface (flat grey, Lambert

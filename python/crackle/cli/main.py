@@ -1,4 +1,4 @@
-"""The ``crackle`` command line (DESIGN §4).
+"""The ``crackle`` command line: run, demo, render, textures, presets, gallery, bench.
 
     crackle run [MESH] [--preset NAME] [--params FILE] [--set KEY=VALUE]... [--seed N] [--out DIR]
                 [--finish] [--curl] [--frames K] [--obj]

@@ -3,7 +3,7 @@
 Parameter names, defaults, symbols, equations and docs come from the Rust core
 (``crackle._core.param_specs()``): this module only resolves and checks them.
 
-A configuration is a dict shaped like a preset file (DESIGN §4)::
+A configuration is a dict shaped like a preset file::
 
     name, figure, description, mesh     strings
     params                              {parameter: number}, every parameter once resolved
@@ -26,7 +26,7 @@ from crackle.base.errors import CrackleError, ParamError
 from crackle.base.suggest import suggest
 from crackle.config import catalog
 
-#: top-level keys of a preset (DESIGN §4)
+#: top-level keys of a preset file
 PRESET_KEYS = ("name", "figure", "description", "mesh", "finish", "params", "stress", "fixed", "stages", "sets")
 #: extra top-level keys that a written ``params.toml`` records
 RECORD_KEYS = ("preset", "seed", "scale", "version")

@@ -108,7 +108,7 @@ def positive_part(K: np.ndarray, normals: np.ndarray) -> np.ndarray:
 
 
 def curvature_measure(K: np.ndarray, normals: np.ndarray, measure: str) -> np.ndarray:
-    """Scalar curvature measures per face (DESIGN §3): ``frobenius`` ‖K‖ = √(κ₁² + κ₂²);
+    """Scalar curvature measures per face (docs/thesis-notes.md, "Curvature (§4.2.4)"): ``frobenius`` ‖K‖ = √(κ₁² + κ₂²);
     ``sum_squares`` κ₁² + κ₂²; ``mean_positive`` max(0, H), H = (κ₁ + κ₂)/2; ``convex``
     max(0, κ_min), zero wherever the surface is not convex; ``max_positive`` max(0, κ_max), the
     thesis's printed "largest positive principal curvature"."""

@@ -1,7 +1,7 @@
-"""Procedural built-in meshes (DESIGN.md §2 "Built-in meshes").
+"""Procedural built-in meshes: plane, disk, sphere, cylinder, torus, vase, teacup, grid48.
 
 Every remeshed built-in follows the same recipe, because the crack simulation is only as
-isotropic as the mesh it runs on (thesis §4.3; DESIGN.md §3 "Calibration notes"):
+isotropic as the mesh it runs on (thesis §4.3: a regular triangulation prints its own directions into the cracks):
 
 1. seeded random points on the parametric surface, triangulated (Delaunay in the parameter
    domain, periodic where the surface wraps around), with the boundary sampled uniformly at the
@@ -63,8 +63,8 @@ _ALGORITHM_VERSION = 1
 # Smallest triangle count accepted for remeshed built-ins: below it the surfaces cannot be
 # meshed with well-shaped triangles, and nothing in crackle needs them.
 _MIN_TRIANGLES = 200
-# The quality floor enforced on every remeshed built-in (DESIGN.md: the relaxation step and the
-# separation eigenvalues degrade on skinny triangles).
+# The quality floor enforced on every remeshed built-in: the relaxation step (§4.1) and the
+# separation eigenvalues (eqs. 3.3-3.5) degrade on skinny triangles.
 _MIN_ANGLE_FLOOR = 25.0
 # Valence flips may not create angles below this (they trade shape for valence otherwise).
 _VALENCE_FLIP_MIN_ANGLE = 30.0
@@ -486,7 +486,7 @@ def _flip_round(V, F, normal_of: Callable, boundary: np.ndarray, mode: str):
     ``mode="valence"``: flip edges whose flip brings the four vertices' valences closer to 6
     (4 on the boundary) in the squared sense, if both new triangles keep all angles above
     ``_VALENCE_FLIP_MIN_ANGLE``. Valence 8 nodes carry the largest separation eigenvalues under
-    uniform tension (DESIGN.md §3), so fewer of them means fewer spurious early cracks.
+    uniform tension (the separation tensor of eqs. 3.3-3.5 sums over a node's faces), so fewer of them means fewer spurious early cracks.
 
     The flipped edges form an independent set (no two share a face; in valence mode no two
     share a vertex, so the valence bookkeeping is exact). A flip that would duplicate an

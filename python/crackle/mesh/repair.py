@@ -1,5 +1,5 @@
 """Real meshes in: repair what can be repaired, refuse the rest clearly, warn about regular
-triangulations, remesh on request (DESIGN §2 "Built-in meshes", thesis §4.3).
+triangulations, remesh on request (thesis §4.3: regular triangulations bias the crack directions).
 
 :func:`repair` runs on every loaded file (``crackle.load``) and says what it changed, one line
 per kind of change, in the mesh's ``notes``:

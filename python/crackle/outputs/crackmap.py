@@ -1,4 +1,4 @@
-"""crackmap.png: the crack network drawn flat (DESIGN §4 output folder).
+"""crackmap.png: the crack network drawn flat (a file of the output folder, crackle.outputs.folder).
 
 Planar meshes are drawn top-down (orthographic along their normal; a mesh in a plane z = const
 is drawn with x to the right and y up); other meshes are projected orthographically along

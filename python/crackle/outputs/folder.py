@@ -1,14 +1,14 @@
-"""Mesh loading and the writers of the output folder (DESIGN §4).
+"""The output folder of a run (thesis Ch. 8 outputs): what ``crackle run`` and ``Result.save`` write.
 
 Every file is written atomically (a temporary file in the same folder, then ``os.replace``)
 and its bytes depend only on the result: no timestamps, no varying comments.
 
 | file           | writer                |
 |----------------|-----------------------|
-| cracked.ply    | :func:`write_ply`     |
-| cracks.json    | :func:`write_cracks_json` |
-| params.toml    | :func:`write_params_toml` |
-| summary.json   | :func:`write_summary_json` |
+| cracked.ply    | :func:`crackle.outputs.ply.write_ply` |
+| cracks.json    | :func:`crackle.outputs.records.write_cracks_json` |
+| params.toml    | :func:`crackle.outputs.records.write_params_toml` |
+| summary.json   | :func:`crackle.outputs.records.write_summary_json` |
 | crackmap.png   | :func:`crackle.outputs.crackmap.write` |
 | cracked.glb widened.* curled.* underlayer.* *.obj | :func:`crackle.outputs.export.write_post` |
 | frames/ animation.gif animation.mp4 | :func:`crackle.outputs.animation.write` |

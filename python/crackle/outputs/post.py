@@ -1,4 +1,4 @@
-"""Post-processing of a result (thesis Chapter 6, DESIGN §3 "Post-processing").
+"""Post-processing of a result (thesis Chapter 6: crack distance, glaze, widening, curling).
 
 Everything here works on the result arrays (``crackle._core.Result`` shaped mappings, input
 units) and returns new arrays; nothing reaches back into the simulation.
@@ -34,7 +34,7 @@ Choices where the thesis leaves room (also in the README):
 - *Curling* (eqs. 6.3–6.5) starts from the widening offset f_n of each crack vertex; the ring
   average of eqs. 6.4/6.5 is over the vertex and its one-ring (the vertex's own displacement is
   "averaged with" its ring, §6.3), one Jacobi sweep per iteration i = 0..m−1 with
-  w = γ_c − i·γ_c/m; eq. 6.5 as DESIGN corrects it, d_n = w·c_avg + (1 − w)·l_c·n̂_n.
+  w = γ_c − i·γ_c/m; eq. 6.5 as docs/thesis-notes.md, "Curling (eq. 6.5)" reads it, d_n = w·c_avg + (1 − w)·l_c·n̂_n.
   The curled layer gets a rim of depth ``crack_depth · ē`` below each curled crack side; the
   under-layer is the widened mesh before curling, moved ``UNDERLAYER_GAP · ē`` inward so that the
   two layers do not coincide where the curled one lies flat.
@@ -403,7 +403,7 @@ def curl_displacement(result: Mapping[str, Any], offset: np.ndarray, params: Map
         c_avg = ring @ d
         l_c = np.linalg.norm(c_avg, axis=1, keepdims=True)
         new = l_c * ((1.0 - w) * unit_rows(c_avg) + w * n_hat)  # eq. 6.4
-        new[crack] = w * c_avg[crack] + (1.0 - w) * l_c[crack] * n_hat[crack]  # eq. 6.5 (DESIGN)
+        new[crack] = w * c_avg[crack] + (1.0 - w) * l_c[crack] * n_hat[crack]  # eq. 6.5 (docs/thesis-notes.md, "Curling (eq. 6.5)")
         d = new
     return d
 

@@ -1,4 +1,4 @@
-"""Joint sets (thesis Chapter 7; DESIGN §3 "Cross-cutting joint sets"): a run of several sets,
+"""Joint sets (thesis Chapter 7; docs/thesis-notes.md, "Joint sets (§7)"): a run of several sets,
 each with its own parameters and heuristics, where a set either passes through the ones
 before (cross-cutting, Fig. 7.5: they are merged first, §7.3) or ends on them (interacting,
 Fig. 4.7: it runs on the cracked mesh).

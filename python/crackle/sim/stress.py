@@ -57,7 +57,7 @@ def concentric(centroids: np.ndarray, center: Sequence[float], axis: Sequence[fl
 
 
 def impact_weight(d: np.ndarray, radius: float) -> np.ndarray:
-    """The impact falloff, eq. 4.10 corrected (DESIGN §3): w = 2 cos(π/2 · d/r) for d < r, else 0.
+    """The impact falloff, eq. 4.10 corrected (docs/thesis-notes.md, "Impact falloff (§4.2.3)"): w = 2 cos(π/2 · d/r) for d < r, else 0.
     The printed 2 cos(d/r) does not reach zero at r, which §4.2.3 says the falloff should."""
     d = np.asarray(d, dtype=np.float64)
     return np.where(d < radius, 2.0 * np.cos(0.5 * np.pi * d / radius), 0.0)
