@@ -3,7 +3,7 @@
 //! checked for linearity in triangles and per-event cost for independence of mesh size.
 
 use crackle_core::mesh::CrackTag;
-use crackle_core::relax::{Csr, Relaxer};
+use crackle_core::physics::relax::{Csr, Relaxer};
 use crackle_core::{testing, Params, Simulation};
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
 use rand::{Rng, SeedableRng};

@@ -1,7 +1,7 @@
 //! The crack event's rules (Figs. 5.1–5.2) on hand-built fans, and run determinism.
 
-use crackle_core::fracture::{crack_node, CrackSettings, Event};
 use crackle_core::mesh::CrackTag;
+use crackle_core::sim::{crack_node, CrackSettings, Event};
 use crackle_core::{testing, Params, Simulation};
 
 fn settings() -> CrackSettings {

@@ -1,8 +1,10 @@
 //! Cross-cutting joint sets (thesis Chapter 7): merging, running a later set on the whole
 //! mesh, re-opening, and the displacement bookkeeping that widening needs.
 
-use crackle_core::fracture::{crack_node, vertex_normal, CrackSettings, Event};
-use crackle_core::mesh::{cross, normalize, CrackTag, Mesh};
+use crackle_core::math::{cross, normalize};
+use crackle_core::mesh::vertex_normal;
+use crackle_core::mesh::{CrackTag, Mesh};
+use crackle_core::sim::{crack_node, CrackSettings, Event};
 use crackle_core::{testing, Params, SimResult, Simulation};
 use proptest::prelude::*;
 use rand::{Rng, SeedableRng};

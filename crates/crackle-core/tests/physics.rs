@@ -1,9 +1,9 @@
 //! Forces, separation tensor and relaxation against hand-computed values (thesis §3–4).
 
-use crackle_core::element::{self, Element};
-use crackle_core::relax::{Csr, Relaxer};
-use crackle_core::stress::{corner_force, SeparationAcc};
-use crackle_core::tensor::{max_eigenpair, Sym2};
+use crackle_core::math::{max_eigenpair, Sym2};
+use crackle_core::physics::element::{self, Element};
+use crackle_core::physics::relax::{Csr, Relaxer};
+use crackle_core::physics::stress::{corner_force, SeparationAcc};
 use crackle_core::{testing, Mesh, Params, Simulation};
 
 fn elements(mesh: &Mesh) -> Vec<Element> {

@@ -1,8 +1,10 @@
 //! Mesh surgery: input validation, each mutation's postconditions, and seeded random crack
 //! sequences that must keep every invariant (manifold, oriented, mated crack sides, area).
 
-use crackle_core::fracture::{crack_node, vertex_normal, CrackSettings, Event};
-use crackle_core::mesh::{cross, dot, normalize, CrackTag, MeshError, NoObserver};
+use crackle_core::math::{cross, dot, normalize};
+use crackle_core::mesh::vertex_normal;
+use crackle_core::mesh::{CrackTag, MeshError, NoObserver};
+use crackle_core::sim::{crack_node, CrackSettings, Event};
 use crackle_core::{testing, Mesh, Params, Simulation};
 use proptest::prelude::*;
 use rand::{Rng, SeedableRng};

@@ -115,15 +115,15 @@ fn check_mesh(
     d.set_item("vertices", mesh.n_vertices())?;
     d.set_item("faces", mesh.n_faces())?;
     d.set_item("boundary_loops", mesh.outline_loops().len())?;
-    d.set_item("mean_edge", crackle_core::sim::mean_edge_length(&mesh))?;
+    d.set_item("mean_edge", crackle_core::mesh::mean_edge_length(&mesh))?;
     let mut min_angle = f64::INFINITY;
     for f in 0..mesh.n_faces() as u32 {
         let p = mesh.face_pos(f);
         for k in 0..3 {
-            let a = crackle_core::mesh::sub(&p[(k + 1) % 3], &p[k]);
-            let b = crackle_core::mesh::sub(&p[(k + 2) % 3], &p[k]);
-            let c = crackle_core::mesh::dot(&a, &b)
-                / (crackle_core::mesh::norm(&a) * crackle_core::mesh::norm(&b));
+            let a = crackle_core::math::sub(&p[(k + 1) % 3], &p[k]);
+            let b = crackle_core::math::sub(&p[(k + 2) % 3], &p[k]);
+            let c = crackle_core::math::dot(&a, &b)
+                / (crackle_core::math::norm(&a) * crackle_core::math::norm(&b));
             min_angle = min_angle.min(c.clamp(-1.0, 1.0).acos().to_degrees());
         }
     }
@@ -415,7 +415,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(triad_bandwidth, m)?)?;
     // Constants Python needs; the package reads them here instead of copying them.
     m.add("MEAN_EDGE", crackle_core::sim::SIM_MEAN_EDGE)?;
-    m.add("MAX_SETS", crackle_core::joints::MAX_SETS)?;
+    m.add("MAX_SETS", crackle_core::sim::MAX_SETS)?;
     m.add(
         "RELAX_BYTES_PER_TRI_STEP",
         crackle_core::bench::RELAX_BYTES_PER_TRI_STEP,

@@ -6,8 +6,8 @@
 //! fixed nodes), and the stress update σ += ½(L + Lᵀ) with L = Eᵀ Σ_j Δp_j b_jᵀ, the
 //! linearised Green strain that eq. 4.6 intends (stress = strain, constant 1).
 
-use crate::element::Element;
-use crate::tensor::Sym2;
+use super::element::Element;
+use crate::math::Sym2;
 use rayon::prelude::*;
 
 /// Node → corner lists (corner c = 3f + j), rebuilt once per iteration after cracking.
@@ -55,7 +55,7 @@ pub fn corner_forces(el: &[Element], sigma: &[Sym2], out: &mut [[f64; 3]]) {
                 let e = &el[f0 + k];
                 let s = &sigma[f0 + k];
                 for j in 0..3 {
-                    fc[j] = crate::stress::corner_force(e, s, j);
+                    fc[j] = super::stress::corner_force(e, s, j);
                 }
             }
         });
@@ -143,7 +143,7 @@ pub fn apply_strain(
                     let f = ci * CHUNK + k;
                     update(f, s);
                     for j in 0..3 {
-                        fc[3 * k + j] = crate::stress::corner_force(&el[f], s, j);
+                        fc[3 * k + j] = super::stress::corner_force(&el[f], s, j);
                     }
                 }
             }),

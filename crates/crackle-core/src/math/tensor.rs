@@ -1,6 +1,6 @@
 //! Small symmetric tensors: 2×2 stress in a triangle's frame, 3×3 separation tensors.
 
-use crate::mesh::norm;
+use super::vec::norm;
 
 /// Symmetric 2×2 `[xx, xy, yy]` in a triangle's basis E (stress σ, tension positive).
 pub type Sym2 = [f64; 3];

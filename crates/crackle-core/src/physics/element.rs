@@ -1,6 +1,6 @@
 //! Per-triangle frame, area and barycentric basis β (thesis §3.3, eq. 3.2; §5.2, eqs. 5.4–5.5).
 
-use crate::mesh::{cross, dot, normalize, sub, tri_area};
+use crate::math::{cross, dot, normalize, sub, tri_area};
 use nalgebra::Matrix3;
 
 /// Cached per-triangle data, rebuilt whenever the triangle's corners change.
@@ -53,7 +53,7 @@ fn max_singular(b: &Matrix3<f64>) -> f64 {
         g[(1, 2)],
         g[(2, 2)],
     ];
-    crate::tensor::max_eigenvalue(&s).max(0.0).sqrt()
+    crate::math::max_eigenvalue(&s).max(0.0).sqrt()
 }
 
 /// β with its singular values clamped to ζ (eq. 5.5); unchanged if none exceeds ζ.

@@ -1,7 +1,7 @@
 //! Forces, the tensile/compressive split and the separation tensor (thesis §3.3–3.4).
 
-use crate::element::Element;
-use crate::tensor::{add3, m_outer, Sym2, Sym3};
+use super::element::Element;
+use crate::math::{add3, m_outer, Sym2, Sym3};
 
 /// Force on corner j of a triangle from its stress σ (eq. 3.1). At rest Σ_j p_j β_jl is
 /// column l of E, so eq. 3.1 reduces to f_j = −A · E · σ · b_j (a world-space vector).
@@ -104,14 +104,14 @@ mod tests {
             for i in 0..3 {
                 assert!((p[i] + m[i] - s[i]).abs() < 1e-12);
             }
-            let (p1, p2, _) = crate::tensor::eig2(&p);
-            let (m1, m2, _) = crate::tensor::eig2(&m);
+            let (p1, p2, _) = crate::math::eig2(&p);
+            let (m1, m2, _) = crate::math::eig2(&m);
             assert!(p2 > -1e-12 && p1 > -1e-12, "σ⁺ is positive semi-definite");
             assert!(m1 < 1e-12 && m2 < 1e-12, "σ⁻ is negative semi-definite");
         }
         // [[1, .5], [.5, −1]]: λ = ±√1.25.
         let (p, _) = split(&[1.0, 0.5, -1.0]);
-        let (l1, _, _) = crate::tensor::eig2(&p);
+        let (l1, _, _) = crate::math::eig2(&p);
         assert!((l1 - 1.25f64.sqrt()).abs() < 1e-12);
     }
 }

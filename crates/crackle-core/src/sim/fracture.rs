@@ -5,10 +5,16 @@
 //! is dropped within θ₂ of an existing crack (no back-cracking), snaps to the nearer end of
 //! the crossed edge when the crossing lies within `edge_snap` of it, and otherwise splits
 //! the crossed edge. The branch edges then become crack edges in one `crack_edges` call.
+//!
+//! `Simulation::crack_phase` pops the queue and cracks up to η failing nodes per iteration.
 
-use crate::mesh::{cross, dot, lerp, next, normalize, prev, sub, CrackTag, Mesh};
-use crate::sim::Attrs;
-use crate::tensor::{add3, outer};
+use super::{Attrs, Simulation};
+use crate::math::{
+    add3, cross, dot, lerp, max_eigenpair, max_eigenvalue, norm, normalize, outer, scale, sub,
+};
+use crate::mesh::{next, prev, vertex_normal, CrackTag, Mesh};
+use crate::params::Params;
+use std::time::Instant;
 
 /// Angles and factors of a crack event.
 #[derive(Clone, Copy, Debug)]
@@ -21,9 +27,9 @@ pub struct CrackSettings {
     pub edge_snap: f64,
 }
 
-impl From<&crate::params::Params> for CrackSettings {
+impl From<&Params> for CrackSettings {
     /// The settings a run's parameters give (τ, α, boost, θ₁, θ₂, far-end snap).
-    fn from(p: &crate::params::Params) -> Self {
+    fn from(p: &Params) -> Self {
         CrackSettings {
             tau: p.toughness,
             alpha: p.propagation,
@@ -50,19 +56,6 @@ enum Branch {
     Follow(u32),
     /// Split this link half-edge (opposite the node) at t, crack node → new vertex.
     Split(u32, f64),
-}
-
-/// Area-weighted normal of v's fan.
-pub fn vertex_normal(mesh: &Mesh, v: u32) -> [f64; 3] {
-    let mut n = [0.0; 3];
-    for h in mesh.outgoing(v) {
-        let p = mesh.face_pos(h / 3);
-        let c = cross(&sub(&p[1], &p[0]), &sub(&p[2], &p[0]));
-        for i in 0..3 {
-            n[i] += c[i];
-        }
-    }
-    normalize(&n)
 }
 
 /// The branches of a crack through node n whose crack plane has (tangent) normal d.
@@ -153,8 +146,8 @@ pub fn crack_node(
     tag: CrackTag,
 ) -> Event {
     let normal = vertex_normal(mesh, n);
-    let d = sub(&nplus, &crate::mesh::scale(&normal, dot(&nplus, &normal)));
-    if crate::mesh::norm(&d) < 1e-6 {
+    let d = sub(&nplus, &scale(&normal, dot(&nplus, &normal)));
+    if norm(&d) < 1e-6 {
         return Event::NoOp;
     }
     let d = normalize(&d);
@@ -202,4 +195,71 @@ pub fn crack_node(
         }
     }
     Event::Cracked { tips, junctions }
+}
+
+impl Simulation {
+    pub(super) fn settings(&self) -> CrackSettings {
+        CrackSettings::from(&self.params)
+    }
+
+    pub(super) fn attempt_cap(&self) -> u32 {
+        4 * self.params.cracks_per_iteration + 16
+    }
+
+    /// Cracks up to η failing nodes, most stressed first (Chapter 5).
+    pub(super) fn crack_phase(&mut self) -> u32 {
+        let t0 = Instant::now();
+        let eta = self.params.cracks_per_iteration;
+        let cap = self.attempt_cap();
+        let settings = self.settings();
+        let tag = CrackTag {
+            set: self.set,
+            iteration: self.iteration,
+        };
+        let (mut events, mut attempts) = (0, 0);
+        while events < eta && attempts < cap {
+            if self.queue.needs_rebuild() {
+                self.rebuild_queue();
+            }
+            let Some((val, v)) = self.queue.pop() else {
+                break;
+            };
+            if val != self.at.cache.vplus[v as usize] {
+                continue; // stale entry
+            }
+            if val <= settings.tau {
+                break;
+            }
+            attempts += 1;
+            match self.crack_vertex(v, tag) {
+                Event::Cracked { .. } => events += 1,
+                Event::NoOp => {}
+            }
+        }
+        self.timings.crack += t0.elapsed().as_secs_f64();
+        events
+    }
+
+    /// One crack event at node v in the direction of its effective separation tensor
+    /// (Chapter 5), with the local refresh that follows it; a no-op puts v to sleep.
+    pub fn crack_vertex(&mut self, v: u32, tag: CrackTag) -> Event {
+        let settings = self.settings();
+        let t = self.effective_tensor(v);
+        let (vp, dir) = max_eigenpair(&t);
+        let ev = crack_node(&mut self.mesh, &mut self.at, v, vp, dir, &settings, tag);
+        match ev {
+            Event::Cracked { .. } => {
+                self.crack_events += 1;
+                self.refresh_local();
+            }
+            Event::NoOp => {
+                self.noops += 1;
+                self.at.rho[v as usize] = [0.0; 6];
+                self.at.cache.dormant[v as usize] = vp;
+                let vp_now = max_eigenvalue(&self.effective_tensor(v));
+                self.at.cache.vplus[v as usize] = vp_now;
+            }
+        }
+        ev
+    }
 }

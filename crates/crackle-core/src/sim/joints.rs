@@ -1,5 +1,4 @@
-//! Cross-cutting joint sets (thesis Chapter 7, Figs. 7.1–7.6; DESIGN §3 "Cross-cutting joint
-//! sets").
+//! Cross-cutting joint sets (thesis Chapter 7, Figs. 7.1–7.6).
 //!
 //! A multi-set run is one `Simulation` that runs one joint set after another (§7.1):
 //!
@@ -25,8 +24,11 @@
 //! it was merged from (later cracks only subdivide fans), so all its corners carry the same
 //! earlier displacement. [`ReopenReport::corner_spread`] measures that (zero up to rounding).
 
-use crate::mesh::{add, norm, sub, CrackTag, NONE};
-use crate::sim::Simulation;
+use super::{growth_room, Simulation};
+use crate::error::Error;
+use crate::math::{add, norm, scale, sub};
+use crate::mesh::{CrackTag, NONE};
+use crate::params::Params;
 use std::collections::BTreeMap;
 
 /// Sets are recorded as bits of a `u32` mask.
@@ -157,11 +159,68 @@ impl Simulation {
             }
             for v in 0..nv {
                 let k = 1.0 / count[v].max(1) as f64;
-                self.at.disp[v] = add(&self.at.disp[v], &crate::mesh::scale(&sum[v], k));
+                self.at.disp[v] = add(&self.at.disp[v], &scale(&sum[v], k));
             }
         }
         self.at.corner_disp = Vec::new();
         self.topology_changed();
         report
+    }
+
+    /// Starts the next joint set (§7.1 step 4) on the current mesh, cracked or merged: the
+    /// set number goes up, `params` are the new set's, stress and residuals start from zero,
+    /// the new set's initial shrinkage (with its noise) is applied and the queue rebuilt. The
+    /// iteration counter runs on (crack tags stay in time order); the new set runs its own
+    /// `params.iterations` from here. Displacement D keeps accumulating per vertex copy.
+    pub fn begin_set(&mut self, params: Params) -> Result<(), Error> {
+        params.validate()?;
+        if self.set + 1 >= MAX_SETS {
+            return Err(Error::Input(format!(
+                "at most {} joint sets are supported (edges record their sets as a 32-bit mask)",
+                MAX_SETS
+            )));
+        }
+        if params.relax_rate > self.stability_dt {
+            self.warnings.push(format!(
+                "set {}: relax_rate Δt = {} is above the stability limit ≈ {:.4}; lower relax_rate",
+                self.set + 1,
+                params.relax_rate,
+                self.stability_dt
+            ));
+        }
+        // Room for this set's growth, as at the start of a run.
+        let (grow_f, grow_v) = growth_room(&self.mesh);
+        self.mesh.reserve(grow_f, grow_v);
+        self.at.reserve(grow_f, grow_v);
+        if !self.at.corner_disp.is_empty() {
+            self.at.corner_disp.reserve(3 * grow_f);
+        }
+        self.set += 1;
+        self.set_start = self.iteration;
+        self.params = params;
+        self.done = false;
+        self.quiet = 0;
+        self.at.sigma.iter_mut().for_each(|s| *s = [0.0; 3]);
+        self.at.rho.iter_mut().for_each(|r| *r = [0.0; 6]);
+        self.at
+            .cache
+            .dormant
+            .iter_mut()
+            .for_each(|d| *d = f64::NEG_INFINITY);
+        let c0 = self.params.initial_shrinkage;
+        self.add_shrinkage(c0);
+        self.external_stress = true;
+        self.refresh_all();
+        Ok(())
+    }
+
+    /// After a renumbering of vertices (`Mesh::merge_cracks`) or a re-opening: every derived
+    /// value is recomputed and every face counts as changed at the next refresh.
+    pub(crate) fn topology_changed(&mut self) {
+        self.at.cache.invalidate();
+        self.queue.clear();
+        self.at.dirty.clear();
+        self.at.touched.clear();
+        self.refresh_all();
     }
 }

@@ -1,8 +1,10 @@
-//! The result of a run as plain arrays, in input units (DESIGN §4 output folder).
+//! The result of a run as plain arrays, in input units: what the Python side writes to the
+//! output folder (cracked mesh, crack network, per-face stress, displacement for widening,
+//! §6.2), plus the counts and timings of the run.
 
-use crate::fracture::vertex_normal;
-use crate::mesh::normalize;
-use crate::sim::Simulation;
+use super::Simulation;
+use crate::math::{cross, normalize, Sym3};
+use crate::mesh::vertex_normal;
 use std::collections::{BTreeMap, HashSet};
 
 #[derive(Clone, Debug, Default)]
@@ -114,5 +116,29 @@ impl Simulation {
         s.insert("crack", t.crack);
         s.insert("total", t.setup + t.relax + t.separation + t.crack);
         r
+    }
+
+    /// Current face centroids and unit normals, in input units.
+    pub fn face_frames(&self) -> (Vec<[f64; 3]>, Vec<[f64; 3]>) {
+        let inv = 1.0 / self.scale;
+        (0..self.mesh.n_faces() as u32)
+            .map(|f| {
+                let p = self.mesh.face_pos(f);
+                let c = [0, 1, 2].map(|i| (p[0][i] + p[1][i] + p[2][i]) / 3.0 * inv);
+                let e = &self.at.el[f as usize];
+                (c, cross(&e.u, &e.v))
+            })
+            .unzip()
+    }
+
+    /// World-space stress E σ Eᵀ of face f.
+    pub fn world_stress(&self, f: usize) -> Sym3 {
+        let e = &self.at.el[f];
+        let s = self.at.sigma[f];
+        let (u, v) = (e.u, e.v);
+        let m = |i: usize, j: usize| {
+            s[0] * u[i] * u[j] + s[1] * (u[i] * v[j] + v[i] * u[j]) + s[2] * v[i] * v[j]
+        };
+        [m(0, 0), m(0, 1), m(0, 2), m(1, 1), m(1, 2), m(2, 2)]
     }
 }

@@ -1,0 +1,108 @@
+//! Every error the core reports (layer 0: depends on nothing but `params`' own error).
+
+use crate::params::ParamError;
+use std::fmt;
+
+/// Errors in input meshes: each names the first offending element, the problem and a fix.
+#[derive(Clone, Debug, PartialEq)]
+pub enum MeshError {
+    Empty,
+    BadIndex {
+        face: usize,
+        index: i64,
+        vertices: usize,
+    },
+    NonFinite {
+        vertex: usize,
+    },
+    DegenerateFace {
+        face: usize,
+    },
+    NonManifoldEdge {
+        a: usize,
+        b: usize,
+        faces: usize,
+    },
+    InconsistentOrientation {
+        a: usize,
+        b: usize,
+    },
+    NonManifoldVertex {
+        vertex: usize,
+    },
+}
+
+impl fmt::Display for MeshError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            MeshError::Empty => write!(f, "the mesh has no triangles"),
+            MeshError::BadIndex {
+                face,
+                index,
+                vertices,
+            } => write!(
+                f,
+                "face {face} refers to vertex {index}, but the mesh has {vertices} vertices \
+                 (indices must be in 0..{vertices}); check the file's face list"
+            ),
+            MeshError::NonFinite { vertex } => write!(
+                f,
+                "vertex {vertex} has a NaN or infinite coordinate; fix or remove it"
+            ),
+            MeshError::DegenerateFace { face } => write!(
+                f,
+                "face {face} has zero area (repeated or collinear vertices); remove it or \
+                 remesh (--remesh)"
+            ),
+            MeshError::NonManifoldEdge { a, b, faces } => write!(
+                f,
+                "edge ({a}, {b}) is shared by {faces} faces (non-manifold: at most 2 allowed); \
+                 repair the mesh or remesh it (--remesh)"
+            ),
+            MeshError::InconsistentOrientation { a, b } => write!(
+                f,
+                "edge ({a}, {b}) is used twice in the same direction: neighbouring faces have \
+                 inconsistent orientation; re-orient the faces (e.g. trimesh's fix_normals)"
+            ),
+            MeshError::NonManifoldVertex { vertex } => write!(
+                f,
+                "vertex {vertex} is non-manifold (its faces form more than one fan); split it \
+                 or remesh (--remesh)"
+            ),
+        }
+    }
+}
+
+impl std::error::Error for MeshError {}
+
+/// Every error the core reports; each message names the problem and what would help.
+#[derive(Debug)]
+pub enum Error {
+    Mesh(MeshError),
+    Param(ParamError),
+    Input(String),
+    Numeric(String),
+}
+
+impl fmt::Display for Error {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Error::Mesh(e) => write!(f, "bad mesh: {e}"),
+            Error::Param(e) => write!(f, "{e}"),
+            Error::Input(s) | Error::Numeric(s) => write!(f, "{s}"),
+        }
+    }
+}
+
+impl std::error::Error for Error {}
+
+impl From<MeshError> for Error {
+    fn from(e: MeshError) -> Self {
+        Error::Mesh(e)
+    }
+}
+impl From<ParamError> for Error {
+    fn from(e: ParamError) -> Self {
+        Error::Param(e)
+    }
+}

@@ -1,0 +1,153 @@
+//! Construction of a `Mesh` from a triangle soup, refusing what the method cannot run on.
+
+use super::{next, CrackTag, JointMark, Mesh, MeshError, NONE};
+use crate::math::{norm2, sub, tri_area};
+use std::collections::HashMap;
+
+/// What `from_triangles` changed in the input.
+#[derive(Clone, Debug, Default)]
+pub struct LoadReport {
+    pub merged_vertices: usize,
+    pub unreferenced_removed: usize,
+    /// Input vertex id → mesh vertex id (`NONE` for unreferenced input vertices).
+    pub input_to_mesh: Vec<u32>,
+}
+
+impl Mesh {
+    /// Builds a mesh from a triangle soup: merges exactly duplicated vertices, drops
+    /// unreferenced ones, and refuses what the method cannot run on (see `MeshError`).
+    /// Vertex ids in errors are input ids.
+    pub fn from_triangles(
+        positions: &[[f64; 3]],
+        faces: &[[i64; 3]],
+    ) -> Result<(Mesh, LoadReport), MeshError> {
+        if faces.is_empty() {
+            return Err(MeshError::Empty);
+        }
+        let nv = positions.len();
+        for (i, p) in positions.iter().enumerate() {
+            if !p.iter().all(|x| x.is_finite()) {
+                return Err(MeshError::NonFinite { vertex: i });
+            }
+        }
+        for (fi, f) in faces.iter().enumerate() {
+            for &i in f {
+                if i < 0 || i as usize >= nv {
+                    return Err(MeshError::BadIndex {
+                        face: fi,
+                        index: i,
+                        vertices: nv,
+                    });
+                }
+            }
+        }
+        // Merge exact duplicates (bitwise equal coordinates; -0.0 == 0.0).
+        let mut report = LoadReport::default();
+        let key = |p: &[f64; 3]| p.map(|x| if x == 0.0 { 0u64 } else { x.to_bits() });
+        let mut first: HashMap<[u64; 3], usize> = HashMap::with_capacity(nv);
+        let mut canon = vec![0usize; nv];
+        for (i, p) in positions.iter().enumerate() {
+            let c = *first.entry(key(p)).or_insert(i);
+            canon[i] = c;
+            if c != i {
+                report.merged_vertices += 1;
+            }
+        }
+        // Compact: keep referenced canonical vertices in first-use order of input index.
+        let mut used = vec![false; nv];
+        for f in faces {
+            for &i in f {
+                used[canon[i as usize]] = true;
+            }
+        }
+        let mut new_id = vec![NONE; nv];
+        let mut pos = Vec::new();
+        let mut input_id = Vec::new();
+        for i in 0..nv {
+            if used[i] {
+                new_id[i] = pos.len() as u32;
+                pos.push(positions[i]);
+                input_id.push(i);
+            } else if canon[i] == i {
+                report.unreferenced_removed += 1;
+            }
+        }
+        let mut vert = Vec::with_capacity(faces.len() * 3);
+        for (fi, f) in faces.iter().enumerate() {
+            let v = f.map(|i| new_id[canon[i as usize]]);
+            if v[0] == v[1] || v[1] == v[2] || v[2] == v[0] {
+                return Err(MeshError::DegenerateFace { face: fi });
+            }
+            let [p0, p1, p2] = v.map(|i| pos[i as usize]);
+            let longest = norm2(&sub(&p1, &p0))
+                .max(norm2(&sub(&p2, &p1)))
+                .max(norm2(&sub(&p0, &p2)));
+            if !(tri_area(&p0, &p1, &p2) > 1e-12 * longest) {
+                return Err(MeshError::DegenerateFace { face: fi });
+            }
+            vert.extend_from_slice(&v);
+        }
+        report.input_to_mesh = (0..nv).map(|i| new_id[canon[i]]).collect();
+        let n = pos.len();
+        let nh = vert.len();
+        let mut twin = vec![NONE; nh];
+        let mut directed: HashMap<(u32, u32), u32> = HashMap::with_capacity(nh);
+        let mut undirected: HashMap<(u32, u32), u32> = HashMap::with_capacity(nh);
+        for h in 0..nh as u32 {
+            let a = vert[h as usize];
+            let b = vert[next(h) as usize];
+            let ia = input_id[a as usize];
+            let ib = input_id[b as usize];
+            let cnt = undirected.entry((a.min(b), a.max(b))).or_insert(0);
+            *cnt += 1;
+            if *cnt > 2 {
+                return Err(MeshError::NonManifoldEdge {
+                    a: ia,
+                    b: ib,
+                    faces: *cnt as usize,
+                });
+            }
+            if directed.insert((a, b), h).is_some() {
+                return Err(MeshError::InconsistentOrientation { a: ia, b: ib });
+            }
+        }
+        for (&(a, b), &h) in directed.iter() {
+            if let Some(&g) = directed.get(&(b, a)) {
+                twin[h as usize] = g;
+            }
+        }
+        let mut mesh = Mesh {
+            origin: (0..n as u32).collect(),
+            n_origins: n as u32,
+            pos,
+            vert,
+            twin,
+            mate: vec![NONE; nh],
+            tag: vec![CrackTag::NONE; nh],
+            marked: vec![false; nh],
+            joint: vec![JointMark::NONE; nh],
+            out: vec![NONE; n],
+        };
+        // Outgoing half-edges: prefer boundary ones.
+        for h in 0..nh as u32 {
+            let v = mesh.vert[h as usize] as usize;
+            if mesh.out[v] == NONE || mesh.twin[h as usize] == NONE {
+                mesh.out[v] = h;
+            }
+        }
+        // Manifold vertices: the walk from `out` must see every corner.
+        let mut corners = vec![0u32; n];
+        for &v in &mesh.vert {
+            corners[v as usize] += 1;
+        }
+        for v in 0..n as u32 {
+            let walked = mesh.outgoing(v).count() as u32;
+            if walked != corners[v as usize] {
+                return Err(MeshError::NonManifoldVertex {
+                    vertex: input_id[v as usize],
+                });
+            }
+        }
+        Ok((mesh, report))
+    }
+}

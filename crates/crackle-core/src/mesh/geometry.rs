@@ -1,0 +1,105 @@
+//! Geometric and topological queries on a mesh: corner positions, areas, vertex normals,
+//! edge lengths, outline loops, annotated edges.
+
+use super::{Mesh, NONE};
+use crate::math::{cross, norm, normalize, sub, tri_area};
+use std::collections::HashMap;
+
+impl Mesh {
+    /// Position of the tail of half-edge (corner) h: geometry is read per corner.
+    #[inline]
+    pub fn corner_pos(&self, h: u32) -> [f64; 3] {
+        self.pos[self.vert[h as usize] as usize]
+    }
+    pub fn face_pos(&self, f: u32) -> [[f64; 3]; 3] {
+        let h = 3 * f;
+        [
+            self.corner_pos(h),
+            self.corner_pos(h + 1),
+            self.corner_pos(h + 2),
+        ]
+    }
+    pub fn face_area(&self, f: u32) -> f64 {
+        let p = self.face_pos(f);
+        tri_area(&p[0], &p[1], &p[2])
+    }
+    pub fn total_area(&self) -> f64 {
+        (0..self.n_faces() as u32).map(|f| self.face_area(f)).sum()
+    }
+
+    /// Interior edges carrying a joint-set annotation (one half-edge per edge): the merged
+    /// cracks of earlier sets, to be re-opened (§7.4).
+    pub fn joint_edges(&self) -> Vec<u32> {
+        (0..self.vert.len() as u32)
+            .filter(|&h| {
+                let t = self.twin(h);
+                t != NONE && h < t && self.joint(h).is_some()
+            })
+            .collect()
+    }
+
+    /// The surface's own boundary loops (outline half-edges, i.e. boundary half-edges that
+    /// are not crack sides), as loops of origins. Crack mouths on the outline split a loop's
+    /// vertex into copies, but in origin terms each outline origin has one successor.
+    pub fn outline_loops(&self) -> Vec<Vec<u32>> {
+        let mut succ: HashMap<u32, u32> = HashMap::new();
+        let mut starts = Vec::new();
+        for h in 0..self.vert.len() as u32 {
+            if self.is_boundary(h) && !self.is_crack(h) {
+                let a = self.origin[self.vert(h) as usize];
+                let b = self.origin[self.head(h) as usize];
+                succ.insert(a, b);
+                starts.push(a);
+            }
+        }
+        starts.sort_unstable();
+        let mut seen: HashMap<u32, bool> = HashMap::new();
+        let mut loops = Vec::new();
+        for s in starts {
+            if seen.contains_key(&s) {
+                continue;
+            }
+            let mut lp = Vec::new();
+            let mut o = s;
+            while !seen.contains_key(&o) {
+                seen.insert(o, true);
+                lp.push(o);
+                match succ.get(&o) {
+                    Some(&n) => o = n,
+                    None => break,
+                }
+            }
+            loops.push(lp);
+        }
+        loops
+    }
+}
+
+/// Area-weighted normal of v's fan.
+pub fn vertex_normal(mesh: &Mesh, v: u32) -> [f64; 3] {
+    let mut n = [0.0; 3];
+    for h in mesh.outgoing(v) {
+        let p = mesh.face_pos(h / 3);
+        let c = cross(&sub(&p[1], &p[0]), &sub(&p[2], &p[0]));
+        for i in 0..3 {
+            n[i] += c[i];
+        }
+    }
+    normalize(&n)
+}
+
+/// Mean length of the mesh's edges (each counted once).
+pub fn mean_edge_length(mesh: &Mesh) -> f64 {
+    let (mut sum, mut n) = (0.0, 0usize);
+    for h in 0..mesh.n_halfedges() as u32 {
+        let t = mesh.twin(h);
+        if t == NONE || h < t {
+            sum += norm(&sub(
+                &mesh.pos[mesh.head(h) as usize],
+                &mesh.pos[mesh.vert(h) as usize],
+            ));
+            n += 1;
+        }
+    }
+    sum / n as f64
+}

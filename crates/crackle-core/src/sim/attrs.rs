@@ -1,0 +1,196 @@
+//! Per-face, per-vertex and per-corner simulation data, and the caches derived from it.
+//!
+//! Everything indexed by faces, vertices or corners follows the mesh's mutations through one
+//! mechanism, the `MeshObserver` hooks: a split face's child, a split edge's new vertex, a
+//! vertex copy and a renumbering by `merge_cracks` each update every array here at the moment
+//! of the mutation, so no array is ever shorter than the mesh.
+
+use crate::math::{lerp, Sym2, Sym3};
+use crate::mesh::{next, prev, MeshObserver};
+use crate::physics::element::Element;
+
+/// Per-face and per-vertex simulation data; grows with the mesh through `MeshObserver`.
+#[derive(Clone, Debug, Default)]
+pub struct Attrs {
+    /// Per face: stress in the face's basis (tension positive).
+    pub sigma: Vec<Sym2>,
+    /// Per face: cached element (frame, area, β; eqs. 3.2, 5.4–5.5). The thesis (§5, eq. 5.1)
+    /// gives a split triangle's children a new local frame and rotates σ into it; since the
+    /// plane is unchanged, the children here keep the parent's in-plane basis (û, v̂)
+    /// instead, so σ keeps its meaning without a rotation and only area and β are rebuilt
+    /// (docs/thesis-notes.md, 'Split faces keep their basis').
+    pub el: Vec<Element>,
+    /// Per vertex: residual tensor ρ (eq. 5.3), world space.
+    pub rho: Vec<Sym3>,
+    /// Per vertex: accumulated displacement D (eq. 6.2).
+    pub disp: Vec<[f64; 3]>,
+    pub fixed: Vec<bool>,
+    /// Per vertex: separation-tensor scale s_n (§4.2.4); 1 by default.
+    pub sep_scale: Vec<f64>,
+    /// Per corner (half-edge): the displacement D its vertex copy had accumulated when the
+    /// cracks of earlier joint sets were merged (§7.2, `sim::joints`); empty (and not kept
+    /// up) until a multi-set run first merges.
+    pub corner_disp: Vec<[f64; 3]>,
+    /// Faces whose element must be rebuilt.
+    pub dirty: Vec<u32>,
+    /// Vertices whose separation tensor must be refreshed.
+    pub touched: Vec<u32>,
+    /// Values derived from the above by the refresh and the queue.
+    pub(crate) cache: Caches,
+}
+
+/// Derived per-vertex and per-face data of the separation refresh (`sim::separation`) and
+/// the queue. New entries start as "not computed yet", which every reader treats as such.
+#[derive(Clone, Debug, Default)]
+pub(crate) struct Caches {
+    /// Per vertex: largest eigenvalue v⁺ of the effective separation tensor (0 until first
+    /// computed: below any τ ≥ 0, so never queued).
+    pub vplus: Vec<f64>,
+    /// Per vertex: v⁺ at which a no-op happened (the node sleeps until it grows 5% past it);
+    /// −∞ when awake.
+    pub dormant: Vec<f64>,
+    /// Per face: σ at the last full refresh that saw it change; `None` where never taken
+    /// (the face counts as changed at the next refresh).
+    pub sigma_snap: Vec<Option<Sym2>>,
+    /// Per face: the tensile/compressive split of σ (eqs. 3.4–3.5) at that refresh.
+    pub split: Vec<(Sym2, Sym2)>,
+    /// Per face: whether σ moved at the last full refresh (scratch of `refresh_all`).
+    pub changed: Vec<bool>,
+    /// The vertex → corner index (CSR) no longer matches the mesh.
+    pub csr_stale: bool,
+}
+
+impl Caches {
+    /// Caches of a fresh mesh: nothing computed yet.
+    fn new(faces: usize, vertices: usize) -> Caches {
+        Caches {
+            vplus: vec![0.0; vertices],
+            dormant: vec![f64::NEG_INFINITY; vertices],
+            sigma_snap: vec![None; faces],
+            split: vec![([0.0; 3], [0.0; 3]); faces],
+            changed: vec![true; faces],
+            csr_stale: true,
+        }
+    }
+
+    /// Forgets everything derived: after a renumbering or a re-opening every value is
+    /// recomputed at the next refresh and every node is awake.
+    pub fn invalidate(&mut self) {
+        let nv = self.vplus.len();
+        self.vplus = vec![0.0; nv];
+        self.dormant = vec![f64::NEG_INFINITY; nv];
+        self.sigma_snap.iter_mut().for_each(|s| *s = None);
+        self.csr_stale = true;
+    }
+
+    fn reserve(&mut self, faces: usize, vertices: usize) {
+        self.vplus.reserve(vertices);
+        self.dormant.reserve(vertices);
+        self.sigma_snap.reserve(faces);
+        self.split.reserve(faces);
+        self.changed.reserve(faces);
+    }
+
+    fn push_vertex(&mut self) {
+        self.vplus.push(0.0);
+        self.dormant.push(f64::NEG_INFINITY);
+        self.csr_stale = true;
+    }
+}
+
+impl Attrs {
+    /// Attributes of a fresh run: zero stress, residual and displacement, the given
+    /// elements (one per face) and per-vertex inputs.
+    pub(crate) fn initial(el: Vec<Element>, fixed: Vec<bool>, sep_scale: Vec<f64>) -> Attrs {
+        let (nf, nv) = (el.len(), fixed.len());
+        Attrs {
+            sigma: vec![[0.0; 3]; nf],
+            el,
+            rho: vec![[0.0; 6]; nv],
+            disp: vec![[0.0; 3]; nv],
+            fixed,
+            sep_scale,
+            corner_disp: Vec::new(),
+            dirty: Vec::new(),
+            touched: Vec::new(),
+            cache: Caches::new(nf, nv),
+        }
+    }
+
+    /// Reserves room for this many more faces and vertices.
+    pub(crate) fn reserve(&mut self, faces: usize, vertices: usize) {
+        self.sigma.reserve(faces);
+        self.el.reserve(faces);
+        self.rho.reserve(vertices);
+        self.disp.reserve(vertices);
+        self.fixed.reserve(vertices);
+        self.sep_scale.reserve(vertices);
+        self.cache.reserve(faces, vertices);
+    }
+}
+
+impl MeshObserver for Attrs {
+    fn face_split(&mut self, parent: u32, child: u32) {
+        debug_assert_eq!(child as usize, self.sigma.len());
+        self.sigma.push(self.sigma[parent as usize]);
+        self.el.push(self.el[parent as usize]);
+        self.dirty.push(parent);
+        self.dirty.push(child);
+        let c = &mut self.cache;
+        c.sigma_snap.push(None);
+        c.split.push(c.split[parent as usize]);
+        c.changed.push(true);
+        c.csr_stale = true;
+    }
+    fn edge_split(&mut self, a: u32, b: u32, t: f64, new: u32) {
+        debug_assert_eq!(new as usize, self.rho.len());
+        let (a, b) = (a as usize, b as usize);
+        self.rho.push([0.0; 6]);
+        self.disp.push(lerp(&self.disp[a], &self.disp[b], t));
+        self.fixed.push(self.fixed[a] && self.fixed[b]);
+        self.sep_scale
+            .push(self.sep_scale[a] + t * (self.sep_scale[b] - self.sep_scale[a]));
+        self.touched.push(new);
+        self.cache.push_vertex();
+    }
+    fn corner_split(&mut self, h: u32, t: f64, child: u32) {
+        if self.corner_disp.is_empty() {
+            return;
+        }
+        debug_assert_eq!(3 * child as usize, self.corner_disp.len());
+        let cd = &mut self.corner_disp;
+        let (hn, hp) = (next(h) as usize, prev(h) as usize);
+        let (a, b, c) = (cd[h as usize], cd[hn], cd[hp]);
+        // §7.2: each side of a split edge interpolates its own corners' displacement.
+        let v = lerp(&a, &b, t);
+        cd.extend_from_slice(&[v, b, c]);
+        cd[hn] = v;
+    }
+    fn vertices_merged(&mut self, remap: &[u32], kept: &[u32]) {
+        fn gather<T: Copy>(x: &[T], kept: &[u32]) -> Vec<T> {
+            kept.iter().map(|&v| x[v as usize]).collect()
+        }
+        self.disp = gather(&self.disp, kept);
+        self.rho = gather(&self.rho, kept);
+        self.fixed = gather(&self.fixed, kept);
+        self.sep_scale = gather(&self.sep_scale, kept);
+        for v in self.touched.iter_mut() {
+            *v = remap[*v as usize];
+        }
+        let c = &mut self.cache;
+        c.vplus = gather(&c.vplus, kept);
+        c.dormant = gather(&c.dormant, kept);
+        c.csr_stale = true;
+    }
+    fn vertex_copied(&mut self, src: u32, copy: u32) {
+        debug_assert_eq!(copy as usize, self.rho.len());
+        let s = src as usize;
+        self.rho.push([0.0; 6]);
+        self.disp.push(self.disp[s]);
+        self.fixed.push(self.fixed[s]);
+        self.sep_scale.push(self.sep_scale[s]);
+        self.touched.push(src);
+        self.touched.push(copy);
+        self.cache.push_vertex();
+    }
+}

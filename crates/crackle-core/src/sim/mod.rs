@@ -1,0 +1,419 @@
+//! The simulation (thesis §3.1, Table 8.1): a mesh with its attributes, run iteration by
+//! iteration — stress initialisation, cracking by priority, relaxation, per-iteration
+//! shrinkage, early stop.
+//!
+//! This file holds `Simulation`, its construction and the iteration loop. The rest of the
+//! folder: `attrs` (per-face/per-vertex data and the caches derived from it, kept in step
+//! with the mesh through `MeshObserver`), `queue` (the max-queue of failing nodes),
+//! `separation` (v⁺ per node from the effective separation tensor, eq. 3.3), `fracture`
+//! (crack insertion, Chapter 5), `external` (the outside-stress API of heuristics and
+//! stages), `finish` (finishing, §6.4), `joints` (cross-cutting joint sets, Chapter 7),
+//! `result` (the run as plain arrays) and `order` (Morton ordering of the input).
+
+mod attrs;
+mod external;
+mod finish;
+mod fracture;
+mod joints;
+mod order;
+mod queue;
+mod result;
+mod separation;
+
+pub use attrs::Attrs;
+pub use fracture::{crack_node, CrackSettings, Event};
+pub use joints::{MergeReport, ReopenReport, MAX_SETS};
+pub use result::SimResult;
+
+use crate::error::Error;
+use crate::mesh::{mean_edge_length, LoadReport, Mesh, NONE};
+use crate::params::Params;
+use crate::physics::element::{self, Element};
+use crate::physics::relax::{Csr, Relaxer};
+use rand::{Rng, SeedableRng};
+use std::time::Instant;
+
+/// The mean edge length meshes are scaled to before a run. The thesis states its parameters
+/// (Table 8.1: τ, Δt, shrinkage, …) for meshes of its own scale without fixing a unit; a
+/// fixed mean edge makes every parameter mean the same on every input (docs/thesis-notes.md,
+/// 'Simulation units').
+pub const SIM_MEAN_EDGE: f64 = 0.75;
+/// Iterations without failure, with nothing adding stress, before the run stops early.
+const PATIENCE: u32 = 10;
+/// Lanczos steps for the stability limit (λ_max of the relaxation operator).
+const LANCZOS_STEPS: usize = 30;
+
+/// Per-vertex inputs of a run, indexed like the input positions.
+#[derive(Clone, Copy, Default)]
+pub struct Inputs<'a> {
+    /// Fixed nodes (zero net force in relaxation, §4.1).
+    pub fixed: Option<&'a [bool]>,
+    /// Separation-tensor scale s_n (§4.2.4): ς is multiplied by it before the test v⁺ > τ.
+    pub sep_scale: Option<&'a [f64]>,
+}
+
+/// Seconds spent per phase.
+#[derive(Clone, Debug, Default)]
+pub struct Timings {
+    /// Triangle-steps of relaxation done (faces × steps, summed): the work behind `relax`.
+    pub relax_tri_steps: u64,
+    pub setup: f64,
+    pub relax: f64,
+    pub separation: f64,
+    pub crack: f64,
+}
+
+/// A running simulation.
+pub struct Simulation {
+    pub mesh: Mesh,
+    pub at: Attrs,
+    pub params: Params,
+    /// Simulation units per input unit.
+    pub scale: f64,
+    pub zeta: f64,
+    pub iteration: u32,
+    /// The joint set now running (§7; 0 unless a multi-set run began another) and the
+    /// iteration it began at: each set runs its own `params.iterations`.
+    pub set: u32,
+    pub set_start: u32,
+    pub done: bool,
+    pub crack_events: u64,
+    pub noops: u64,
+    /// Rounds of finishing (§6.4) run; they advance `iteration` (crack tags stay in time
+    /// order) but are not iterations of the run proper.
+    pub finish_rounds: u32,
+    pub triangles_in: usize,
+    pub stability_dt: f64,
+    pub warnings: Vec<String>,
+    pub timings: Timings,
+    rng: rand_pcg::Pcg64,
+    /// Vertex → corner index of the current mesh (rebuilt when `at.cache.csr_stale`).
+    csr: Csr,
+    relaxer: Relaxer,
+    /// Failing nodes, most stressed first.
+    queue: queue::Queue,
+    quiet: u32,
+    /// Stress was changed from outside (heuristics) since the last refresh.
+    external_stress: bool,
+    /// While true the run does not stop early (a heuristic stage is still to come).
+    pub hold_open: bool,
+    pool: rayon::ThreadPool,
+}
+
+impl Simulation {
+    /// Validates the inputs, scales the mesh to simulation units (mean edge 0.75), builds
+    /// elements and ζ (eq. 5.4), estimates the stability limit, initialises the stress field
+    /// (uniform shrinkage with noise, eqs. 4.8, 4.13–4.14) and the queue.
+    pub fn new(
+        positions: &[[f64; 3]],
+        faces: &[[i64; 3]],
+        params: Params,
+        seed: u64,
+        fixed: Option<&[bool]>,
+        threads: usize,
+    ) -> Result<Simulation, Error> {
+        Self::with_inputs(
+            positions,
+            faces,
+            params,
+            seed,
+            Inputs {
+                fixed,
+                sep_scale: None,
+            },
+            threads,
+        )
+    }
+
+    /// As `new`, with every per-vertex input (indexed like `positions`).
+    pub fn with_inputs(
+        positions: &[[f64; 3]],
+        faces: &[[i64; 3]],
+        params: Params,
+        seed: u64,
+        inputs: Inputs<'_>,
+        threads: usize,
+    ) -> Result<Simulation, Error> {
+        let t0 = Instant::now();
+        params.validate()?;
+        check_inputs(positions.len(), &inputs)?;
+        let (mut mesh, order, report, scale) = load_scaled(positions, faces)?;
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .map_err(|e| Error::Input(format!("cannot start {threads} threads: {e}")))?;
+        let nf = mesh.n_faces();
+        let (fixed_v, scale_v) = vertex_inputs(&order, &report, &inputs, mesh.n_vertices());
+        let (el, zeta) = initial_elements(&mesh, params.beta_clamp);
+        // Cracking grows a mesh by some 10-25% (mud: 19,602 → 23,000 faces, 9,986 → 16,000
+        // vertices): reserve that up front.
+        let (grow_f, grow_v) = growth_room(&mesh);
+        mesh.reserve(grow_f, grow_v);
+        let mut at = Attrs::initial(el, fixed_v, scale_v);
+        at.reserve(grow_f, grow_v);
+        let mut sim = Simulation {
+            triangles_in: nf,
+            mesh,
+            at,
+            scale,
+            zeta,
+            iteration: 0,
+            set: 0,
+            set_start: 0,
+            done: false,
+            crack_events: 0,
+            noops: 0,
+            finish_rounds: 0,
+            stability_dt: f64::INFINITY,
+            warnings: Vec::new(),
+            timings: Timings::default(),
+            rng: rand_pcg::Pcg64::seed_from_u64(seed),
+            csr: Csr::default(),
+            relaxer: Relaxer::default(),
+            queue: queue::Queue::default(),
+            quiet: 0,
+            external_stress: false,
+            hold_open: false,
+            params,
+            pool,
+        };
+        sim.estimate_stability(seed);
+        let c0 = sim.params.initial_shrinkage;
+        sim.add_shrinkage(c0);
+        sim.refresh_all();
+        sim.timings.setup = t0.elapsed().as_secs_f64();
+        Ok(sim)
+    }
+
+    /// The stability limit Δt < 2/λ_max of explicit relaxation (eqs. 4.1–4.7) on this mesh,
+    /// λ_max by Lanczos; warns when `relax_rate` is above it.
+    fn estimate_stability(&mut self, seed: u64) {
+        self.ensure_csr();
+        let lambda = self.pool.install(|| {
+            let fv = self.mesh.face_vertices().to_vec();
+            self.relaxer.lambda_max(
+                &self.csr,
+                &self.at.el,
+                &fv,
+                &self.at.fixed,
+                LANCZOS_STEPS,
+                seed ^ 0x5eed,
+            )
+        });
+        self.stability_dt = if lambda > 0.0 {
+            2.0 / lambda
+        } else {
+            f64::INFINITY
+        };
+        if self.params.relax_rate > self.stability_dt {
+            self.warnings.push(format!(
+                "relax_rate Δt = {} is above the stability limit ≈ {:.4} (2/λ_max of the relaxation \
+                 on this mesh): relaxation will diverge; lower relax_rate and raise relax_steps instead",
+                self.params.relax_rate, self.stability_dt
+            ));
+        }
+    }
+
+    /// σ += (c + r₁) I and σ_xy += r₂ in every triangle's own frame (eqs. 4.8, 4.13, 4.14);
+    /// r₁ ~ U[0, χ], r₂ ~ U[0, ψ] drawn afresh per triangle from the run's generator.
+    pub fn add_shrinkage(&mut self, c: f64) {
+        let (chi, psi) = (self.params.shrinkage_noise, self.params.stress_noise);
+        for s in self.at.sigma.iter_mut() {
+            let r1 = chi * self.rng.gen::<f64>();
+            let r2 = psi * self.rng.gen::<f64>();
+            s[0] += c + r1;
+            s[2] += c + r1;
+            s[1] += r2;
+        }
+    }
+
+    /// Rebuilds the vertex → corner index if a mutation made it stale.
+    fn ensure_csr(&mut self) {
+        if self.at.cache.csr_stale {
+            self.csr = Csr::build(self.mesh.face_vertices(), self.mesh.n_vertices());
+            self.at.cache.csr_stale = false;
+        }
+    }
+
+    /// R explicit relaxation steps (eqs. 4.1–4.7), accumulating D (eq. 6.2).
+    fn relax_phase(&mut self) {
+        let t0 = Instant::now();
+        self.ensure_csr();
+        let (dt, gamma) = (self.params.relax_rate, self.params.displacement_gain);
+        let steps = self.params.relax_steps;
+        let Simulation {
+            relaxer,
+            csr,
+            at,
+            mesh,
+            pool,
+            ..
+        } = self;
+        let fv = mesh.face_vertices();
+        pool.install(|| {
+            relaxer.run(
+                steps,
+                csr,
+                &at.el,
+                fv,
+                &at.fixed,
+                dt,
+                gamma,
+                &mut at.sigma,
+                Some(&mut at.disp),
+            )
+        });
+        self.timings.relax_tri_steps += steps as u64 * self.mesh.n_faces() as u64;
+        self.timings.relax += t0.elapsed().as_secs_f64();
+    }
+
+    /// One iteration; false once the run is over.
+    pub fn step(&mut self) -> Result<bool, Error> {
+        if self.done {
+            return Ok(false);
+        }
+        if self.iteration - self.set_start >= self.params.iterations {
+            self.done = true;
+            return Ok(false);
+        }
+        let external = std::mem::take(&mut self.external_stress);
+        if external {
+            self.refresh_all();
+        }
+        let events = self.crack_phase();
+        self.relax_phase();
+        let c = self.params.shrinkage_rate;
+        let adds_stress = c > 0.0 || external;
+        if c > 0.0 {
+            // χ/ψ noise is drawn with shrinkage only (eqs. 4.13-4.14), not when a heuristic
+            // added stress from outside.
+            self.add_shrinkage(c);
+        }
+        self.refresh_all();
+        if self.at.cache.vplus.iter().any(|v| !v.is_finite()) {
+            return Err(Error::Numeric(format!(
+                "the stress field became non-finite at iteration {} (relax_rate {} vs. stability \
+                 limit ≈ {:.4}); lower relax_rate",
+                self.iteration, self.params.relax_rate, self.stability_dt
+            )));
+        }
+        self.iteration += 1;
+        if events == 0 && self.queue.is_empty() && !adds_stress {
+            self.quiet += 1;
+        } else {
+            self.quiet = 0;
+        }
+        if (self.quiet >= PATIENCE && !self.hold_open)
+            || self.iteration - self.set_start >= self.params.iterations
+        {
+            self.done = true;
+        }
+        Ok(!self.done)
+    }
+
+    /// Steps until done; `cb(iteration, total)` after each iteration.
+    pub fn run(&mut self, mut cb: impl FnMut(u32, u32)) -> Result<(), Error> {
+        while self.step()? {
+            cb(self.iteration, self.params.iterations);
+        }
+        cb(self.iteration, self.params.iterations);
+        Ok(())
+    }
+}
+
+/// Refuses per-vertex inputs whose length is not the input's vertex count, and separation
+/// scales that are negative or not finite.
+fn check_inputs(n_positions: usize, inputs: &Inputs<'_>) -> Result<(), Error> {
+    let Inputs { fixed, sep_scale } = *inputs;
+    for (name, len) in [
+        ("fixed", fixed.map(<[bool]>::len)),
+        ("sep_scale", sep_scale.map(<[f64]>::len)),
+    ] {
+        if let Some(l) = len {
+            if l != n_positions {
+                return Err(Error::Input(format!(
+                    "{name} has {l} entries but the mesh has {} vertices",
+                    n_positions
+                )));
+            }
+        }
+    }
+    if let Some(s) = sep_scale {
+        if let Some(i) = s.iter().position(|x| !(x.is_finite() && *x >= 0.0)) {
+            return Err(Error::Input(format!(
+                "sep_scale[{i}] = {} must be finite and ≥ 0",
+                s[i]
+            )));
+        }
+    }
+    Ok(())
+}
+
+/// The input as a mesh in Morton order, scaled to simulation units (mean edge
+/// `SIM_MEAN_EDGE`). Returns the mesh, the Morton position of each input vertex, the load
+/// report and the scale (simulation units per input unit).
+fn load_scaled(
+    positions: &[[f64; 3]],
+    faces: &[[i64; 3]],
+) -> Result<(Mesh, Vec<u32>, LoadReport, f64), Error> {
+    // Vertices and faces in Morton order: neighbours sit close in memory, which the
+    // gathers of relaxation and separation need (results do not depend on the order
+    // beyond it being fixed).
+    let (order, spos, sfaces) = order::spatial_order(positions, faces);
+    let (mut mesh, report) = Mesh::from_triangles(&spos, &sfaces)?;
+    let mean_edge = mean_edge_length(&mesh);
+    let scale = SIM_MEAN_EDGE / mean_edge;
+    for p in mesh.pos.iter_mut() {
+        *p = p.map(|x| x * scale);
+    }
+    Ok((mesh, order, report, scale))
+}
+
+/// The per-vertex inputs on the mesh's vertices: a merged vertex is fixed if any of its
+/// input copies is, and takes the separation scale of the last of them.
+fn vertex_inputs(
+    order: &[u32],
+    report: &LoadReport,
+    inputs: &Inputs<'_>,
+    nv: usize,
+) -> (Vec<bool>, Vec<f64>) {
+    let Inputs { fixed, sep_scale } = *inputs;
+    let mut fixed_v = vec![false; nv];
+    let mut scale_v = vec![1.0; nv];
+    for (i, &k) in order.iter().enumerate() {
+        let m = report.input_to_mesh[k as usize];
+        if m != NONE {
+            fixed_v[m as usize] |= fixed.is_some_and(|f| f[i]);
+            if let Some(s) = sep_scale {
+                scale_v[m as usize] = s[i];
+            }
+        }
+    }
+    (fixed_v, scale_v)
+}
+
+/// Every face's element in its initial basis, with the β clamp ζ (eq. 5.4) chosen from the
+/// largest singular values of all faces' β.
+fn initial_elements(mesh: &Mesh, beta_clamp: f64) -> (Vec<Element>, f64) {
+    let nf = mesh.n_faces();
+    let mut el = Vec::with_capacity(nf);
+    let mut sing = Vec::with_capacity(nf);
+    for f in 0..nf as u32 {
+        let p = mesh.face_pos(f);
+        let (u, v) = element::initial_basis(&p);
+        sing.push(element::beta_max_singular(&p, &u, &v));
+        el.push((p, u, v));
+    }
+    let zeta = element::clamp_threshold(&sing, beta_clamp);
+    let el: Vec<Element> = el
+        .into_iter()
+        .map(|(p, u, v)| element::build(&p, u, v, zeta))
+        .collect();
+    (el, zeta)
+}
+
+/// Room (faces, vertices) to reserve for a set's growth by cracking.
+fn growth_room(mesh: &Mesh) -> (usize, usize) {
+    let (nf, nv) = (mesh.n_faces(), mesh.n_vertices());
+    (nf / 4 + 64, nv * 3 / 4 + 64)
+}
