@@ -21,101 +21,16 @@ impl Mesh {
         positions: &[[f64; 3]],
         faces: &[[i64; 3]],
     ) -> Result<(Mesh, LoadReport), MeshError> {
-        if faces.is_empty() {
-            return Err(MeshError::Empty);
-        }
+        check_soup(positions, faces)?;
         let nv = positions.len();
-        for (i, p) in positions.iter().enumerate() {
-            if !p.iter().all(|x| x.is_finite()) {
-                return Err(MeshError::NonFinite { vertex: i });
-            }
-        }
-        for (fi, f) in faces.iter().enumerate() {
-            for &i in f {
-                if i < 0 || i as usize >= nv {
-                    return Err(MeshError::BadIndex {
-                        face: fi,
-                        index: i,
-                        vertices: nv,
-                    });
-                }
-            }
-        }
-        // Merge exact duplicates (bitwise equal coordinates; -0.0 == 0.0).
         let mut report = LoadReport::default();
-        let key = |p: &[f64; 3]| p.map(|x| if x == 0.0 { 0u64 } else { x.to_bits() });
-        let mut first: HashMap<[u64; 3], usize> = HashMap::with_capacity(nv);
-        let mut canon = vec![0usize; nv];
-        for (i, p) in positions.iter().enumerate() {
-            let c = *first.entry(key(p)).or_insert(i);
-            canon[i] = c;
-            if c != i {
-                report.merged_vertices += 1;
-            }
-        }
-        // Compact: keep referenced canonical vertices in first-use order of input index.
-        let mut used = vec![false; nv];
-        for f in faces {
-            for &i in f {
-                used[canon[i as usize]] = true;
-            }
-        }
-        let mut new_id = vec![NONE; nv];
-        let mut pos = Vec::new();
-        let mut input_id = Vec::new();
-        for i in 0..nv {
-            if used[i] {
-                new_id[i] = pos.len() as u32;
-                pos.push(positions[i]);
-                input_id.push(i);
-            } else if canon[i] == i {
-                report.unreferenced_removed += 1;
-            }
-        }
-        let mut vert = Vec::with_capacity(faces.len() * 3);
-        for (fi, f) in faces.iter().enumerate() {
-            let v = f.map(|i| new_id[canon[i as usize]]);
-            if v[0] == v[1] || v[1] == v[2] || v[2] == v[0] {
-                return Err(MeshError::DegenerateFace { face: fi });
-            }
-            let [p0, p1, p2] = v.map(|i| pos[i as usize]);
-            let longest = norm2(&sub(&p1, &p0))
-                .max(norm2(&sub(&p2, &p1)))
-                .max(norm2(&sub(&p0, &p2)));
-            if !(tri_area(&p0, &p1, &p2) > 1e-12 * longest) {
-                return Err(MeshError::DegenerateFace { face: fi });
-            }
-            vert.extend_from_slice(&v);
-        }
+        let canon = merge_duplicates(positions, &mut report);
+        let (new_id, pos, input_id) = compact(positions, faces, &canon, &mut report);
+        let vert = corner_table(faces, &canon, &new_id, &pos)?;
         report.input_to_mesh = (0..nv).map(|i| new_id[canon[i]]).collect();
+        let twin = link_opposite_corners(&vert, &input_id)?;
         let n = pos.len();
         let nh = vert.len();
-        let mut twin = vec![NONE; nh];
-        let mut directed: HashMap<(u32, u32), u32> = HashMap::with_capacity(nh);
-        let mut undirected: HashMap<(u32, u32), u32> = HashMap::with_capacity(nh);
-        for h in 0..nh as u32 {
-            let a = vert[h as usize];
-            let b = vert[next(h) as usize];
-            let ia = input_id[a as usize];
-            let ib = input_id[b as usize];
-            let cnt = undirected.entry((a.min(b), a.max(b))).or_insert(0);
-            *cnt += 1;
-            if *cnt > 2 {
-                return Err(MeshError::NonManifoldEdge {
-                    a: ia,
-                    b: ib,
-                    faces: *cnt as usize,
-                });
-            }
-            if directed.insert((a, b), h).is_some() {
-                return Err(MeshError::InconsistentOrientation { a: ia, b: ib });
-            }
-        }
-        for (&(a, b), &h) in directed.iter() {
-            if let Some(&g) = directed.get(&(b, a)) {
-                twin[h as usize] = g;
-            }
-        }
         let mut mesh = Mesh {
             origin: (0..n as u32).collect(),
             n_origins: n as u32,
@@ -128,26 +43,166 @@ impl Mesh {
             joint: vec![JointMark::NONE; nh],
             out: vec![NONE; n],
         };
-        // Outgoing half-edges: prefer boundary ones.
-        for h in 0..nh as u32 {
-            let v = mesh.vert[h as usize] as usize;
-            if mesh.out[v] == NONE || mesh.twin[h as usize] == NONE {
-                mesh.out[v] = h;
+        mesh.choose_outgoing();
+        mesh.check_manifold_vertices(&input_id)?;
+        Ok((mesh, report))
+    }
+
+    /// Outgoing half-edges: prefer boundary ones.
+    fn choose_outgoing(&mut self) {
+        for h in 0..self.vert.len() as u32 {
+            let v = self.vert[h as usize] as usize;
+            if self.out[v] == NONE || self.twin[h as usize] == NONE {
+                self.out[v] = h;
             }
         }
-        // Manifold vertices: the walk from `out` must see every corner.
+    }
+
+    /// Manifold vertices: the walk from `out` must see every corner.
+    fn check_manifold_vertices(&self, input_id: &[usize]) -> Result<(), MeshError> {
+        let n = self.pos.len();
         let mut corners = vec![0u32; n];
-        for &v in &mesh.vert {
+        for &v in &self.vert {
             corners[v as usize] += 1;
         }
         for v in 0..n as u32 {
-            let walked = mesh.outgoing(v).count() as u32;
+            let walked = self.outgoing(v).count() as u32;
             if walked != corners[v as usize] {
                 return Err(MeshError::NonManifoldVertex {
                     vertex: input_id[v as usize],
                 });
             }
         }
-        Ok((mesh, report))
+        Ok(())
     }
+}
+
+/// Refuses an empty soup, non-finite coordinates and face indices out of range.
+fn check_soup(positions: &[[f64; 3]], faces: &[[i64; 3]]) -> Result<(), MeshError> {
+    if faces.is_empty() {
+        return Err(MeshError::Empty);
+    }
+    let nv = positions.len();
+    for (i, p) in positions.iter().enumerate() {
+        if !p.iter().all(|x| x.is_finite()) {
+            return Err(MeshError::NonFinite { vertex: i });
+        }
+    }
+    for (fi, f) in faces.iter().enumerate() {
+        for &i in f {
+            if i < 0 || i as usize >= nv {
+                return Err(MeshError::BadIndex {
+                    face: fi,
+                    index: i,
+                    vertices: nv,
+                });
+            }
+        }
+    }
+    Ok(())
+}
+
+/// Per input vertex, the first input vertex with bitwise equal coordinates (-0.0 == 0.0).
+fn merge_duplicates(positions: &[[f64; 3]], report: &mut LoadReport) -> Vec<usize> {
+    let nv = positions.len();
+    let key = |p: &[f64; 3]| p.map(|x| if x == 0.0 { 0u64 } else { x.to_bits() });
+    let mut first: HashMap<[u64; 3], usize> = HashMap::with_capacity(nv);
+    let mut canon = vec![0usize; nv];
+    for (i, p) in positions.iter().enumerate() {
+        let c = *first.entry(key(p)).or_insert(i);
+        canon[i] = c;
+        if c != i {
+            report.merged_vertices += 1;
+        }
+    }
+    canon
+}
+
+/// Keeps the referenced canonical vertices in input order. Returns, per input vertex, its new
+/// id (`NONE` if dropped), the kept positions, and per kept vertex its input id.
+fn compact(
+    positions: &[[f64; 3]],
+    faces: &[[i64; 3]],
+    canon: &[usize],
+    report: &mut LoadReport,
+) -> (Vec<u32>, Vec<[f64; 3]>, Vec<usize>) {
+    let nv = positions.len();
+    let mut used = vec![false; nv];
+    for f in faces {
+        for &i in f {
+            used[canon[i as usize]] = true;
+        }
+    }
+    let mut new_id = vec![NONE; nv];
+    let mut pos = Vec::new();
+    let mut input_id = Vec::new();
+    for i in 0..nv {
+        if used[i] {
+            new_id[i] = pos.len() as u32;
+            pos.push(positions[i]);
+            input_id.push(i);
+        } else if canon[i] == i {
+            report.unreferenced_removed += 1;
+        }
+    }
+    (new_id, pos, input_id)
+}
+
+/// The corner table (three vertices per face), refusing faces that repeat a vertex or have
+/// (almost) zero area.
+fn corner_table(
+    faces: &[[i64; 3]],
+    canon: &[usize],
+    new_id: &[u32],
+    pos: &[[f64; 3]],
+) -> Result<Vec<u32>, MeshError> {
+    let mut vert = Vec::with_capacity(faces.len() * 3);
+    for (fi, f) in faces.iter().enumerate() {
+        let v = f.map(|i| new_id[canon[i as usize]]);
+        if v[0] == v[1] || v[1] == v[2] || v[2] == v[0] {
+            return Err(MeshError::DegenerateFace { face: fi });
+        }
+        let [p0, p1, p2] = v.map(|i| pos[i as usize]);
+        let longest = norm2(&sub(&p1, &p0))
+            .max(norm2(&sub(&p2, &p1)))
+            .max(norm2(&sub(&p0, &p2)));
+        if !(tri_area(&p0, &p1, &p2) > 1e-12 * longest) {
+            return Err(MeshError::DegenerateFace { face: fi });
+        }
+        vert.extend_from_slice(&v);
+    }
+    Ok(vert)
+}
+
+/// Twins of the corner table's half-edges, refusing edges of more than two faces and edges
+/// used twice in one direction (inconsistent orientation).
+fn link_opposite_corners(vert: &[u32], input_id: &[usize]) -> Result<Vec<u32>, MeshError> {
+    let nh = vert.len();
+    let mut twin = vec![NONE; nh];
+    let mut directed: HashMap<(u32, u32), u32> = HashMap::with_capacity(nh);
+    let mut undirected: HashMap<(u32, u32), u32> = HashMap::with_capacity(nh);
+    for h in 0..nh as u32 {
+        let a = vert[h as usize];
+        let b = vert[next(h) as usize];
+        let ia = input_id[a as usize];
+        let ib = input_id[b as usize];
+        let cnt = undirected.entry((a.min(b), a.max(b))).or_insert(0);
+        *cnt += 1;
+        if *cnt > 2 {
+            return Err(MeshError::NonManifoldEdge {
+                a: ia,
+                b: ib,
+                faces: *cnt as usize,
+            });
+        }
+        if directed.insert((a, b), h).is_some() {
+            return Err(MeshError::InconsistentOrientation { a: ia, b: ib });
+        }
+    }
+    for (&(a, b), &h) in directed.iter() {
+        if let Some(&g) = directed.get(&(b, a)) {
+            twin[h as usize] = g;
+        }
+    }
+    Ok(twin)
 }

@@ -17,6 +17,17 @@ impl Mesh {
         if self.origin.len() != nv || self.out.len() != nv {
             return Err("per-vertex arrays out of step".into());
         }
+        let corners = self.check_halfedges()?;
+        self.check_faces()?;
+        self.check_vertices(&corners)?;
+        self.check_origins()
+    }
+
+    /// Twins, mates, tags, marks and joint marks of every half-edge; returns the number of
+    /// corners of each vertex.
+    fn check_halfedges(&self) -> Result<Vec<u32>, String> {
+        let nh = self.vert.len() as u32;
+        let nv = self.pos.len();
         let mut corners = vec![0u32; nv];
         for h in 0..nh {
             let v = self.vert(h) as usize;
@@ -69,6 +80,11 @@ impl Mesh {
                 return Err(format!("outline half-edge {h} carries a joint mark"));
             }
         }
+        Ok(corners)
+    }
+
+    /// Every face has three distinct vertices and a positive area.
+    fn check_faces(&self) -> Result<(), String> {
         for f in 0..self.n_faces() as u32 {
             let [a, b, c] = self.face(f);
             if a == b || b == c || c == a {
@@ -78,6 +94,13 @@ impl Mesh {
                 return Err(format!("face {f} has zero area"));
             }
         }
+        Ok(())
+    }
+
+    /// Every vertex is referenced, manifold (one fan reached from `out`), starts its walk on
+    /// the boundary where it has one, and has a finite position.
+    fn check_vertices(&self, corners: &[u32]) -> Result<(), String> {
+        let nv = self.pos.len();
         for v in 0..nv as u32 {
             if corners[v as usize] == 0 {
                 return Err(format!("vertex {v} is unreferenced"));
@@ -106,7 +129,12 @@ impl Mesh {
                 return Err(format!("vertex {v} has a non-finite position"));
             }
         }
-        // Copies of one origin share a position.
+        Ok(())
+    }
+
+    /// Copies of one origin share a position.
+    fn check_origins(&self) -> Result<(), String> {
+        let nv = self.pos.len();
         let mut opos: HashMap<u32, [f64; 3]> = HashMap::new();
         for v in 0..nv {
             let p = self.pos[v];
