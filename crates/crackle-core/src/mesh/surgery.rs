@@ -10,8 +10,6 @@ use super::{face_of, next, prev, CrackTag, JointMark, Mesh, MeshObserver, NONE};
 use crate::math::lerp;
 
 impl Mesh {
-    // ---------------------------------------------------------------- mutations
-
     /// True if `split_edge(h, t)` is allowed: t strictly inside (0, 1).
     pub fn can_split_edge(&self, h: u32, t: f64) -> bool {
         (h as usize) < self.vert.len() && t > 0.0 && t < 1.0 && t.is_finite()
@@ -25,7 +23,11 @@ impl Mesh {
     /// on an outline edge one new vertex and one new face, on a crack side the mate is split
     /// at the same point too (two new vertex copies of one new origin, two new faces) and
     /// both halves keep the crack tag and are mated. h keeps the a-half. Face areas sum to
-    /// the old ones; every new face gets its parent's attributes through `obs`.
+    /// the old ones; every new face gets its parent's attributes through `obs`. Existing
+    /// vertices, faces and half-edges keep their indices; new ones are appended.
+    ///
+    /// Observer: `edge_split` for the new vertex, then `face_split` and `corner_split` for
+    /// each new face, and `vertex_copied` for the copy on a crack's other side.
     pub fn split_edge(&mut self, h: u32, t: f64, obs: &mut dyn MeshObserver) -> u32 {
         debug_assert!(self.can_split_edge(h, t));
         let a = self.vert(h);
@@ -140,6 +142,10 @@ impl Mesh {
     }
 
     /// Marks the interior edge of h (both half-edges) to become a crack edge.
+    ///
+    /// Precondition: `can_mark_crack(h)`. Postconditions: h and its twin are marked and
+    /// nothing else changes (no element added, the observer hears nothing); the mesh is not
+    /// valid again until `open_marked` has opened the edge.
     pub fn mark_crack(&mut self, h: u32) {
         debug_assert!(self.can_mark_crack(h));
         let t = self.twin(h);
@@ -154,7 +160,11 @@ impl Mesh {
     ///
     /// Postconditions: every vertex copy of v has exactly one fan once the marked edges are
     /// opened, `out` of each copy is the first half-edge of its fan (the one that becomes
-    /// boundary), attributes copied through `obs`.
+    /// boundary), attributes copied through `obs`. v keeps its index and its first fan; the
+    /// copies are appended; no face is added and half-edge numbering is unchanged; nothing
+    /// happens if v has no separator (returns no copies).
+    ///
+    /// Observer: `vertex_copied(v, copy)` for each copy, before its corners are rewritten.
     pub fn split_vertex_by_fans(&mut self, v: u32, obs: &mut dyn MeshObserver) -> Vec<u32> {
         let mut ring: Vec<u32> = self.outgoing(v).collect();
         // Separator before ring[i]: the edge of ring[i] itself is shared with the previous
@@ -187,6 +197,11 @@ impl Mesh {
 
     /// Opens every marked edge: its two half-edges become boundary half-edges, mated, with
     /// the given tag. Call after `split_vertex_by_fans` on every endpoint.
+    ///
+    /// Postconditions: each listed edge is a pair of mated, unmarked boundary half-edges with
+    /// `tag` and its joint mark kept (edges listed twice, or by both half-edges, are opened
+    /// once); no vertex or face is added, positions and areas are unchanged; the observer
+    /// hears nothing.
     pub fn open_marked(&mut self, marked: &[u32], tag: CrackTag) {
         for &h in marked {
             let t = self.twin(h);
@@ -202,6 +217,7 @@ impl Mesh {
     /// Turns the given interior edges into crack edges in one operation: mark them, split
     /// every endpoint by fans, open them. Returns the new vertex copies.
     ///
+    /// Precondition: `can_mark_crack` holds for every edge.
     /// Postconditions: each edge is a pair of mated boundary half-edges with the tag; every
     /// vertex is manifold (one fan); areas and positions are unchanged.
     pub fn crack_edges(
@@ -305,6 +321,9 @@ impl Mesh {
     }
 
     /// Sets the joint mark of h's edge (both half-edges: twin or mate).
+    ///
+    /// Postconditions: both half-edges of the edge carry `j`; topology, tags and positions
+    /// are unchanged; the observer hears nothing.
     pub fn set_joint(&mut self, h: u32, j: JointMark) {
         self.joint[h as usize] = j;
         let o = if self.twin(h) != NONE {
@@ -318,6 +337,9 @@ impl Mesh {
     }
 
     /// Re-tags the crack edge of crack side h (both sides).
+    ///
+    /// Precondition: `is_crack(h)` and `tag.is_some()`. Postconditions: both sides carry
+    /// `tag`; nothing else changes.
     pub fn set_crack_tag(&mut self, h: u32, tag: CrackTag) {
         debug_assert!(self.is_crack(h) && tag.is_some());
         let m = self.mate(h);
