@@ -171,9 +171,6 @@ def test_no_reference_to_the_design_document_in_python_or_tests():
     assert not hits, "\n".join(hits)
 
 
-@pytest.mark.xfail(reason="the Rust core's comments are rewritten on another branch; remove this mark once "
-                          "it is merged", strict=False)
 def test_no_reference_to_the_design_document_in_the_rust_crates():
-    """Passes once the Rust core's restructuring (another branch) is merged."""
     hits = _design_refs(sorted((ROOT / "crates").rglob("*.rs")))
     assert not hits, "\n".join(hits)

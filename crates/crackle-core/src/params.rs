@@ -1,7 +1,7 @@
 //! Simulation parameters: those of Table 8.1, named as the presets and the Python side name
 //! them, plus the few the thesis uses without listing them there (the residual boost of
 //! §5.1, the far-end edge snap of §5.2, the finishing angle of §6.4, the widening, glaze and
-//! curl settings of Chapter 6; docs/thesis-notes.md, 'Parameters beyond Table 8.1').
+//! curl settings of Chapter 6; docs/thesis-notes.md, "Parameters beyond Table 8.1").
 
 use std::fmt;
 

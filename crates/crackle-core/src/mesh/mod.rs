@@ -51,7 +51,7 @@ impl CrackTag {
 /// a bitmask (bit s = set s), and the iteration at which the lowest of them cracked it. The
 /// thesis keeps ordered lists of duplicated vertices per merged crack; a mask on the edge
 /// records the same history and lets a later set crack along the same edge
-/// (docs/thesis-notes.md, 'Joint sets as edge bitmasks'). It survives merging (the edge is interior again while a later
+/// (docs/thesis-notes.md, "Joint sets (§7)"). It survives merging (the edge is interior again while a later
 /// set runs), passes to both halves when the edge is split, and stays on crack sides.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
 pub struct JointMark {

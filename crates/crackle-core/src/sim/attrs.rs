@@ -18,7 +18,7 @@ pub struct Attrs {
     /// gives a split triangle's children a new local frame and rotates σ into it; since the
     /// plane is unchanged, the children here keep the parent's in-plane basis (û, v̂)
     /// instead, so σ keeps its meaning without a rotation and only area and β are rebuilt
-    /// (docs/thesis-notes.md, 'Split faces keep their basis').
+    /// (docs/thesis-notes.md, "Crack insertion (§5, Figs. 5.1–5.2)").
     pub el: Vec<Element>,
     /// Per vertex: residual tensor ρ (eq. 5.3), world space.
     pub rho: Vec<Sym3>,

@@ -36,7 +36,7 @@ use std::time::Instant;
 /// The mean edge length meshes are scaled to before a run. The thesis states its parameters
 /// (Table 8.1: τ, Δt, shrinkage, …) for meshes of its own scale without fixing a unit; a
 /// fixed mean edge makes every parameter mean the same on every input (docs/thesis-notes.md,
-/// 'Simulation units').
+/// "Simulation units (mean edge 0.75)").
 pub const SIM_MEAN_EDGE: f64 = 0.75;
 /// Iterations without failure, with nothing adding stress, before the run stops early.
 const PATIENCE: u32 = 10;
