@@ -27,6 +27,14 @@ def param_specs() -> list[ParamSpec]:
 def triad_bandwidth(n: int = 1 << 24, reps: int = 5, threads: int = 0) -> float:
     """STREAM-like triad a = b + s·c over n doubles, best of reps: GB/s (24 bytes/element)."""
 
+def trace_segments(vertices: npt.NDArray[np.float64], faces: npt.NDArray[np.uint32],
+                   segments: npt.NDArray[np.uint32], guide_points: Optional[npt.NDArray[np.float64]] = None,
+                   guide_offsets: Optional[npt.NDArray[np.int64]] = None) -> list[npt.NDArray[np.uint32]]:
+    """For each segment (a, b) of vertex ids, the vertex path a → b along mesh edges that stays
+    closest to its guide polyline (guide_points[guide_offsets[k]:guide_offsets[k+1]]; none: the
+    straight segment); later paths do not touch earlier ones except at their ends, outline
+    edges are never used (crackle_core::mesh::trace). Empty where b cannot be reached."""
+
 #: bytes the relaxation kernel must move per triangle-step (the bench's byte model)
 RELAX_BYTES_PER_TRI_STEP: float
 #: the mean edge length of the mesh in simulation units (the core scales every mesh to it)
@@ -136,6 +144,11 @@ class Simulation:
     def reopen_sets(self) -> dict[str, float]:
         """Re-opens the merged sets' edges (§7.4) and adds the saved per-corner displacement to
         each vertex copy. Returns {"edges", "shared", "copies", "corner_spread"}."""
+    def carry_cracks(self, pairs: npt.NDArray[np.uint32], masks: npt.NDArray[np.uint32],
+                     iterations: npt.NDArray[np.uint32]) -> int:
+        """Cuts the edges `pairs` (k, 2) of current vertex ids as cracks, each with its joint-set
+        bitmask and iteration (a network carried from a proxy run); outline edges are skipped.
+        Returns the number of edges cut."""
     def result(self) -> Result: ...
     def validate(self) -> None:
         """Full topology check of the current mesh; raises RuntimeError naming the problem."""

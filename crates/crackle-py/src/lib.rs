@@ -340,6 +340,27 @@ impl Simulation {
         self.inner.begin_set(p).map_err(to_py)
     }
 
+    /// Cuts edges (k, 2) of current vertex ids as cracks, with per-edge set bitmask and
+    /// iteration: a network carried from a proxy run. Returns the number of edges cut.
+    fn carry_cracks(
+        &mut self,
+        pairs: PyReadonlyArray2<'_, u32>,
+        masks: PyReadonlyArray1<'_, u32>,
+        iterations: PyReadonlyArray1<'_, u32>,
+    ) -> PyResult<usize> {
+        let p = pairs.as_array();
+        if p.ncols() != 2 || masks.len()? != p.nrows() || iterations.len()? != p.nrows() {
+            return Err(crackle_err(
+                "InputError",
+                "carry_cracks takes (k, 2) pairs and (k,) masks and iterations".into(),
+            ));
+        }
+        let pairs: Vec<[u32; 2]> = p.rows().into_iter().map(|r| [r[0], r[1]]).collect();
+        self.inner
+            .carry_cracks(&pairs, masks.as_slice()?, iterations.as_slice()?)
+            .map_err(to_py)
+    }
+
     /// Re-opens the merged sets' edges and combines displacements (§7.4).
     fn reopen_sets(&mut self, py: Python<'_>) -> PyResult<PyObject> {
         let r = self.inner.reopen_sets();
@@ -407,12 +428,76 @@ fn triad_bandwidth(py: Python<'_>, n: usize, reps: usize, threads: usize) -> f64
     py.allow_threads(|| crackle_core::bench::triad_bandwidth(n, reps, threads))
 }
 
+/// Edge paths along mesh edges that follow straight segments between vertex pairs
+/// (crackle_core::trace): one uint32 array of vertex ids per segment (empty if unreachable).
+#[pyfunction]
+#[pyo3(signature = (vertices, faces, segments, guide_points=None, guide_offsets=None))]
+fn trace_segments(
+    py: Python<'_>,
+    vertices: PyReadonlyArray2<'_, f64>,
+    faces: PyReadonlyArray2<'_, u32>,
+    segments: PyReadonlyArray2<'_, u32>,
+    guide_points: Option<PyReadonlyArray2<'_, f64>>,
+    guide_offsets: Option<PyReadonlyArray1<'_, i64>>,
+) -> PyResult<Vec<PyObject>> {
+    let v = vertices.as_array();
+    let f = faces.as_array();
+    let s = segments.as_array();
+    let n = v.nrows() as u32;
+    if v.ncols() != 3 || f.ncols() != 3 || s.ncols() != 2 {
+        return Err(crackle_err(
+            "InputError",
+            "trace_segments takes (n, 3) vertices, (m, 3) faces, (k, 2) segments".into(),
+        ));
+    }
+    if f.iter().chain(s.iter()).any(|&i| i >= n) {
+        return Err(crackle_err(
+            "InputError",
+            "trace_segments: a vertex index is out of range".into(),
+        ));
+    }
+    let pos: Vec<[f64; 3]> = v.rows().into_iter().map(|r| [r[0], r[1], r[2]]).collect();
+    let tris: Vec<[u32; 3]> = f.rows().into_iter().map(|r| [r[0], r[1], r[2]]).collect();
+    let segs: Vec<[u32; 2]> = s.rows().into_iter().map(|r| [r[0], r[1]]).collect();
+    let mut guides: Vec<Vec<[f64; 3]>> = Vec::new();
+    if let (Some(gp), Some(go)) = (guide_points, guide_offsets) {
+        let gp = gp.as_array();
+        let go = go.as_slice()?;
+        if gp.ncols() != 3
+            || go.len() != segs.len() + 1
+            || go.windows(2).any(|w| w[0] > w[1])
+            || go.last().map_or(false, |&e| e as usize > gp.nrows())
+            || go[0] < 0
+        {
+            return Err(crackle_err(
+                "InputError",
+                "trace_segments: guides need (P, 3) points and k + 1 increasing offsets".into(),
+            ));
+        }
+        guides = go
+            .windows(2)
+            .map(|w| {
+                (w[0] as usize..w[1] as usize)
+                    .map(|i| [gp[[i, 0]], gp[[i, 1]], gp[[i, 2]]])
+                    .collect()
+            })
+            .collect();
+    }
+    let paths =
+        py.allow_threads(|| crackle_core::mesh::trace::trace_segments(&pos, &tris, &segs, &guides));
+    Ok(paths
+        .into_iter()
+        .map(|p| p.into_pyarray_bound(py).into_any().unbind())
+        .collect())
+}
+
 #[pymodule]
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     m.add_function(wrap_pyfunction!(param_specs, m)?)?;
     m.add_function(wrap_pyfunction!(check_mesh, m)?)?;
     m.add_function(wrap_pyfunction!(triad_bandwidth, m)?)?;
+    m.add_function(wrap_pyfunction!(trace_segments, m)?)?;
     // Constants Python needs; the package reads them here instead of copying them.
     m.add("MEAN_EDGE", crackle_core::sim::SIM_MEAN_EDGE)?;
     m.add("MAX_SETS", crackle_core::sim::MAX_SETS)?;

@@ -21,6 +21,7 @@
 mod build;
 mod geometry;
 mod surgery;
+pub mod trace;
 mod validate;
 
 pub use crate::error::MeshError;

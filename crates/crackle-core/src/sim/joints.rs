@@ -27,7 +27,7 @@
 use super::{growth_room, Simulation};
 use crate::error::Error;
 use crate::math::{add, norm, scale, sub};
-use crate::mesh::{CrackTag, NONE};
+use crate::mesh::{CrackTag, JointMark, NONE};
 use crate::params::Params;
 use std::collections::BTreeMap;
 
@@ -84,6 +84,54 @@ impl Simulation {
         };
         self.topology_changed();
         report
+    }
+
+    /// Cuts the given edges (pairs of current vertex ids, each with its joint-set bitmask and
+    /// iteration) as cracks: a network carried from a proxy simulation onto this mesh
+    /// (docs/scale.md). The edges are annotated like merged joint sets and opened by
+    /// `reopen_sets`, so the one surgery path serves both. Outline edges are skipped.
+    /// Returns the number of edges cut.
+    pub fn carry_cracks(
+        &mut self,
+        pairs: &[[u32; 2]],
+        masks: &[u32],
+        iterations: &[u32],
+    ) -> Result<usize, Error> {
+        let nv = self.mesh.n_vertices() as u32;
+        for (k, &[a, b]) in pairs.iter().enumerate() {
+            if a >= nv || b >= nv || a == b {
+                return Err(Error::Input(format!(
+                    "carried crack edge {k} ({a}, {b}) is not an edge of the mesh ({nv} vertices)"
+                )));
+            }
+            let h = self
+                .mesh
+                .find_halfedge(a, b)
+                .or_else(|| self.mesh.find_halfedge(b, a));
+            let Some(h) = h else {
+                return Err(Error::Input(format!(
+                    "carried crack edge {k} ({a}, {b}) is not an edge of the mesh"
+                )));
+            };
+            if self.mesh.twin(h) == NONE {
+                continue;
+            }
+            let old = self.mesh.joint(h);
+            let (mask, it) = (masks[k].max(1), iterations[k]);
+            let iteration = if old.is_some() {
+                old.iteration.min(it)
+            } else {
+                it
+            };
+            self.mesh.set_joint(
+                h,
+                JointMark {
+                    mask: old.mask | mask,
+                    iteration,
+                },
+            );
+        }
+        Ok(self.reopen_sets().edges)
     }
 
     /// Re-opens the edges of every merged set (§7.4) and combines displacements: each vertex
