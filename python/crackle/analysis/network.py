@@ -469,30 +469,29 @@ def _mean(x):
     return float(np.mean(x)) if len(x) else None
 
 
-def _analyze_network(cracks: dict, axis=None, center=None, dir_len=None, t_angle=T_ANGLE_DEG,
-                     corner_turn=CORNER_TURN_DEG, border_tol=None, units="input"):
-    """(stats, geometry for plotting) of a network; see the module docstring for the definitions."""
-    net = _Net(cracks)
-    axis = parse_vector(axis, "axis")
-    center = parse_vector(center, "center")
+def _scales(net: _Net, dir_len, border_tol):
+    """(L, tol): the direction length `dir_len` and the outline tolerance `border_tol`, defaults filled in."""
     L = float(dir_len) if dir_len is not None else DIR_EDGES * net.h
     if not L > 0:
         L = 1e-9 * net.diag
     tol = float(border_tol) if border_tol is not None else max(1e-9 * net.diag, 1e-3 * net.h)
+    return L, tol
 
-    active = net.deg > 0
+
+def _outline_nodes(net: _Net, active: np.ndarray, tol: float):
+    """(on_outline, seg_of, t_of) per node: whether an active node lies on an outline loop, and where."""
     on_outline = np.zeros(net.n, bool)
     seg_of = np.full(net.n, -1, np.int64)
     t_of = np.zeros(net.n)
     if net.loops and active.any():
         idx = np.flatnonzero(active)
         on_outline[idx], seg_of[idx], t_of[idx] = _on_loops(net.pos[idx], net.loops, tol)
-    key = active & ((net.deg != 2) | on_outline)
-    segs = _walk_segments(net.n, net.edges, key)
-    paths = _Paths(segs, net.pos, L) if segs else None
+    return on_outline, seg_of, t_of
 
-    # ---- junctions: branch directions at each interior node of degree >= 3
-    junction = active & (net.deg >= 3) & ~on_outline
+
+def _junction_types(net: _Net, paths, active, on_outline, junction, t_angle):
+    """(types, gaps, gap_type): each node's TYPE_*, the angles between neighbouring branches at
+    the interior junctions (degrees) and the type of the junction each angle belongs to."""
     types = np.full(net.n, TYPE_NONE, np.int8)
     types[active & (net.deg == 1) & ~on_outline] = TYPE_FREE
     types[active & on_outline] = TYPE_BORDER
@@ -530,7 +529,11 @@ def _analyze_network(cracks: dict, axis=None, center=None, dir_len=None, t_angle
         types[v3[isT]] = TYPE_T
         types[v3[~isT]] = TYPE_Y
         gap_type = types[jn[row]]
+    return types, gaps_all, gap_type
 
+
+def _junction_stats(types: np.ndarray, gaps_all: np.ndarray):
+    """(junctions, fractions, angles): the stats' junction counts, T/Y/X fractions and angle histogram."""
     counts = {name: int(np.sum(types == t)) for t, name in ((TYPE_T, "T"), (TYPE_Y, "Y"), (TYPE_X, "X"))}
     n_junc = sum(counts.values())
     junctions = dict(counts, free_ends=int(np.sum(types == TYPE_FREE)), border=int(np.sum(types == TYPE_BORDER)),
@@ -539,8 +542,11 @@ def _analyze_network(cracks: dict, axis=None, center=None, dir_len=None, t_angle
     edges_deg = np.arange(0.0, 360.0 + BIN_DEG / 2, BIN_DEG)
     hist = np.histogram(np.round(gaps_all, 6), bins=edges_deg)[0]  # rounded: 90.0 - 1e-14 is 90
     angles = {"histogram_deg": hist.tolist(), "bin_edges_deg": edges_deg.tolist(), "count": int(len(gaps_all))}
+    return junctions, fractions, angles
 
-    # ---- segments, lengths, orientation
+
+def _segment_stats(net: _Net, paths):
+    """(segments, crack_length): the stats' segment counts, lengths and tortuosity, and the total length."""
     if paths is not None:
         open_ = (~paths.closed) & (paths.chord > 1e-12 * net.diag)
         tort = paths.length[open_] / paths.chord[open_]
@@ -553,10 +559,11 @@ def _analyze_network(cracks: dict, axis=None, center=None, dir_len=None, t_angle
         crack_length = 0.0
         segments = {"count": 0, "length_mean": None, "tortuosity": None, "length_total": 0.0,
                     "length_raw_total": 0.0, "closed_loops": 0}
+    return segments, crack_length
 
-    orientation = _orientation(net, paths, axis, center)
 
-    # ---- cells
+def _cell_stats(net: _Net, paths, junction, on_outline, seg_of, t_of, L, tol, corner_turn):
+    """(cells, geometry (areas, border flags, polygons), domain area or None): the stats' cells."""
     cells = {"count": None, "area_mean": None, "area_cv": None, "corners_mean": None, "total": None,
              "border": {"count": None, "area_mean": None, "corners_mean": None}, "computed": False}
     geom_cells = (np.zeros(0), np.zeros(0, bool), [])
@@ -582,6 +589,31 @@ def _analyze_network(cracks: dict, axis=None, center=None, dir_len=None, t_angle
         geom_cells = (areas, border, polys)
     else:
         cells["reason"] = "cells are computed for planar inputs only"
+    return cells, geom_cells, domain_area
+
+
+def _analyze_network(cracks: dict, axis=None, center=None, dir_len=None, t_angle=T_ANGLE_DEG,
+                     corner_turn=CORNER_TURN_DEG, border_tol=None, units="input"):
+    """(stats, geometry for plotting) of a network; see the module docstring for the definitions."""
+    net = _Net(cracks)
+    axis = parse_vector(axis, "axis")
+    center = parse_vector(center, "center")
+    L, tol = _scales(net, dir_len, border_tol)
+
+    active = net.deg > 0
+    on_outline, seg_of, t_of = _outline_nodes(net, active, tol)
+    key = active & ((net.deg != 2) | on_outline)
+    segs = _walk_segments(net.n, net.edges, key)
+    paths = _Paths(segs, net.pos, L) if segs else None
+
+    # junctions: branch directions at each interior node of degree >= 3
+    junction = active & (net.deg >= 3) & ~on_outline
+    types, gaps_all, gap_type = _junction_types(net, paths, active, on_outline, junction, t_angle)
+    junctions, fractions, angles = _junction_stats(types, gaps_all)
+    segments, crack_length = _segment_stats(net, paths)
+    orientation = _orientation(net, paths, axis, center)
+    cells, geom_cells, domain_area = _cell_stats(net, paths, junction, on_outline, seg_of, t_of, L, tol,
+                                                 corner_turn)
 
     area = net.area if net.area is not None else domain_area
     lpa = crack_length / area if area else None
