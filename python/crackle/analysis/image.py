@@ -113,13 +113,100 @@ def _components(n: int, a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return connected_components(g, directed=False)[1]
 
 
+def _scales(mask: np.ndarray, merge_px):
+    """(width, merge_px, border_px) in pixels: the crack width measured from the distance transform on
+    the skeleton (edge-padded: the image border is not background), `merge_px` (default twice the
+    width, at least 3) and the distance from the edge within which a crack end counts as on it."""
+    from scipy import ndimage
+    from skimage.morphology import skeletonize
+
+    dt = ndimage.distance_transform_edt(np.pad(mask, 1, mode="edge"))[1:-1, 1:-1]
+    sk0 = skeletonize(mask) if mask.any() else mask
+    width = max(1.0, 2.0 * float(np.median(dt[sk0])) - 1.0) if sk0.any() else 1.0
+    if merge_px is None:
+        merge_px = max(3.0, 2.0 * width)
+    merge_px = float(merge_px)
+    if not merge_px >= 0:
+        raise ImageError(f"--merge must be >= 0, got {merge_px}")
+    border_px = max(2.0, 0.5 * merge_px)
+    return width, merge_px, border_px
+
+
+def _prune_paths(skel, deg, src, dst, lengths, near_border, merge_px):
+    """(keep, label): which skeleton paths stay (spurs, specks, tiny loops and the short paths
+    between two junctions dropped) and, per pixel, the cluster of junctions merged into one node."""
+    npx = len(deg)
+    keep = np.ones(skel.n_paths, bool)
+    e1, e2 = deg[src] == 1, deg[dst] == 1
+    j1, j2 = deg[src] >= 3, deg[dst] >= 3
+    spur = ((e1 & j2 & ~near_border[src]) | (e2 & j1 & ~near_border[dst])) & (lengths < merge_px)
+    speck = e1 & e2 & (lengths < merge_px)
+    tiny_loop = (src == dst) & (lengths < 4.0 * merge_px)  # a loop smaller than a merge_px square
+    keep &= ~(spur | speck | tiny_loop)
+
+    ends = np.bincount(src[keep], minlength=npx) + np.bincount(dst[keep], minlength=npx)
+    junction = ends >= 3
+    merge = keep & (src != dst) & junction[src] & junction[dst] & (lengths < merge_px)
+    label = _components(npx, src[merge], dst[merge])
+    # paths inside a merged cluster disappear; the cluster becomes one node at its centroid
+    keep &= ~merge
+    return keep, label
+
+
+def _path_graph(skel, coords, keep, label, H):
+    """(pos, node_of_px, edges) of the kept paths, or None where fewer than two pixels are left:
+    one node per merged cluster at its centroid (x, y up), one edge per step along a path."""
+    indptr = skel.paths.indptr
+    ind = skel.paths.indices
+    npx = len(coords)
+    in_kept = np.repeat(keep, np.diff(indptr))
+    pid = np.repeat(np.arange(skel.n_paths), np.diff(indptr))[in_kept]
+    flat = ind[in_kept]
+    if len(flat) < 2:
+        return None
+    used = np.unique(flat)
+    # node ids: one per cluster label among used pixels
+    lab_used = label[used]
+    uniq_lab, node_of_used = np.unique(lab_used, return_inverse=True)
+    n_nodes = len(uniq_lab)
+    xy = np.column_stack([coords[used, 1], H - 1 - coords[used, 0]])
+    cnt = np.bincount(node_of_used, minlength=n_nodes).astype(np.float64)
+    pos = np.column_stack([np.bincount(node_of_used, xy[:, 0], n_nodes) / cnt,
+                           np.bincount(node_of_used, xy[:, 1], n_nodes) / cnt])
+    node_of_label = np.full(npx, -1, np.int64)
+    node_of_label[uniq_lab] = np.arange(n_nodes)
+    node_of_px = node_of_label[label]  # every pixel of a merged cluster maps to the cluster's node
+
+    a = node_of_px[flat[:-1]]
+    b = node_of_px[flat[1:]]
+    same_path = pid[:-1] == pid[1:]
+    ok = same_path & (a != b)
+    edges = np.column_stack([a[ok], b[ok]])
+    return pos, node_of_px, edges
+
+
+def _snap_to_edge(pos: np.ndarray, end_nodes: np.ndarray, edges: np.ndarray, W: int, H: int, border_px: float):
+    """Move the free crack ends within `border_px` of the image edge onto the outline rectangle (in place)."""
+    node_deg = np.bincount(edges.ravel(), minlength=len(pos))
+    snap = end_nodes[node_deg[end_nodes] == 1]
+    if len(snap):
+        x, y = pos[snap, 0], pos[snap, 1]
+        d = np.column_stack([x + 0.5, W - 0.5 - x, y + 0.5, H - 0.5 - y])
+        side = d.argmin(axis=1)
+        close = d[np.arange(len(snap)), side] <= border_px + 0.5
+        s, sd = snap[close], side[close]
+        pos[s[sd == 0], 0] = -0.5
+        pos[s[sd == 1], 0] = W - 0.5
+        pos[s[sd == 2], 1] = -0.5
+        pos[s[sd == 3], 1] = H - 0.5
+
+
 def image_network(image, invert: bool = False, merge_px=None, threshold=None):
     """(cracks dict, meta dict) for an image path or array.
 
     `merge_px` defaults to twice the measured crack width (at least 3 px): junctions closer than
     the crack is wide cannot be resolved in the photograph, so they are one junction.
     """
-    from scipy import ndimage
     from skimage.morphology import skeletonize
 
     grey = load_grey(image)
@@ -131,16 +218,7 @@ def image_network(image, invert: bool = False, merge_px=None, threshold=None):
     if mask.all():
         raise ImageError("every pixel is classed as crack: no background left (try --invert or --threshold)")
 
-    # crack width from the distance transform on the skeleton (edge-padded: the image border is not background)
-    dt = ndimage.distance_transform_edt(np.pad(mask, 1, mode="edge"))[1:-1, 1:-1]
-    sk0 = skeletonize(mask) if mask.any() else mask
-    width = max(1.0, 2.0 * float(np.median(dt[sk0])) - 1.0) if sk0.any() else 1.0
-    if merge_px is None:
-        merge_px = max(3.0, 2.0 * width)
-    merge_px = float(merge_px)
-    if not merge_px >= 0:
-        raise ImageError(f"--merge must be >= 0, got {merge_px}")
-    border_px = max(2.0, 0.5 * merge_px)
+    width, merge_px, border_px = _scales(mask, merge_px)
     meta.update(line_width_px=width, merge_px=merge_px, border_px=border_px)
 
     small = int(max(4, round(width * width)))
@@ -172,59 +250,16 @@ def image_network(image, invert: bool = False, merge_px=None, threshold=None):
     row, col = coords[:, 0], coords[:, 1]
     near_border = np.minimum.reduce([row, col, H - 1 - row, W - 1 - col]) < border_px
 
-    keep = np.ones(skel.n_paths, bool)
-    e1, e2 = deg[src] == 1, deg[dst] == 1
-    j1, j2 = deg[src] >= 3, deg[dst] >= 3
-    spur = ((e1 & j2 & ~near_border[src]) | (e2 & j1 & ~near_border[dst])) & (lengths < merge_px)
-    speck = e1 & e2 & (lengths < merge_px)
-    tiny_loop = (src == dst) & (lengths < 4.0 * merge_px)  # a loop smaller than a merge_px square
-    keep &= ~(spur | speck | tiny_loop)
-
-    ends = np.bincount(src[keep], minlength=npx) + np.bincount(dst[keep], minlength=npx)
-    junction = ends >= 3
-    merge = keep & (src != dst) & junction[src] & junction[dst] & (lengths < merge_px)
-    label = _components(npx, src[merge], dst[merge])
-    # paths inside a merged cluster disappear; the cluster becomes one node at its centroid
-    keep &= ~merge
-
-    in_kept = np.repeat(keep, np.diff(indptr))
-    pid = np.repeat(np.arange(skel.n_paths), np.diff(indptr))[in_kept]
-    flat = ind[in_kept]
-    if len(flat) < 2:
+    keep, label = _prune_paths(skel, deg, src, dst, lengths, near_border, merge_px)
+    graph = _path_graph(skel, coords, keep, label, H)
+    if graph is None:
         return cracks, meta
-    used = np.unique(flat)
-    # node ids: one per cluster label among used pixels
-    lab_used = label[used]
-    uniq_lab, node_of_used = np.unique(lab_used, return_inverse=True)
-    n_nodes = len(uniq_lab)
-    xy = np.column_stack([coords[used, 1], H - 1 - coords[used, 0]])
-    cnt = np.bincount(node_of_used, minlength=n_nodes).astype(np.float64)
-    pos = np.column_stack([np.bincount(node_of_used, xy[:, 0], n_nodes) / cnt,
-                           np.bincount(node_of_used, xy[:, 1], n_nodes) / cnt])
-    node_of_label = np.full(npx, -1, np.int64)
-    node_of_label[uniq_lab] = np.arange(n_nodes)
-    node_of_px = node_of_label[label]  # every pixel of a merged cluster maps to the cluster's node
-
-    a = node_of_px[flat[:-1]]
-    b = node_of_px[flat[1:]]
-    same_path = pid[:-1] == pid[1:]
-    ok = same_path & (a != b)
-    edges = np.column_stack([a[ok], b[ok]])
+    pos, node_of_px, edges = graph
+    n_nodes = len(pos)
 
     # snap the crack ends near the image edge onto the outline rectangle
     end_nodes = node_of_px[np.unique(np.concatenate([src[keep], dst[keep]]))]
-    node_deg = np.bincount(edges.ravel(), minlength=n_nodes)
-    snap = end_nodes[node_deg[end_nodes] == 1]
-    if len(snap):
-        x, y = pos[snap, 0], pos[snap, 1]
-        d = np.column_stack([x + 0.5, W - 0.5 - x, y + 0.5, H - 0.5 - y])
-        side = d.argmin(axis=1)
-        close = d[np.arange(len(snap)), side] <= border_px + 0.5
-        s, sd = snap[close], side[close]
-        pos[s[sd == 0], 0] = -0.5
-        pos[s[sd == 1], 0] = W - 0.5
-        pos[s[sd == 2], 1] = -0.5
-        pos[s[sd == 3], 1] = H - 0.5
+    _snap_to_edge(pos, end_nodes, edges, W, H, border_px)
 
     nodes = np.column_stack([pos, np.zeros(n_nodes)])
     normals = np.tile([0.0, 0.0, 1.0], (n_nodes, 1))
