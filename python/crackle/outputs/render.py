@@ -221,6 +221,121 @@ def _layer_colors(layer: Mapping[str, np.ndarray], look: str, under: bool = Fals
     return col
 
 
+def _twosided(b):
+    return {"type": "twosided", "material": b}
+
+
+def _layers(out: Path, look: str) -> list[tuple[str, dict, bool]]:
+    """[(name, layer, under)]: the meshes of an output folder that the look shows."""
+    layers: list[tuple[str, dict, bool]] = []
+    if look == "glaze":
+        layers.append(("cracked", _read_layer(out / "cracked.ply"), False))
+    elif look == "mud" and (out / "curled.ply").is_file():
+        layers += [("curled", _read_layer(out / "curled.ply"), False),
+                   ("underlayer", _read_layer(out / "underlayer.ply"), True)]
+    elif (out / "widened.ply").is_file():
+        layers.append(("widened", _read_layer(out / "widened.ply"), False))
+    else:
+        layers.append(("cracked", _read_layer(out / "cracked.ply"), False))
+    return layers
+
+
+def _base_scene(mi, cam: Camera, look: str) -> dict[str, Any]:
+    """The scene dict with integrator, sensor and the sky (under "sky"), before any mesh or light."""
+    return {
+        "type": "scene",
+        "integrator": {"type": "path", "max_depth": 8 if look == "glass" else 2},
+        "sensor": {
+            "type": "perspective", "fov": cam.fov, "fov_axis": "x",
+            "to_world": mi.ScalarTransform4f().look_at(origin=cam.origin.tolist(), target=cam.target.tolist(),
+                                                        up=cam.up.tolist()),
+            "film": {"type": "hdrfilm", "width": cam.width, "height": cam.height,
+                     "rfilter": {"type": "gaussian"}, "pixel_format": "rgb"},
+            "sampler": {"type": "stratified", "sample_count": PASS_SPP},
+        },
+        "sky": {"type": "constant", "radiance": {"type": "rgb", "value": SKY[look]}},
+    }
+
+
+def _light_directions(cam: Camera, shading_v: np.ndarray, planar: bool, look: str):
+    """[(direction, irradiance)] of the key, fill and top lights, placed relative to the camera."""
+    left, up, d = cam.basis()
+    n_ax = _planar_frame(shading_v)[3] if planar else np.array([0.0, 0.0, 1.0])
+    side = np.cross(n_ax, left)
+    fwd = side if planar else d
+    key_dir = -0.75 * n_ax + 0.45 * left - 0.35 * fwd if planar else -0.82 * n_ax + 0.45 * left + 0.35 * d
+    return [(key_dir, KEY[look]), (-0.5 * n_ax - 0.7 * left + 0.3 * fwd, FILL[look] * KEY[look]),
+            (-n_ax + 0.3 * fwd, TOP[look] * KEY[look])]
+
+
+def _layer_meshes(mi, name: str, lay: Mapping[str, np.ndarray], under: bool, look: str, lk) -> dict[str, Any]:
+    """{"NAME_surface", "NAME_walls"}: a layer's surface and wall meshes with the look's materials."""
+    v, f, part = lay["vertices"], lay["faces"], lay["part"]
+    col = _layer_colors(lay, look, under)
+    vc = {"type": "mesh_attribute", "name": "vertex_color"}
+    if look == "glass":
+        surf = mi.load_dict({"type": "blendbsdf",
+                             "weight": {"type": "mesh_attribute", "name": "vertex_glaze"},
+                             "bsdf_0": {"type": "thindielectric", "int_ior": 1.5},
+                             "bsdf_1": _twosided({"type": "diffuse", "reflectance": {"type": "rgb", "value": lk["crack"]}})})
+        wall = mi.load_dict(_twosided({"type": "roughplastic", "diffuse_reflectance": {"type": "rgb", "value": lk["wall"]},
+                                       "alpha": 0.2}))
+        g = lay.get("glaze", np.zeros(len(v)))
+        scalar = {"glaze": np.clip(g, 0, 1) ** 2 * 0.9}  # squared: a sharp white core, a faint halo
+    elif look == "glaze":
+        surf = mi.load_dict(_twosided({"type": "principled", "base_color": vc, "roughness": 0.12,
+                                       "specular": 0.6}))
+        wall = surf
+        scalar = None
+    else:
+        surf = mi.load_dict(_twosided({"type": "diffuse", "reflectance": vc}))
+        wall = surf
+        scalar = None
+    meshes = {}
+    if (part == 0).any():
+        meshes[f"{name}_surface"] = _mesh(mi, f"{name}_surface", v, f[part == 0], surf, col, scalar)
+    if (part == 1).any():
+        meshes[f"{name}_walls"] = _mesh(mi, f"{name}_walls", v, f[part == 1], wall, col, scalar, smooth=False)
+    return meshes
+
+
+def _ground(mi, allv: np.ndarray, shading_v: np.ndarray, planar: bool, look: str) -> dict[str, Any]:
+    """The ground rectangle under the object: grey, or a checkerboard for glass (behind a planar one)."""
+    lo, hi = allv.min(axis=0), allv.max(axis=0)
+    ext = float(np.linalg.norm(hi - lo))
+    if planar:
+        n_ax = _planar_frame(shading_v)[3]
+        c = 0.5 * (lo + hi) - 0.25 * ext * n_ax
+    else:
+        n_ax = np.array([0.0, 0.0, 1.0])
+        c = np.array([0.5 * (lo[0] + hi[0]), 0.5 * (lo[1] + hi[1]), lo[2] - 1e-4 * ext])
+    tex = ({"type": "checkerboard", "color0": {"type": "rgb", "value": [0.15, 0.15, 0.17]},
+            "color1": {"type": "rgb", "value": [0.75, 0.75, 0.72]},
+            "to_uv": mi.ScalarTransform4f().scale([12, 12, 1])} if look == "glass"
+           else {"type": "rgb", "value": [0.55, 0.55, 0.55]})
+    t = mi.ScalarTransform4f().look_at(origin=c.tolist(), target=(c + n_ax).tolist(),
+                                       up=np.cross(n_ax, [1, 0, 0] if abs(n_ax[0]) < 0.9 else [0, 1, 0]).tolist())
+    return {"type": "rectangle", "to_world": t @ mi.ScalarTransform4f().scale([ext * 3, ext * 3, 1]),
+            "bsdf": {"type": "diffuse", "reflectance": tex}}
+
+
+def _light_scenes(mi, scene: dict[str, Any], sky, lights, look: str):
+    """[(kind, scene)]: the scene loaded once per directional light ("light") and once under the sky."""
+    direct_sun = {"type": "direct", "emitter_samples": 1, "bsdf_samples": 0}
+    direct_sky = {"type": "direct", "emitter_samples": SKY_SAMPLES, "bsdf_samples": SKY_SAMPLES}
+    out_scenes = []
+    for k, (direction, power) in enumerate(lights):
+        if power <= 0:
+            continue
+        sun = {"type": "directional", "direction": (direction / np.linalg.norm(direction)).tolist(),
+               "irradiance": {"type": "rgb", "value": power}}
+        extra = {} if look == "glass" else {"integrator": direct_sun}  # glass: refraction needs paths
+        out_scenes.append(("light", mi.load_dict({**scene, f"light{k}": sun, **extra})))
+    extra = {} if look == "glass" else {"integrator": direct_sky}
+    out_scenes.append(("sky", mi.load_dict({**scene, "sky": sky, **extra})))
+    return out_scenes
+
+
 def build_scene(out_dir: str | os.PathLike, size: tuple[int, int], spp: int, look: str | None = None,
                 cam: Camera | None = None):
     """([(kind, scene)], camera, look) for an output folder: the same geometry and camera under
@@ -235,104 +350,24 @@ def build_scene(out_dir: str | os.PathLike, size: tuple[int, int], spp: int, loo
     config = tomllib.loads((out / "params.toml").read_text()) if (out / "params.toml").is_file() else {}
     look = look or looks.look_for(config)
     lk = looks.get(look)
-    layers: list[tuple[str, dict, bool]] = []
-    if look == "glaze":
-        layers.append(("cracked", _read_layer(out / "cracked.ply"), False))
-    elif look == "mud" and (out / "curled.ply").is_file():
-        layers += [("curled", _read_layer(out / "curled.ply"), False),
-                   ("underlayer", _read_layer(out / "underlayer.ply"), True)]
-    elif (out / "widened.ply").is_file():
-        layers.append(("widened", _read_layer(out / "widened.ply"), False))
-    else:
-        layers.append(("cracked", _read_layer(out / "cracked.ply"), False))
+    layers = _layers(out, look)
     shading = _read_layer(out / "cracked.ply")
     allv = np.concatenate([lay["vertices"] for _, lay, _ in layers])
     cam = cam if cam is not None else camera(shading["vertices"], size)
     planar = _planar_frame(shading["vertices"])[0]
 
-    def twosided(b):
-        return {"type": "twosided", "material": b}
-
-    vc = {"type": "mesh_attribute", "name": "vertex_color"}
-    scene: dict[str, Any] = {
-        "type": "scene",
-        "integrator": {"type": "path", "max_depth": 8 if look == "glass" else 2},
-        "sensor": {
-            "type": "perspective", "fov": cam.fov, "fov_axis": "x",
-            "to_world": mi.ScalarTransform4f().look_at(origin=cam.origin.tolist(), target=cam.target.tolist(),
-                                                        up=cam.up.tolist()),
-            "film": {"type": "hdrfilm", "width": cam.width, "height": cam.height,
-                     "rfilter": {"type": "gaussian"}, "pixel_format": "rgb"},
-            "sampler": {"type": "stratified", "sample_count": PASS_SPP},
-        },
-        "sky": {"type": "constant", "radiance": {"type": "rgb", "value": SKY[look]}},
-    }
+    scene = _base_scene(mi, cam, look)
     # Light sets rendered apart and summed (module doc): Mitsuba picks one emitter per shading
     # point, so several in one scene add selection noise; apart, each directional light (a
     # delta light) adds none, and the dim sky's noise is that of ambient occlusion.
-    left, up, d = cam.basis()
-    n_ax = _planar_frame(shading["vertices"])[3] if planar else np.array([0.0, 0.0, 1.0])
-    side = np.cross(n_ax, left)
-    fwd = side if planar else d
-    key_dir = -0.75 * n_ax + 0.45 * left - 0.35 * fwd if planar else -0.82 * n_ax + 0.45 * left + 0.35 * d
-    lights = [(key_dir, KEY[look]), (-0.5 * n_ax - 0.7 * left + 0.3 * fwd, FILL[look] * KEY[look]),
-              (-n_ax + 0.3 * fwd, TOP[look] * KEY[look])]
+    lights = _light_directions(cam, shading["vertices"], planar, look)
     sky = scene.pop("sky")
     for name, lay, under in layers:
-        v, f, part = lay["vertices"], lay["faces"], lay["part"]
-        col = _layer_colors(lay, look, under)
-        if look == "glass":
-            surf = mi.load_dict({"type": "blendbsdf",
-                                 "weight": {"type": "mesh_attribute", "name": "vertex_glaze"},
-                                 "bsdf_0": {"type": "thindielectric", "int_ior": 1.5},
-                                 "bsdf_1": twosided({"type": "diffuse", "reflectance": {"type": "rgb", "value": lk["crack"]}})})
-            wall = mi.load_dict(twosided({"type": "roughplastic", "diffuse_reflectance": {"type": "rgb", "value": lk["wall"]},
-                                          "alpha": 0.2}))
-            g = lay.get("glaze", np.zeros(len(v)))
-            scalar = {"glaze": np.clip(g, 0, 1) ** 2 * 0.9}  # squared: a sharp white core, a faint halo
-        elif look == "glaze":
-            surf = mi.load_dict(twosided({"type": "principled", "base_color": vc, "roughness": 0.12,
-                                          "specular": 0.6}))
-            wall = surf
-            scalar = None
-        else:
-            surf = mi.load_dict(twosided({"type": "diffuse", "reflectance": vc}))
-            wall = surf
-            scalar = None
-        if (part == 0).any():
-            scene[f"{name}_surface"] = _mesh(mi, f"{name}_surface", v, f[part == 0], surf, col, scalar)
-        if (part == 1).any():
-            scene[f"{name}_walls"] = _mesh(mi, f"{name}_walls", v, f[part == 1], wall, col, scalar, smooth=False)
+        scene.update(_layer_meshes(mi, name, lay, under, look, lk))
     if not planar or look == "glass":
-        lo, hi = allv.min(axis=0), allv.max(axis=0)
-        ext = float(np.linalg.norm(hi - lo))
-        if planar:
-            n_ax = _planar_frame(shading["vertices"])[3]
-            c = 0.5 * (lo + hi) - 0.25 * ext * n_ax
-        else:
-            n_ax = np.array([0.0, 0.0, 1.0])
-            c = np.array([0.5 * (lo[0] + hi[0]), 0.5 * (lo[1] + hi[1]), lo[2] - 1e-4 * ext])
-        tex = ({"type": "checkerboard", "color0": {"type": "rgb", "value": [0.15, 0.15, 0.17]},
-                "color1": {"type": "rgb", "value": [0.75, 0.75, 0.72]},
-                "to_uv": mi.ScalarTransform4f().scale([12, 12, 1])} if look == "glass"
-               else {"type": "rgb", "value": [0.55, 0.55, 0.55]})
-        t = mi.ScalarTransform4f().look_at(origin=c.tolist(), target=(c + n_ax).tolist(),
-                                           up=np.cross(n_ax, [1, 0, 0] if abs(n_ax[0]) < 0.9 else [0, 1, 0]).tolist())
-        scene["ground"] = {"type": "rectangle", "to_world": t @ mi.ScalarTransform4f().scale([ext * 3, ext * 3, 1]),
-                           "bsdf": {"type": "diffuse", "reflectance": tex}}
-    direct_sun = {"type": "direct", "emitter_samples": 1, "bsdf_samples": 0}
-    direct_sky = {"type": "direct", "emitter_samples": SKY_SAMPLES, "bsdf_samples": SKY_SAMPLES}
-    out_scenes = []
-    for k, (direction, power) in enumerate(lights):
-        if power <= 0:
-            continue
-        sun = {"type": "directional", "direction": (direction / np.linalg.norm(direction)).tolist(),
-               "irradiance": {"type": "rgb", "value": power}}
-        extra = {} if look == "glass" else {"integrator": direct_sun}  # glass: refraction needs paths
-        out_scenes.append(("light", mi.load_dict({**scene, f"light{k}": sun, **extra})))
-    extra = {} if look == "glass" else {"integrator": direct_sky}
-    out_scenes.append(("sky", mi.load_dict({**scene, "sky": sky, **extra})))
-    return out_scenes, cam, look
+        scene["ground"] = _ground(mi, allv, shading["vertices"], planar, look)
+    return _light_scenes(mi, scene, sky, lights, look), cam, look
+
 
 def render(out_dir: str | os.PathLike, out_file: str | os.PathLike | None = None, size: tuple[int, int] = (512, 512),
            spp: int = 16, look: str | None = None,
