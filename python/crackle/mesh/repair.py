@@ -26,7 +26,7 @@ from __future__ import annotations
 import numpy as np
 
 from crackle.base.errors import MeshError
-from crackle.base.geometry import barycentric, face_normals
+from crackle.base.geometry import barycentric, face_areas, face_normals
 from crackle.mesh import meshes
 from crackle.mesh.meshes import boundary_vertices
 from crackle.mesh.surface import InputSurface
@@ -190,7 +190,7 @@ def repair(vertices: np.ndarray, faces: np.ndarray, corner_uv: np.ndarray | None
     orig = np.arange(len(F))  # the file's face numbers, for messages
     keep = (F[:, 0] != F[:, 1]) & (F[:, 1] != F[:, 2]) & (F[:, 0] != F[:, 2])
     diag = float(np.linalg.norm(np.ptp(V, axis=0))) if len(V) else 0.0
-    area2 = np.linalg.norm(np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]]), axis=1)
+    area2 = np.linalg.norm(face_normals(V, F, unit=False), axis=1)
     flat = keep & (area2 <= 1e-12 * diag**2)
     if (~keep).any():
         notes.append(f"removed {_plural(int((~keep).sum()), 'face')} that use a vertex twice")
@@ -303,7 +303,7 @@ def remesh(vertices: np.ndarray, faces: np.ndarray, edge: float | None = None, c
     h = mean_edge if edge is None else float(edge)
     if not np.isfinite(h) or h <= 0:
         raise MeshError(f"--remesh: the edge length must be positive, got {edge}")
-    area = 0.5 * float(np.linalg.norm(np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]]), axis=1).sum())
+    area = float(face_areas(V, F).sum())
     expect = 4.0 * area / (np.sqrt(3.0) * h * h)
     if expect > 5e6:
         raise MeshError(f"--remesh {h:g} would make about {expect:.3g} triangles; choose a longer edge "
@@ -371,7 +371,7 @@ def _break_regularity(V0, F0, V, F, h, seed=0):
     P[~fixed] = surface.project(V[~fixed] + J[~fixed])
     # the jitter must not fold triangles: undo it around any face that turned over
     for _ in range(10):
-        fp = np.cross(P[F[:, 1]] - P[F[:, 0]], P[F[:, 2]] - P[F[:, 0]])
+        fp = face_normals(P, F, unit=False)
         bad = np.einsum("ij,ij->i", fp, fn) <= 0
         if not bad.any():
             break

@@ -35,7 +35,7 @@ import numpy as np
 
 from crackle.base.errors import CrackleError
 from crackle.base.files import atomic_write
-from crackle.base.geometry import barycentric, is_planar  # noqa: F401
+from crackle.base.geometry import barycentric, face_areas, is_planar  # noqa: F401
 from crackle.mesh.read import load
 from crackle.outputs import post
 from crackle.outputs.crackmap import projection
@@ -160,7 +160,7 @@ def bake_arrays(vertices: np.ndarray, faces: np.ndarray, origin: np.ndarray, sid
     if n < 4 or n > 16384:
         raise CrackleError(f"--size must be between 4 and 16384, got {size}")
     # world length per texel: surface area over UV area
-    area3 = 0.5 * np.linalg.norm(np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]]), axis=1).sum()
+    area3 = face_areas(v, f).sum()
     e1, e2 = corner_uv[:, 1] - corner_uv[:, 0], corner_uv[:, 2] - corner_uv[:, 0]
     area2 = 0.5 * np.abs(e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0]).sum()
     texel = float(np.sqrt(area3 / max(area2, 1e-300))) / n
