@@ -15,6 +15,7 @@ import pytest
 
 import crackle
 from crackle.base.errors import CrackleError
+from conftest import needs_core
 from crackle.mesh import meshes
 from crackle.config import params
 
@@ -167,6 +168,7 @@ def world_stress(sim):
     return np.asarray(sim.result()["face_stress"])
 
 
+@needs_core
 def test_core_projects_world_tensors_into_each_triangle(torus):
     """sigma_world = P T P per face: what the core's E^T T E reads back as in world space."""
     cfg = {"params": QUIET, "stress": [{"kind": "direction", "direction": [1, 2, 3], "amount": 0.7}]}
@@ -177,6 +179,7 @@ def test_core_projects_world_tensors_into_each_triangle(torus):
     assert np.allclose(world_stress(sim), expect, atol=1e-12)
 
 
+@needs_core
 def test_every_iteration_heuristics_accumulate_and_where_limits_them():
     plane = meshes.plane(triangles=2000)
     cfg = {"params": QUIET, "stress": [
@@ -190,6 +193,7 @@ def test_every_iteration_heuristics_accumulate_and_where_limits_them():
     assert np.allclose(S[right][:, [0, 3]], 0.3) and np.allclose(S[~right], 0.0)
 
 
+@needs_core
 def test_stages_reset_reduce_and_add():
     plane = meshes.plane(triangles=2000)
     cfg = {"params": dict(QUIET, iterations=6), "stress": [
@@ -212,6 +216,7 @@ def test_stages_reset_reduce_and_add():
     assert np.allclose(S[up, 0], 0.2) and np.allclose(S[~up, 0], 0.4)
 
 
+@needs_core
 def test_a_pending_stage_keeps_a_quiet_run_going():
     """Nothing cracks before the stage; the core would stop after 10 quiet iterations."""
     plane = meshes.plane(triangles=2000)
@@ -224,6 +229,7 @@ def test_a_pending_stage_keeps_a_quiet_run_going():
     assert len(res.edges) > 0 and res.edges[:, 3].min() >= 30
 
 
+@needs_core
 def test_separation_scale_reaches_the_core_per_input_vertex(torus):
     cfg = {"params": QUIET, "stress": [{"kind": "scale", "measure": "convex", "amount": 1.0}]}
     d = crackle.sim.driver.Driver(crackle.sim.driver.plan(params.simulation_params(cfg)), torus, cfg)
@@ -233,11 +239,13 @@ def test_separation_scale_reaches_the_core_per_input_vertex(torus):
     assert np.all(s[rho < 0.85] == 0.0) and np.median(s[rho > 1.3]) > 0.7
 
 
+@needs_core
 def test_current_faces_are_located_in_the_input_face_they_came_from():
     """After cracks split faces, every current face lies inside the input face found for it."""
     plane = meshes.plane(triangles=2000)
     cfg = crackle.presets.load("mud")
-    sim = crackle.Simulation(plane, params.merge(cfg, {"params": {"iterations": 30}}))
+    # on the given mesh itself (the thesis's units): the core's own splits are what is located
+    sim = crackle.Simulation(plane, params.merge(cfg, {"units": "thesis", "params": {"iterations": 30}}))
     sim.run(progress=False)
     res = sim.result()
     assert res.counts["triangles_out"] > res.counts["triangles_in"]
@@ -273,6 +281,7 @@ def test_bad_tables_are_refused_with_a_hint(entry, message):
         crackle.config.schema.check_entry(entry, "stress.0")
 
 
+@needs_core
 def test_bad_stages_and_regions_are_refused():
     with pytest.raises(CrackleError, match="after must be"):
         crackle.config.schema.check_stage({"after": -1}, "stages.0")
@@ -283,6 +292,7 @@ def test_bad_stages_and_regions_are_refused():
         crackle.Simulation(meshes.plane(triangles=2000), cfg)
 
 
+@needs_core
 def test_set_reaches_into_stress_tables_and_replaces_lists():
     cfg = params.resolve(preset="wood-grain", sets=["stress.0.amount=0.9", "stages=[]"])
     assert cfg["stress"][0]["amount"] == 0.9 and cfg["stages"] == []

@@ -5,10 +5,11 @@ import crackle.base.geometry
 import numpy as np
 import pytest
 
+import crackle
+from conftest import needs_core
 from crackle.outputs import post
 
-core = pytest.importorskip("crackle._core")
-import crackle  # noqa: E402
+pytestmark = needs_core
 
 SMALL = "builtin:plane?triangles=2000"
 FEW = {"iterations": 30, "cracks_per_iteration": 6, "toughness": 0.1, "initial_shrinkage": 0.5, "relax_rate": 0.05,
@@ -152,7 +153,7 @@ def test_widening_opens_every_crack_not_closes_it(shaded):
     w = post.widen(shaded, {})
     v, f = shaded["vertices"], np.asarray(shaded["faces"], np.int64)
     off = w["offset"][: len(v)]
-    ab = post._side_orientation(f, shaded["crack_sides"].astype(np.int64), len(v))
+    ab = crackle.base.geometry.side_orientation(f, shaded["crack_sides"].astype(np.int64), len(v))
     t = v[ab[:, 1]] - v[ab[:, 0]]
     inward = np.cross([0.0, 0.0, 1.0], t)  # the face lies left of a→b
     inward /= np.linalg.norm(inward, axis=1, keepdims=True)
@@ -277,7 +278,6 @@ def test_curling_raises_crack_vertices_more_than_interior_ones(shaded):
 # --- §6.4 finishing ---------------------------------------------------------------------------
 
 
-@pytest.mark.skipif(not hasattr(core.Simulation, "finish"), reason="the core has no finish() yet")
 def test_after_finish_no_crack_tip_ends_inside_the_surface(result):
     assert len(result["tips"]) > 0  # there were tips to finish
     r = run(finish=True)

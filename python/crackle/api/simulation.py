@@ -24,7 +24,9 @@ from crackle.config import params as _params
 from crackle.mesh import meshes
 from crackle.mesh.read import load
 from crackle.outputs import folder as _folder
+from crackle.sim import carry as _carry
 from crackle.sim import driver as _driver
+from crackle.sim import scale as _scale
 from crackle.sim.frames import capture, snapshot
 from crackle.sim.selection import fixed_mask
 
@@ -59,6 +61,15 @@ def as_mesh(mesh: Any):
         f"mesh must be a crackle.mesh.meshes.Mesh, a (vertices, faces) pair, a 'builtin:' spec or a file path, "
         f"got {type(mesh).__name__}"
     )
+
+
+def _threads(threads: Any) -> int:
+    """A thread count: 0 (every core) up to 4 × the cores; numpy integers accepted."""
+    cores = os.cpu_count() or 1
+    if isinstance(threads, bool) or not isinstance(threads, (int, np.integer)) or not 0 <= threads <= 4 * cores:
+        raise InputError(f"threads must be a whole number from 0 (every core) to {4 * cores} (4 × the {cores} cores), "
+                         f"got {threads!r}")
+    return int(threads)
 
 
 class Result(Mapping):
@@ -123,39 +134,50 @@ class Simulation:
     """
 
     def __init__(self, mesh: Any, params: Mapping[str, Any] | None = None, seed: int = 0,
-                 fixed: Any = None, threads: int = 0):
+                 fixed: Any = None, threads: int = 0, preview: bool = False):
         t0 = time.perf_counter()
-        if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
-            raise InputError(f"seed must be a non-negative integer, got {seed!r}")
+        if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or not 0 <= seed < 2**64:
+            raise InputError(f"seed must be an integer in 0..2**64-1, got {seed!r}")
+        threads = _threads(threads)
         self.config = _params.simulation_params(params)
         self.seed = int(seed)
         self.mesh = as_mesh(mesh)
-        t_mesh = time.perf_counter()
         core = _params.core()
-        vertices = np.ascontiguousarray(self.mesh.vertices, dtype=np.float64)
-        faces = np.ascontiguousarray(self.mesh.faces, dtype=np.int64)
-        if fixed is None:
-            fixed = fixed_mask(self.config.get("fixed"), vertices, faces)
+        if not self.mesh.source.startswith("builtin:"):  # the core's checks before any sizing
+            core.check_mesh(self.mesh.vertices, self.mesh.faces)
+        # the pattern's size and the mesh it is simulated on (crackle.sim.scale, docs/scale.md)
+        self.sizing = _scale.sizing(self.mesh, self.config, preview=preview)
+        self.sim_mesh = _scale.simulation_mesh(self.mesh, self.sizing)
+        run_config = _scale.scaled_config(self.config, self.sizing)
+        t_mesh = time.perf_counter()
+        vertices = np.ascontiguousarray(self.sim_mesh.vertices, dtype=np.float64)
+        faces = np.ascontiguousarray(self.sim_mesh.faces, dtype=np.int64)
         if fixed is not None:
             fixed = np.ascontiguousarray(fixed, dtype=bool).reshape(-1)
-            if len(fixed) != len(vertices):
-                raise InputError(f"fixed has {len(fixed)} entries for {len(vertices)} vertices")
+            if len(fixed) != len(self.mesh.vertices):
+                raise InputError(f"fixed has {len(fixed)} entries for {len(self.mesh.vertices)} vertices")
+            if self.sim_mesh is not self.mesh:  # each simulation vertex takes its nearest mesh vertex's
+                from scipy.spatial import cKDTree
+
+                fixed = fixed[cKDTree(self.mesh.vertices).query(vertices)[1]]
+        else:
+            fixed = fixed_mask(self.config.get("fixed"), vertices, faces)
         # heuristics (§4.2, crackle.sim.driver): checked first, the scale goes in with the mesh
-        plan = _driver.plan(self.config)
-        driver = None if plan.empty else _driver.Driver(plan, self.mesh, self.config)
+        plan = _driver.plan(run_config)
+        driver = None if plan.empty else _driver.Driver(plan, self.sim_mesh, run_config)
         sep_scale = None if driver is None else driver.initial_sep_scale()
-        self._sim = core.Simulation(vertices, faces, _params.as_core_params(self.config),
+        self._sim = core.Simulation(vertices, faces, _params.as_core_params(run_config),
                                     seed=self.seed, fixed=fixed, threads=threads, sep_scale=sep_scale)
         #: what steps: the core itself, or the core plus the heuristics between iterations
         self._stepper = self._sim
         if driver is not None:
             driver.apply_initial(self._sim)
             if plan.needs_hook:
-                self._stepper = _driver.HookedCore(self._sim, driver, self.config["params"]["iterations"])
+                self._stepper = _driver.HookedCore(self._sim, driver, run_config["params"]["iterations"])
         if self.config.get("sets"):  # joint sets after set 0 (§7, crackle.sim.joints)
             from crackle.sim import joints  # only runs with [[sets]] import it
 
-            self._stepper = joints.SetRunner(self._sim, self.mesh, self.config, self._stepper)
+            self._stepper = joints.SetRunner(self._sim, self.sim_mesh, run_config, self._stepper)
         self._t0 = t0
         self._seconds_mesh = t_mesh - t0
 
@@ -215,6 +237,13 @@ class Simulation:
         if hasattr(self._stepper, "reopen"):  # joint sets: re-open the merged sets once done
             self._stepper.reopen()
         data = self._sim.result()
+        if self.sizing.mode == "carry":  # the finished network onto the user's finer mesh
+            t = time.perf_counter()
+            data = self._carried(data)
+            data.setdefault("seconds", {})["carry"] = time.perf_counter() - t
+        data["pattern"] = {**self.sizing.record(), "achieved_spacing": _scale.achieved_spacing(data),
+                           "simulation_triangles": int(len(self.sim_mesh.faces))}
+        data["counts"] = {**data["counts"], "triangles_in": int(len(self.mesh.faces))}
         core_seconds = dict(data.get("seconds", {}))
         seconds = {"mesh": self._seconds_mesh}
         seconds.update({k: v for k, v in core_seconds.items() if k != "total"})
@@ -222,3 +251,30 @@ class Simulation:
         res = Result(data, self.config, self.seed, self.mesh_source, seconds)
         res.frames = list(getattr(self, "_frames", None) or [])
         return res
+
+    def _carried(self, data: Mapping[str, Any]) -> dict[str, Any]:
+        """The simulated result ``data`` carried onto the user's mesh (crackle.sim.carry)."""
+        core = _params.core()
+        V, pairs, masks, its = _carry.carry(data, self.mesh.vertices, self.mesh.faces)
+        params = dict(_params.as_core_params(self.config))
+        params["iterations"] = 0.0
+        cut = core.Simulation(V, np.ascontiguousarray(self.mesh.faces, dtype=np.int64), params, seed=self.seed)
+        if len(pairs):
+            from scipy.spatial import cKDTree
+
+            current = np.asarray(cut.result()["vertices"]) * 1.0
+            to_current = cKDTree(current).query(V)[1]
+            cut.carry_cracks(np.ascontiguousarray(to_current[pairs], dtype=np.uint32),
+                             np.ascontiguousarray(masks, dtype=np.uint32), np.ascontiguousarray(its, dtype=np.uint32))
+        out = _carry.transfer(data, cut.result())
+        # widths and falloffs are in simulation edges (crackle.outputs.post.mean_edge): the
+        # simulation's scale keeps them the pattern's, not the user mesh's
+        out["scale"] = data["scale"]
+        counts = dict(out["counts"])
+        for key in ("crack_events", "iterations", "noops", "finish_rounds", "relax_tri_steps"):
+            if key in data["counts"]:
+                counts[key] = data["counts"][key]
+        out["counts"] = counts
+        out["seconds"] = dict(data.get("seconds", {}))
+        out["stability_dt"] = data.get("stability_dt")
+        return out

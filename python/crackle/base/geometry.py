@@ -166,3 +166,10 @@ def project(T: np.ndarray, normals: np.ndarray) -> np.ndarray:
     return pack(P @ unpack(T) @ P)
 
 
+def side_orientation(f: np.ndarray, sides: np.ndarray, nv: int) -> np.ndarray:
+    """(S, 2) each crack side as the directed edge its face runs along."""
+    he = np.stack([f, f[:, [1, 2, 0]]], axis=2).reshape(-1, 2)
+    hkey = np.sort(he[:, 0] * nv + he[:, 1])
+    s = sides[:, :2]
+    fwd = hkey[np.minimum(np.searchsorted(hkey, s[:, 0] * nv + s[:, 1]), len(hkey) - 1)] == s[:, 0] * nv + s[:, 1]
+    return np.where(fwd[:, None], s, s[:, ::-1])

@@ -12,7 +12,9 @@ Errors print one line on stderr and exit with status 2.
 
 from __future__ import annotations
 
+import re
 import sys
+import time
 from pathlib import Path
 from typing import Annotated, Any, Optional
 
@@ -24,37 +26,84 @@ from crackle.cli.app import app, clean_errors, fail  # noqa: F401
 from crackle.config import catalog
 from crackle.config import params as _params
 
+#: when the command started: summary.json's seconds.total runs from here to the last file
+_T0 = time.perf_counter()
+
+#: upper bounds of the command line's sizes (one-line errors above them)
+MAX_SPP = 65536
+MAX_IMAGE_SIDE = 16384
+MAX_IMAGE_PIXELS = 64 * 1024 * 1024
+MAX_SEED = 2**64 - 1
+_NAME_RE = re.compile(r"^[A-Za-z0-9_][A-Za-z0-9._-]*$")
+
+
+def _folder_name(name: str) -> str:
+    """The run's ``name`` as the folder under crackle-out/: one plain path component."""
+    if not isinstance(name, str) or not _NAME_RE.match(name) or ".." in name or len(name) > 200:
+        raise InputError(f"name {name!r} cannot name the output folder (letters, digits, '.', '_', '-' only; "
+                         "no '/', '\\' or '..'): set another name or choose the folder with --out DIR")
+    return name
+
+
+def _check_mesh_hash(params_file: Optional[Path], spec: Optional[str]) -> None:
+    """Warns when a params.toml's recorded mesh file no longer has the recorded SHA-256."""
+    if params_file is None or not spec:
+        return
+    try:
+        recorded = _params.read_toml(params_file).get("mesh_sha256")
+    except Exception:  # already read and checked by resolve
+        return
+    if not isinstance(recorded, str):
+        return
+    from crackle.outputs.folder import mesh_sha256
+
+    now = mesh_sha256(spec)
+    if now is not None and now != recorded:
+        typer.echo(f"crackle: warning: {spec} has changed since {params_file} was written (SHA-256 "
+                   f"{now[:12]}... instead of {recorded[:12]}...): the result will differ", err=True)
+
 def run_job(mesh: Optional[str], preset: Optional[str], params_file: Optional[Path], sets: list[str],
             seed: Optional[int], out: Optional[Path], default_out: Optional[str] = None, finish: bool = False,
             curl: bool = False, frames: Optional[int] = None, obj: bool = False,
-            remesh: Optional[str] = None) -> tuple[Any, Path]:
+            remesh: Optional[str] = None, preview: bool = False) -> tuple[Any, Path]:
     """Resolves, runs and saves one simulation; prints warnings first and a summary after."""
     from crackle.api.simulation import Simulation  # lazy: the core loads only for a run
+    from crackle.outputs import folder as _folder
 
     config = _params.resolve(preset=preset, params_file=params_file, sets=sets)
     if seed is None:
         seed = config.get("seed", 0)
-    if seed < 0:
-        raise InputError(f"--seed must not be negative, got {seed}")
+    if not 0 <= seed <= MAX_SEED:
+        raise InputError(f"--seed must be an integer in 0..2**64-1, got {seed}")
+    if frames is not None and frames < 1:
+        raise InputError(f"--frames must be at least 1, got {frames}")
     spec = mesh if mesh is not None else config.get("mesh")
     if not spec:
         raise InputError("no mesh: give MESH (a file or builtin:NAME) or use a preset that names one")
-    out_dir = out if out is not None else Path("crackle-out") / (default_out or config["name"])
-    sim = Simulation(load_mesh(spec, remesh), config, seed=seed)
+    out_dir = out if out is not None else Path("crackle-out") / _folder_name(default_out or config["name"])
+    _check_mesh_hash(params_file, spec)
+    t_load = time.perf_counter()
+    loaded = load_mesh(spec, remesh)
+    t_load = time.perf_counter() - t_load
+    sim = Simulation(loaded, config, seed=seed, preview=preview)
     for note in getattr(sim.mesh, "notes", ()):
         kind, _, text = note.partition("warning: ")
         typer.echo(f"crackle: warning: {text}" if not kind else f"crackle: note: {note}", err=True)
     for w in sim.warnings:
         typer.echo(f"crackle: warning: {w}", err=True)
-    if frames is not None and frames < 1:
-        raise InputError(f"--frames must be at least 1, got {frames}")
     sim.run(frames=frames)
     if finish or config.get("finish"):
         # recorded in params.toml, so that --params re-runs it
         sim.config["finish"] = True
         sim.finish()
     result = sim.result()
-    result.save(out_dir, curl=curl, obj=obj)
+    # loading or generating the mesh is part of the run's time
+    result.timings["mesh"] = result.timings.get("mesh", 0.0) + t_load
+    _folder.save(out_dir, result, result.config, result.seed, result.mesh_source, result.timings, curl=curl,
+                 obj=obj, started=_T0)
+    import json
+
+    result.timings = json.loads((Path(out_dir) / "summary.json").read_text())["seconds"]
     c = result.counts
     typer.echo(
         f"{config['name']} on {sim.mesh_source} (seed {seed}): "
@@ -62,6 +111,12 @@ def run_job(mesh: Optional[str], preset: Optional[str], params_file: Optional[Pa
         f"{c.get('crack_edges', '?')} crack edges, {c.get('crack_events', '?')} crack events, "
         f"{c.get('iterations', '?')} iterations, {result.timings.get('total', 0.0):.2f} s"
     )
+    pattern = result.get("pattern") or {}
+    if pattern.get("units") == "spacing":
+        how = {"direct": "simulated on it", "refine": "simulated on crackle's mesh of the same surface",
+               "carry": "simulated at the pattern's resolution and carried onto it"}[pattern["mode"]]
+        typer.echo(f"spacing {pattern['spacing']:.4g} requested, {pattern['achieved_spacing']:.4g} achieved "
+                   f"({how}; {pattern['simulation_triangles']} simulation triangles)")
     return result, out_dir
 
 
@@ -126,10 +181,13 @@ def run(
     remesh: Annotated[Optional[str], typer.Option(
         "--remesh", metavar="[EDGE]", help="Remesh the file isotropically (remesh_botsch) to edge length EDGE "
                                            "(input units; default: its mean edge), breaking regular triangulations (§4.3).")] = None,
+    preview: Annotated[bool, typer.Option(
+        "--preview", help="The same material on crackle's own mesh at the pattern's resolution, not carried onto "
+                          "MESH: quick to iterate on seed, spacing and preset; drop the flag for the final.")] = False,
 ):
     """Crack a mesh with a preset and overrides; writes the output folder."""
     _, out_dir = run_job(mesh, preset, params_file, set_ or [], seed, out, finish=finish, curl=curl, frames=frames,
-                         obj=obj, remesh=remesh)
+                         obj=obj, remesh=remesh, preview=preview)
     typer.echo(f"files in {out_dir}/")
 
 
@@ -154,7 +212,19 @@ def _size(text: str) -> tuple[int, int]:
         w, h = (int(x) for x in text.lower().split("x"))
     except ValueError:
         raise InputError(f"--size must be WxH (e.g. 512x512), got {text!r}") from None
+    if not (1 <= w <= MAX_IMAGE_SIDE and 1 <= h <= MAX_IMAGE_SIDE) or w * h > MAX_IMAGE_PIXELS:
+        raise InputError(f"--size must be between 1x1 and {MAX_IMAGE_SIDE}x{MAX_IMAGE_SIDE} with at most "
+                         f"{MAX_IMAGE_PIXELS} pixels, got {text!r}")
     return w, h
+
+
+def _result_folder(folder: Path) -> Path:
+    """An existing output folder of crackle run (named in the error otherwise)."""
+    if not folder.exists():
+        raise InputError(f"result folder {folder} does not exist")
+    if not folder.is_dir():
+        raise InputError(f"{folder} is not a folder (give the output folder of crackle run)")
+    return folder
 
 
 @app.command()
@@ -168,8 +238,14 @@ def render(
 ):
     """Path-trace an output folder with Mitsuba 3 (CPU): render.png."""
     from crackle.outputs import render as _render  # lazy: rendering is heavy
+    from crackle.outputs.folder import add_to_manifest
 
-    info = _render.render(folder, out, _size(size), spp, look)
+    if not 1 <= spp <= MAX_SPP:
+        raise InputError(f"--spp must be between 1 and {MAX_SPP}, got {spp}")
+    wh = _size(size)
+    _result_folder(folder)
+    info = _render.render(folder, out, wh, spp, look)
+    add_to_manifest(folder, [info["path"]])
     typer.echo(f"{info['path']}: {info['look']} look, {info['triangles']} triangles, "
                f"{size}, {spp} spp, {info['seconds']:.1f} s")
 
@@ -184,8 +260,15 @@ def textures(
 ):
     """Bake crack mask, height and normal maps (PNG) through the mesh's UVs, or top-down for planar meshes."""
     from crackle.outputs import textures as _textures
+    from crackle.outputs.folder import add_to_manifest
 
+    if not 1 <= size <= MAX_IMAGE_SIDE:
+        raise InputError(f"--size must be between 1 and {MAX_IMAGE_SIDE} pixels, got {size}")
+    if bits not in (8, 16):
+        raise InputError(f"--bits must be 8 or 16, got {bits}")
+    _result_folder(folder)
     paths = _textures.bake(folder, size=size, bits=bits, out_dir=out)
+    add_to_manifest(out if out is not None else folder, paths.values())
     typer.echo(f"{size}x{size}, {bits}-bit: " + " ".join(str(p) for p in paths.values()))
 
 
@@ -266,7 +349,17 @@ def _register_extras() -> None:
 _register_extras()
 
 
+def _on_sigterm(signum, frame):  # pragma: no cover - exercised through subprocesses
+    raise KeyboardInterrupt
+
+
 def main() -> None:
+    import signal
+
+    try:  # SIGTERM stops a run like Ctrl-C: within a second, the output folder untouched
+        signal.signal(signal.SIGTERM, _on_sigterm)
+    except (ValueError, OSError):  # not the main thread
+        pass
     app(args=_normalize_argv(sys.argv[1:]), prog_name="crackle")
 
 

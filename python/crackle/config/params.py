@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import copy
 import math
+import numbers
 import tomllib
 from pathlib import Path
 from typing import Any, Iterable, Mapping
@@ -27,11 +28,18 @@ from crackle.base.suggest import suggest
 from crackle.config import catalog
 
 #: top-level keys of a preset file
-PRESET_KEYS = ("name", "figure", "description", "mesh", "finish", "params", "stress", "fixed", "stages", "sets")
+PRESET_KEYS = ("name", "figure", "description", "mesh", "finish", "units", "spacing", "spacing_fraction",
+               "edges_per_spacing", "params", "stress", "fixed", "stages", "sets")
+#: how a run is sized (docs/scale.md): "spacing" (a pattern of a physical size, the default) or
+#: "thesis" (the thesis's own parameterisation: mean edge 0.75, counts and rates as given)
+UNITS = ("spacing", "thesis")
+#: positive numbers at the top level: the requested spacing (model units) and the preset's
+#: default spacing as a fraction of √area and its resolution in mesh edges per spacing
+SIZE_KEYS = ("spacing", "spacing_fraction", "edges_per_spacing")
 #: extra top-level keys that a written ``params.toml`` records
-RECORD_KEYS = ("preset", "seed", "scale", "version")
+RECORD_KEYS = ("preset", "seed", "scale", "version", "mesh_sha256")
 TOP_KEYS = PRESET_KEYS + RECORD_KEYS
-STRING_KEYS = ("name", "figure", "description", "mesh", "preset", "version")
+STRING_KEYS = ("name", "figure", "description", "mesh", "preset", "version", "units", "mesh_sha256")
 LIST_KEYS = ("stress", "fixed", "stages", "sets")
 
 _SPECS: list[dict] | None = None
@@ -73,7 +81,7 @@ def check_value(key: str, value: Any, spec: Mapping, where: str = "") -> float |
     """A parameter value checked against its spec: a finite number; integer parameters
     (counts) integral and not negative. Returns it as int or float."""
     at = f" in {where}" if where else ""
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
+    if isinstance(value, bool) or not isinstance(value, numbers.Real):  # numpy numbers too
         raise ParamError(f"parameter '{key}'{at} must be a number, got {value!r}")
     if not math.isfinite(value):
         raise ParamError(f"parameter '{key}'{at} must be finite, got {value!r}")
@@ -115,7 +123,14 @@ def check_config(data: Mapping[str, Any], where: str = "", specs_=None) -> dict[
         if key in STRING_KEYS:
             if not isinstance(value, str):
                 raise ParamError(f"'{key}'{at} must be a string, got {value!r}")
+            if key == "units" and value not in UNITS:
+                raise ParamError(f"'units'{at} must be one of {', '.join(UNITS)}, got {value!r}{suggest(value, UNITS)}")
             out[key] = value
+        elif key in SIZE_KEYS:
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or value <= 0:
+                what = "the mean crack spacing in the mesh's units" if key == "spacing" else "a positive number"
+                raise ParamError(f"'{key}'{at} must be {what} (> 0), got {value!r}")
+            out[key] = float(value)
         elif key == "params":
             if not isinstance(value, Mapping):
                 raise ParamError(f"'params'{at} must be a table of parameters, got {value!r}")
@@ -125,9 +140,9 @@ def check_config(data: Mapping[str, Any], where: str = "", specs_=None) -> dict[
                 raise ParamError(f"'{key}'{at} must be a list of tables ([[{key}]]), got {value!r}")
             out[key] = copy.deepcopy([dict(v) for v in value])
         elif key == "seed":
-            if isinstance(value, bool) or not isinstance(value, int) or value < 0:
-                raise ParamError(f"'seed'{at} must be a non-negative integer, got {value!r}")
-            out[key] = value
+            if isinstance(value, bool) or not isinstance(value, numbers.Integral) or not 0 <= value < 2**64:
+                raise ParamError(f"'seed'{at} must be an integer in 0..2**64-1, got {value!r}")
+            out[key] = int(value)
         elif key == "scale":
             if isinstance(value, bool) or not isinstance(value, (int, float)):
                 raise ParamError(f"'scale'{at} must be a number, got {value!r}")
@@ -270,6 +285,18 @@ def finish(data: Mapping[str, Any], specs_=None) -> dict[str, Any]:
         out["seed"] = data["seed"]
     if "finish" in data:
         out["finish"] = data["finish"]
+    # a preset states its resolution (edges_per_spacing) and runs sized by spacing; a bare
+    # table of parameters has nothing to size by and runs as the thesis does
+    out["units"] = data.get("units", "spacing" if "edges_per_spacing" in data else "thesis")
+    for key in SIZE_KEYS:
+        if key in data:
+            out[key] = data[key]
+    if out["units"] == "spacing" and "edges_per_spacing" not in data:
+        raise ParamError("units = \"spacing\" needs the preset's resolution 'edges_per_spacing' (mesh edges per crack "
+                         "spacing; every shipped preset states it): set it, or run with units=thesis")
+    if out["units"] == "thesis" and "spacing" in data:
+        raise ParamError("'spacing' needs units = \"spacing\": with units = \"thesis\" the pattern's size follows "
+                         "the mesh and the counts (drop spacing, or set units=spacing)")
     params = defaults(specs_)
     params.update(data.get("params", {}))
     out["params"] = params
@@ -302,6 +329,9 @@ def resolve(
         # a params.toml records scale/version for the reader; they are outputs, not inputs
         overlay.pop("scale", None)
         overlay.pop("version", None)
+        overlay.pop("mesh_sha256", None)  # checked by the command line (crackle.cli.main)
+        # files written before `units` existed ran in the thesis's parameterisation
+        overlay.setdefault("units", "thesis")
     if preset is None:
         preset = overlay.get("preset", "mud")
     data = read_preset(preset, specs_)
@@ -322,7 +352,9 @@ def simulation_params(params: Mapping[str, Any] | None, specs_=None) -> dict[str
         raise ParamError(f"params must be a dict of parameters or a preset, got {type(params).__name__}")
     if "params" in params and isinstance(params["params"], Mapping):
         return finish(params, specs_)
-    return finish({"params": check_params(params, "params", specs_)}, specs_)
+    top = {k: params[k] for k in ("units",) + SIZE_KEYS if k in params}
+    rest = {k: v for k, v in params.items() if k not in top}
+    return finish({**top, "params": check_params(rest, "params", specs_)}, specs_)
 
 
 def as_core_params(config: Mapping[str, Any]) -> dict[str, float]:

@@ -46,7 +46,7 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from crackle.base.geometry import face_normals, unit_rows, vertex_normals  # noqa: F401  (vertex_normals re-exported)
+from crackle.base.geometry import side_orientation, face_normals, unit_rows, vertex_normals  # noqa: F401  (vertex_normals re-exported)
 from crackle.config import params as _params
 
 #: at γ = 1 and crack_width = 1, the mean widening offset of a crack vertex, in mean edge lengths
@@ -289,21 +289,12 @@ def untangle(v: np.ndarray, f: np.ndarray, offset: np.ndarray, rounds: int = 50)
         off[corners] = 0.0
 
 
-def _side_orientation(f: np.ndarray, sides: np.ndarray, nv: int) -> np.ndarray:
-    """(S, 2) each crack side as the directed edge its face runs along."""
-    he = np.stack([f, f[:, [1, 2, 0]]], axis=2).reshape(-1, 2)
-    hkey = np.sort(he[:, 0] * nv + he[:, 1])
-    s = sides[:, :2]
-    fwd = hkey[np.minimum(np.searchsorted(hkey, s[:, 0] * nv + s[:, 1]), len(hkey) - 1)] == s[:, 0] * nv + s[:, 1]
-    return np.where(fwd[:, None], s, s[:, ::-1])
-
-
 def _walls(f: np.ndarray, sides: np.ndarray, nv: int, bottom: np.ndarray) -> np.ndarray:
     """Wall triangles for each crack side (a→b along its face): (b, a, a_bot), (b, a_bot, b_bot);
     ``bottom`` maps a vertex copy to its bottom vertex. Degenerate triangles are dropped."""
     if len(sides) == 0:
         return np.zeros((0, 3), dtype=np.int64)
-    ab = _side_orientation(f, sides, nv)
+    ab = side_orientation(f, sides, nv)
     a, b = ab[:, 0], ab[:, 1]
     t = np.concatenate([np.c_[b, a, bottom[a]], np.c_[b, bottom[a], bottom[b]]])
     keep = (t[:, 0] != t[:, 1]) & (t[:, 1] != t[:, 2]) & (t[:, 0] != t[:, 2])

@@ -74,8 +74,18 @@ def summary_dict(result: Mapping[str, Any], config: Mapping[str, Any], seed: int
         "mesh": mesh,
         "seed": int(seed),
         "counts": {k: int(v) for k, v in _ordered(result["counts"], COUNT_ORDER).items()},
+        **({"pattern": _pattern(result["pattern"])} if result.get("pattern") else {}),
         "seconds": {k: round(float(v), 6) for k, v in seconds.items()},
     }
+
+
+def _pattern(p: Mapping[str, Any]) -> dict[str, Any]:
+    """summary.json's record of how the run was sized (crackle.sim.scale): units, mode, the
+    requested and achieved spacing, the simulation mesh's size."""
+    out = {k: (round(float(v), 9) if isinstance(v, float) else v) for k, v in p.items()}
+    if "spacing" in out:
+        out["spacing"] = {"requested": out.pop("spacing"), "achieved": out.pop("achieved_spacing", None)}
+    return out
 
 
 def write_summary_json(path, result, config, seed, mesh, seconds) -> Path:
@@ -101,6 +111,9 @@ def params_dict(config: Mapping[str, Any], seed: int, mesh: str, scale: float | 
     out["seed"] = int(seed)
     if config.get("finish"):
         out["finish"] = True
+    for key in ("units", "spacing", "spacing_fraction", "edges_per_spacing"):
+        if key in config:
+            out[key] = config[key]
     if scale is not None:
         out["scale"] = float(scale)
     out["version"] = __version__
