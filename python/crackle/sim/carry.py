@@ -71,8 +71,8 @@ def subdivide(nodes: np.ndarray, edges: np.ndarray, k: int) -> tuple[np.ndarray,
 
 def polylines(n_nodes: int, edges: np.ndarray, stop: np.ndarray) -> list[tuple[list[int], list[int]]]:
     """The network's polylines as (edge ids, node ids), each from a stop node (degree ≠ 2, or
-    marked in ``stop``) to the next; a closed loop of degree-2 nodes is cut in two so that no
-    polyline starts where it ends."""
+    marked in ``stop``) to the next; a closed loop is cut in two so that no polyline starts
+    where it ends."""
     a, b = edges[:, 0].tolist(), edges[:, 1].tolist()
     deg = np.bincount(np.concatenate([edges[:, 0], edges[:, 1]]), minlength=n_nodes)
     stop = np.asarray(stop) | (deg != 2)
@@ -95,17 +95,20 @@ def polylines(n_nodes: int, edges: np.ndarray, stop: np.ndarray) -> list[tuple[l
                 return es, vs
             e = nxt[0]
 
+    def add(es, vs):  # a polyline that ends where it starts is cut in two
+        if vs[0] == vs[-1] and len(es) > 1:
+            h = len(es) // 2
+            out.extend([(es[:h], vs[: h + 1]), (es[h:], vs[h:])])
+        else:
+            out.append((es, vs))
+
     for v in np.flatnonzero(stop).tolist():
         for e in incident[v]:
             if not seen[e]:
-                out.append(walk(v, e))
-    for e in range(len(edges)):  # closed loops
+                add(*walk(v, e))
+    for e in range(len(edges)):  # closed loops of degree-2 nodes
         if not seen[e]:
-            es, vs = walk(a[e], e)
-            h = max(1, len(es) // 2)
-            out.append((es[:h], vs[: h + 1]))
-            if len(es) > h:
-                out.append((es[h:], vs[h:]))
+            add(*walk(a[e], e))
     return out
 
 
