@@ -500,3 +500,103 @@ def test_unknown_name_message_lists_valid_names():
         meshes.from_spec("builtin:teapot")
     for name in meshes.names():
         assert name in str(err.value)
+
+
+# ------------------------------------------------------------------------------------------
+# the fast construction for large requests (Poisson-disk sampling + Delaunay + smoothing)
+# ------------------------------------------------------------------------------------------
+
+FAST_N = 90000  # just above the threshold, so that these tests stay quick
+
+
+def test_fast_threshold_keeps_the_sizes_in_use():
+    # the defaults and the presets' sizes (72,202; the bench's 79,202) keep the exact old meshes
+    assert meshes._FAST_ABOVE >= 79202
+    assert not meshes._fast(79202) and meshes._fast(meshes._FAST_ABOVE + 1)
+
+
+def fast(name):
+    return build(name, triangles=FAST_N)
+
+
+def regularity(V, F):
+    from crackle.mesh.repair import regularity as reg
+
+    return reg(V, F)
+
+
+@pytest.mark.parametrize("name", ["plane", "sphere", "torus", "vase"])
+def test_fast_quality(name):
+    m = fast(name)
+    V, F = m.vertices, m.faces
+    assert abs(len(F) - FAST_N) <= 0.03 * FAST_N
+    ang = min_angles_deg(V, F)
+    assert ang.min() >= 25.0
+    assert np.mean(ang < 30.0) < 1e-3
+    q = meshes.quality(V, F)
+    vh = q["valence_histogram"]
+    total = sum(vh.values())
+    assert max(vh, key=vh.get) == 6
+    assert sum(vh.get(k, 0) for k in (5, 6, 7)) > 0.95 * total
+    assert min(vh) >= 4 and max(vh) <= 9
+    # unstructured: few vertices in a defect-free lattice patch (a grid or a subdivided mesh
+    # scores near 1)
+    assert regularity(V, F) < 0.3
+
+
+def test_fast_plane_is_exact_and_isotropic():
+    m = fast("plane")
+    V, F = m.vertices, m.faces
+    assert len(F) == FAST_N
+    assert np.abs(V[:, 2]).max() == 0.0
+    assert (face_normals(V, F)[:, 2] > 0).all()
+    b = boundary_vertices(F)
+    assert ((np.abs(V[b, 0]) == 1.0) | (np.abs(V[b, 1]) == 1.0)).all(), "the outline must stay exactly straight"
+    interior = np.setdiff1d(np.arange(len(V)), b)
+    assert (np.abs(V[interior, :2]).max(axis=1) < 1.0).all()
+    for cx in (-1.0, 1.0):
+        for cy in (-1.0, 1.0):
+            assert ((V[:, 0] == cx) & (V[:, 1] == cy)).any(), "corner missing"
+    assert math.isclose(0.5 * face_normals(V, F)[:, 2].sum(), 4.0, rel_tol=1e-12)
+    dirs = edge_directions_deg(V, F, exclude=b)
+    assert anisotropy(dirs) < 1.2
+    lattice = np.min(np.abs(dirs[:, None] - np.array([0, 45, 90, 135, 180])), axis=1) < 2.5
+    assert lattice.mean() < 1.5 * (4 * 5.0 / 180.0)
+
+
+@pytest.mark.parametrize("name", ["plane", "disk", "sphere", "cylinder", "torus", "vase", "teacup"])
+def test_fast_topology_and_surface(name):
+    m = fast(name)
+    V, F = m.vertices, m.faces
+    assert abs(len(F) - FAST_N) <= 0.03 * FAST_N
+    he = directed_edges(F)
+    assert len(np.unique(he, axis=0)) == len(he)
+    assert np.unique(F).size == len(V)
+    q = meshes.quality(V, F)
+    euler = {"plane": 1, "disk": 1, "sphere": 2, "cylinder": 0, "torus": 0, "vase": 1, "teacup": 1}[name]
+    loops = {"sphere": 0, "torus": 0, "cylinder": 2}.get(name, 1)
+    assert (q["euler_characteristic"], q["boundary_loops"]) == (euler, loops)
+    if name == "sphere":
+        assert np.abs(np.linalg.norm(V, axis=1) - 1.0).max() < 1e-9
+        assert abs(signed_volume(V, F) - 4 / 3 * math.pi) < 1e-3 * 4 / 3 * math.pi
+    if name == "torus":
+        rho = np.hypot(V[:, 0], V[:, 1])
+        assert np.abs(np.hypot(rho - 1.0, V[:, 2]) - 0.4).max() < 1e-9
+        assert abs(signed_volume(V, F) - 2 * math.pi**2 * 0.16) < 1e-3 * 2 * math.pi**2 * 0.16
+    if name == "cylinder":
+        assert np.abs(np.hypot(V[:, 0], V[:, 1]) - 0.5).max() < 1e-9
+        assert set(np.unique(V[boundary_vertices(F), 2]).tolist()) == {-1.0, 1.0}
+    if name == "disk":
+        assert np.abs(np.hypot(V[boundary_vertices(F), 0], V[boundary_vertices(F), 1]) - 1.0).max() < 1e-12
+        assert (face_normals(V, F)[:, 2] > 0).all()
+
+
+def test_fast_is_deterministic_and_cached_apart(tmp_path, monkeypatch):
+    monkeypatch.setenv("CRACKLE_MESH_CACHE", str(tmp_path))
+    a = meshes.torus(triangles=FAST_N, seed=3)
+    assert len(list(tmp_path.glob("*.npz"))) == 1
+    assert meshes._cache_path(a.source, True) != meshes._cache_path(a.source, False)
+    assert meshes._cache_path(a.source, True).is_file()
+    monkeypatch.setenv("CRACKLE_MESH_CACHE", "0")
+    b = meshes.torus(triangles=FAST_N, seed=3)
+    assert np.array_equal(a.vertices, b.vertices) and np.array_equal(a.faces, b.faces)

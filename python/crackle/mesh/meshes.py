@@ -21,6 +21,14 @@ Random points, not a jittered grid: a jittered grid keeps its lattice directions
 ±45° bias into crack patterns. ``grid48`` is the deliberate exception, the regular 4-8 mesh the
 thesis uses as its comparison case.
 
+Requests above ``_FAST_ABOVE`` (80,000) triangles take a faster route instead of steps 1-2 (remesh_botsch
+needs minutes there): a maximal Poisson-disk sampling of the surface (vectorised rounds of dart
+throwing, each a greedy independent set of the candidates' conflict graph), the boundary at the
+target spacing, one Delaunay triangulation (in the plane, the conformal or periodic parameter
+domain, or the sphere's convex hull), then a few Delaunay-flip + ODT passes and the collapse
+repair of step 4. The exact count comes from the sampling (the point count fixes the face
+count). Sizes up to the threshold keep their meshes bit for bit.
+
 Built meshes are cached under ``~/.cache/crackle/meshes/`` keyed by their spec; set
 ``CRACKLE_MESH_CACHE`` to another folder, or to ``0`` to disable the cache. A cached mesh is the
 same bytes as a fresh build.
@@ -338,7 +346,7 @@ def _smooth_profile(points: np.ndarray, radius: float, samples: int = 6000) -> t
     return np.interp(s2, d2, rs), np.interp(s2, d2, zs)
 
 
-def _revolution_build(r: np.ndarray, z: np.ndarray, outward: int, triangles: int, seed: int):
+def _revolution_build(r: np.ndarray, z: np.ndarray, outward: int, triangles: int, seed: int, name: str = ""):
     """A remeshed surface of revolution (one boundary loop, the rim; topologically a disk).
 
     Base triangulation: random points, area-uniform on the surface, mapped to the plane by the
@@ -368,6 +376,8 @@ def _revolution_build(r: np.ndarray, z: np.ndarray, outward: int, triangles: int
     # area-uniform samples of s (density proportional to r), away from the rim
     cdf = np.concatenate([[0.0], np.cumsum(0.5 * (r[1:] + r[:-1]) * seg)])
     cdf /= cdf[-1]
+    if _fast(triangles):
+        return _fast_revolution(surface, r, z, rho, cdf, nb, target, seed, name)
     smax = L - 0.5 * h
     u = rng.uniform(0.0, np.interp(smax, s, cdf), n0)
     si = np.interp(u, cdf, s)
@@ -857,16 +867,18 @@ def _cache_dir() -> Path | None:
     return Path.home() / ".cache" / "crackle" / "meshes"
 
 
-def _cache_path(spec: str) -> Path | None:
+def _cache_path(spec: str, fast: bool = False) -> Path | None:
     d = _cache_dir()
     if d is None:
         return None
-    digest = hashlib.sha256(f"v{_ALGORITHM_VERSION}:{spec}".encode()).hexdigest()[:24]
+    # the fast construction has its own version, so that bumping it leaves the others' entries
+    version = f"v{_ALGORITHM_VERSION}f{_FAST_VERSION}" if fast else f"v{_ALGORITHM_VERSION}"
+    digest = hashlib.sha256(f"{version}:{spec}".encode()).hexdigest()[:24]
     return d / f"{digest}.npz"
 
 
-def _cache_load(spec: str) -> Mesh | None:
-    path = _cache_path(spec)
+def _cache_load(spec: str, fast: bool = False) -> Mesh | None:
+    path = _cache_path(spec, fast)
     if path is None or not path.is_file():
         return None
     try:
@@ -884,8 +896,8 @@ def _cache_load(spec: str) -> Mesh | None:
         return None
 
 
-def _cache_store(mesh: Mesh) -> None:
-    path = _cache_path(mesh.source)
+def _cache_store(mesh: Mesh, fast: bool = False) -> None:
+    path = _cache_path(mesh.source, fast)
     if path is None:
         return
     try:
@@ -908,14 +920,21 @@ def _fmt(v) -> str:
     return repr(float(v))
 
 
-def _cached(spec: str, build: Callable[[], tuple[np.ndarray, np.ndarray]]) -> Mesh:
-    hit = _cache_load(spec)
+def _cached(spec: str, build: Callable[[], tuple[np.ndarray, np.ndarray]], fast: bool = False) -> Mesh:
+    """``fast``: the mesh comes from the fast construction (its cache entries are versioned
+    apart from the others)."""
+    hit = _cache_load(spec, fast)
     if hit is not None:
         return hit
     V, F = build()
     mesh = Mesh(V, F, spec)
-    _cache_store(mesh)
+    _cache_store(mesh, fast)
     return mesh
+
+
+def _fast(triangles: int) -> bool:
+    """Whether a request of this size uses the fast construction (see _FAST_ABOVE)."""
+    return int(triangles) > _FAST_ABOVE
 
 
 def _check_count(name: str, triangles: int) -> int:
@@ -934,6 +953,332 @@ def _points_for_edge(area: float, edge: float) -> int:
 
 def _uniform_count(length: float, h: float, minimum: int = 3) -> int:
     return max(minimum, int(round(length / h)))
+
+
+# --------------------------------------------------------------------------------------------
+# The fast construction for large meshes (above _FAST_ABOVE triangles)
+# --------------------------------------------------------------------------------------------
+
+# Requests above this many triangles use the Poisson-disk construction below instead of
+# remesh_botsch (which takes minutes from ~100k triangles and ~11 minutes at 1M). Every size in
+# use below it (the defaults, the presets' 72,202, the bench's 79,202) keeps its exact mesh.
+_FAST_ABOVE = 80_000
+# Cache key version of the fast construction (bump when it changes).
+_FAST_VERSION = 1
+# Random sequential adsorption (a maximal Poisson-disk sampling in random order) jams at a disk
+# packing fraction of 0.547: n points of exclusion radius r cover n * pi r^2 / 4 = 0.547 * area.
+_RSA_PACKING = 0.547
+# Smoothing passes (Delaunay flips + one ODT step each) of the fast construction: enough to
+# lift the minimum angle above 30°, few enough that the mesh stays unstructured.
+_FAST_SMOOTH = 4
+
+
+def _greedy_mis(n: int, pairs: np.ndarray, rng) -> np.ndarray:
+    """Indices of the greedy maximal independent set of a conflict graph, in a random priority
+    order (Luby's rounds with fixed priorities give exactly the sequential greedy result, i.e.
+    random sequential adsorption among the candidates), vectorised."""
+    pri = rng.permutation(n)
+    alive = np.ones(n, dtype=bool)
+    chosen = np.zeros(n, dtype=bool)
+    i = np.concatenate([pairs[:, 0], pairs[:, 1]]).astype(np.int64)
+    j = np.concatenate([pairs[:, 1], pairs[:, 0]]).astype(np.int64)
+    while True:
+        live = alive[i] & alive[j]
+        i, j = i[live], j[live]
+        beaten = np.zeros(n, dtype=bool)
+        beaten[i[pri[j] < pri[i]]] = True
+        win = alive & ~beaten
+        if not win.any():
+            break
+        chosen |= win
+        alive &= ~win
+        alive[j[win[i]]] = False
+        if not alive.any():
+            break
+    return np.nonzero(chosen)[0]
+
+
+def _poisson_disk(sample: Callable, r: float, fixed_X: np.ndarray, count: int, rng, rounds: int = 10):
+    """Maximal Poisson-disk points (no two closer than ``r`` in the embedding, none within ``r``
+    of ``fixed_X``), about ``count`` of them, by rounds of dart throwing: each round throws
+    uniform candidates, drops those within ``r`` of the points so far and keeps a greedy maximal
+    independent set of the rest. When the rounds are done and points are still missing, further
+    rounds at a radius shrinking by 4% fill the largest gaps; the result is cut to exactly
+    ``count`` points (a random subset of the last round's, or of all when there are too many).
+
+    ``sample(k)`` returns (U, X): k candidates uniform by area, as parameters U and embedding
+    coordinates X. Returns (U, X) of the chosen points.
+    """
+    from scipy.spatial import cKDTree
+
+    dim_u = None
+    Us: list[np.ndarray] = []
+    Xs: list[np.ndarray] = []
+    have = 0
+    block = fixed_X
+    rad = r
+    for k in range(rounds + 40):
+        if k >= rounds:
+            if have >= count:
+                break
+            rad *= 0.96
+        U, X = sample(max(2 * count, 1000) if k < rounds else max(4 * (count - have), 1000))
+        dim_u = U.shape[1]
+        if len(block):
+            d, _ = cKDTree(block).query(X, distance_upper_bound=rad)
+            keep = ~(d < rad)
+            U, X = U[keep], X[keep]
+        if len(X) == 0:
+            continue
+        pairs = cKDTree(X).query_pairs(rad, output_type="ndarray")
+        sel = _greedy_mis(len(X), pairs, rng)
+        if k >= rounds and have + len(sel) > count:
+            sel = rng.choice(sel, count - have, replace=False)
+            sel.sort()
+        Us.append(U[sel])
+        Xs.append(X[sel])
+        have += len(sel)
+        block = np.vstack([block, X[sel]]) if len(block) else X[sel]
+    U = np.concatenate(Us) if Us else np.zeros((0, dim_u or 2))
+    X = np.concatenate(Xs) if Xs else np.zeros((0, fixed_X.shape[1]))
+    if len(X) > count:  # the first rounds overshot: drop random points
+        keep = np.sort(rng.choice(len(X), count, replace=False))
+        U, X = U[keep], X[keep]
+    return U, X
+
+
+def _pd_radius(area: float, points: int) -> float:
+    """Exclusion radius at which a maximal Poisson-disk sampling of ``area`` has ``points``."""
+    return math.sqrt(4.0 * _RSA_PACKING * area / (math.pi * max(points, 1)))
+
+
+def _fast_finish(V, F, surface: _Surface, fixed: np.ndarray, target: int, name: str):
+    """Orientation, exact count check, then flips + ODT passes (boundary fixed)."""
+    fn = np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]])
+    if np.einsum("ij,ij->i", fn, surface.normal(V[F].mean(axis=1))).sum() < 0:
+        F = F[:, [0, 2, 1]]
+    if len(F) != target:
+        raise RuntimeError(f"builtin:{name}: fast construction made {len(F)} triangles, expected {target}")
+    movable = ~fixed
+    for _ in range(_FAST_SMOOTH):
+        F = _fast_flips(V, F, surface.normal, 3)
+        V = _odt_step(V, F, surface, movable)
+    F = _fast_flips(V, F, surface.normal)
+    # the few triangles still below 30° (where the sampling left a gap or a cluster): collapse
+    # their shortest edge, restore the count by centroid splits, smooth again
+    for _ in range(3):
+        V, F, fixed, collapsed = _collapse_bad(V, F, fixed, surface, _COLLAPSE_BELOW)
+        if collapsed == 0:
+            break
+        n0 = len(V)
+        V, F = _split_largest(V, F, surface, (target - len(F)) // 2)
+        fixed = np.concatenate([fixed, np.zeros(len(V) - n0, dtype=bool)])
+        for _ in range(2):
+            F = _fast_flips(V, F, surface.normal)
+            V = _odt_step(V, F, surface, ~fixed)
+        F = _fast_flips(V, F, surface.normal)
+    return V, F
+
+
+def _periodic_band_delaunay(P2: np.ndarray, period_x: float, period_y: float | None, band_x: float,
+                            band_y: float = 0.0) -> np.ndarray:
+    """:func:`_periodic_delaunay` with copies only of the points within a band of the seams
+    (wide enough to hold every triangle that crosses a seam), not of the whole domain."""
+    n = len(P2)
+    tiles = [P2]
+    ids = [np.arange(n)]
+    sx_list = (-1, 0, 1)
+    sy_list = (-1, 0, 1) if period_y is not None else (0,)
+    for sx in sx_list:
+        for sy in sy_list:
+            if sx == 0 and sy == 0:
+                continue
+            Q = P2 + np.array([sx * period_x, sy * (period_y or 0.0)])
+            ok = np.ones(n, dtype=bool)
+            if sx:
+                ok &= (Q[:, 0] > -band_x) & (Q[:, 0] < period_x + band_x)
+            if sy:
+                ok &= (Q[:, 1] > -band_y) & (Q[:, 1] < period_y + band_y)
+            tiles.append(Q[ok])
+            ids.append(np.nonzero(ok)[0])
+    Q = np.concatenate(tiles)
+    ids = np.concatenate(ids)
+    T = _delaunay_ccw(Q)
+    cen = Q[T].mean(axis=1)
+    keep = (cen[:, 0] >= 0.0) & (cen[:, 0] < period_x)
+    if period_y is not None:
+        keep &= (cen[:, 1] >= 0.0) & (cen[:, 1] < period_y)
+    return ids[T[keep]]
+
+
+def _fast_planar(outline: np.ndarray, area: float, target: int, seed: int, inside: Callable, name: str):
+    rng = np.random.default_rng(seed)
+    B = len(outline)
+    n_in = (target + B + 2) // 2 - B  # faces = 2V - B - 2
+    r = _pd_radius(area, int(0.97 * n_in))
+
+    def sample(k):
+        P = rng.uniform(-1.0, 1.0, size=(k, 2))
+        P = P[inside(P)]
+        return P, P
+
+    inner, _ = _poisson_disk(sample, r, outline, n_in, rng)
+    P2 = np.vstack([outline, inner])
+    F = _delaunay_ccw(P2)
+    V = np.c_[P2, np.zeros(len(P2))]
+    fixed = np.zeros(len(V), dtype=bool)
+    fixed[:B] = True
+    return _fast_finish(V, F, _PlaneZ(), fixed, target, name)
+
+
+def _fast_flips(V, F, normal_of: Callable, max_rounds: int = 30):
+    """Lawson's Delaunay flips for the fast construction: the rounds of :func:`_flip_round`
+    (independent set by faces, no duplicate edge, no fold), with the twins found by one sort of
+    the undirected edge keys (no per-half-edge search), which is what makes it fast at 1M."""
+    n = len(V)
+    for _ in range(max_rounds):
+        m = len(F)
+        a_all = F.T.ravel()  # half-edge (face f, corner k): F[f, k+1] -> F[f, k+2]
+        A = np.concatenate([F[:, 1], F[:, 2], F[:, 0]])
+        Bv = np.concatenate([F[:, 2], F[:, 0], F[:, 1]])
+        ukey = np.minimum(A, Bv) * n + np.maximum(A, Bv)
+        order = np.argsort(ukey)
+        sk = ukey[order]
+        twin = np.nonzero(sk[1:] == sk[:-1])[0]
+        h1, h2 = order[twin], order[twin + 1]
+        f, k = h1 % m, h1 // m
+        g, l = h2 % m, h2 // m
+        c, d = a_all[h1], a_all[h2]
+        a, b = A[h1], Bv[h1]
+        # locally Delaunay unless cot(angle at c) + cot(angle at d) < 0
+        u1, w1 = V[a] - V[c], V[b] - V[c]
+        u2, w2 = V[a] - V[d], V[b] - V[d]
+        cot1 = np.einsum("ij,ij->i", u1, w1) / np.linalg.norm(np.cross(u1, w1), axis=1)
+        cot2 = np.einsum("ij,ij->i", u2, w2) / np.linalg.norm(np.cross(u2, w2), axis=1)
+        gain = -(cot1 + cot2)
+        cand = np.nonzero(gain > 1e-9)[0]
+        if len(cand) == 0:
+            break
+        ca, cb, cc_, cd = a[cand], b[cand], c[cand], d[cand]
+        n1 = np.cross(V[ca] - V[cc_], V[cd] - V[cc_])
+        n2 = np.cross(V[cb] - V[cd], V[cc_] - V[cd])
+        ref = normal_of((V[cc_] + V[cd] + V[ca] + V[cb]) / 4.0)
+        ok = (np.einsum("ij,ij->i", n1, ref) > 0) & (np.einsum("ij,ij->i", n2, ref) > 0)
+        ok &= ~_contains(sk, np.minimum(cc_, cd) * n + np.maximum(cc_, cd))
+        cand = cand[ok]
+        if len(cand) == 0:
+            break
+        pri = gain[cand] + 1e-12 * np.arange(len(cand)) / len(cand)
+        best = np.full(m, -np.inf)
+        np.maximum.at(best, f[cand], pri)
+        np.maximum.at(best, g[cand], pri)
+        cand = cand[(best[f[cand]] == pri) & (best[g[cand]] == pri)]
+        key = np.minimum(c[cand], d[cand]) * n + np.maximum(c[cand], d[cand])
+        _, first = np.unique(key, return_index=True)
+        cand = cand[np.sort(first)]
+        F = F.copy()
+        F[f[cand]] = np.stack([c[cand], a[cand], d[cand]], axis=1)
+        F[g[cand]] = np.stack([d[cand], b[cand], c[cand]], axis=1)
+    return F
+
+
+def _fast_sphere(target: int, seed: int):
+    from scipy.spatial import ConvexHull
+
+    rng = np.random.default_rng(seed)
+    n = (target + 4) // 2  # closed genus 0: faces = 2V - 4
+    r = _pd_radius(4 * math.pi, int(0.97 * n))
+
+    def sample(k):
+        X = rng.normal(size=(k, 3))
+        X /= np.linalg.norm(X, axis=1, keepdims=True)
+        return X, X
+
+    _, X = _poisson_disk(sample, r, np.zeros((0, 3)), n, rng)
+    F = ConvexHull(X).simplices.astype(np.int64)
+    fn = np.cross(X[F[:, 1]] - X[F[:, 0]], X[F[:, 2]] - X[F[:, 0]])
+    flip = np.einsum("ij,ij->i", fn, X[F].mean(axis=1)) < 0
+    F[flip] = F[flip][:, [0, 2, 1]]
+    return _fast_finish(X, F, _Sphere(), np.zeros(len(X), dtype=bool), target, "sphere")
+
+
+def _fast_cylinder(target: int, seed: int, height: float, radius: float, nb: int):
+    rng = np.random.default_rng(seed)
+    circ = 2 * math.pi * radius
+    area = circ * height
+    n_in = (target + 2 * nb) // 2 - 2 * nb  # annulus: faces = 2V - B
+    r = _pd_radius(area, int(0.97 * n_in))
+    s = circ * np.arange(nb) / nb
+    rims = np.concatenate([np.c_[s, np.full(nb, -height / 2)], np.c_[s, np.full(nb, height / 2)]])
+
+    def lift(P2):
+        th = P2[:, 0] / radius
+        return np.c_[radius * np.cos(th), radius * np.sin(th), P2[:, 1]]
+
+    def sample(k):
+        P2 = np.c_[rng.uniform(0, circ, k), rng.uniform(-height / 2, height / 2, k)]
+        return P2, lift(P2)
+
+    U, X = _poisson_disk(sample, r, lift(rims), n_in, rng)
+    P2 = np.vstack([rims, U])
+    F = _periodic_band_delaunay(P2, circ, None, 8 * r)
+    fixed = np.zeros(len(P2), dtype=bool)
+    fixed[: 2 * nb] = True
+    return _fast_finish(lift(P2), F, _Cylinder(radius), fixed, target, "cylinder")
+
+
+def _fast_torus(target: int, seed: int, R: float, r: float):
+    """Sampled on the surface; triangulated in conformal coordinates (u, w), dw = r dv / (R +
+    r cos v), where the metric is (R + r cos v)^2 (du^2 + dw^2), so Delaunay there is nearly
+    Delaunay on the torus (the flips finish it)."""
+    rng = np.random.default_rng(seed)
+    n = target // 2  # closed genus 1: faces = 2V
+    area = 4 * math.pi**2 * R * r
+    rad = _pd_radius(area, int(0.97 * n))
+    vt = np.linspace(0.0, 2 * math.pi, 20001)
+    gw = r / (R + r * np.cos(vt))
+    wt = np.concatenate([[0.0], np.cumsum(0.5 * (gw[1:] + gw[:-1]) * np.diff(vt))])
+
+    def sample(k):
+        u = rng.uniform(0, 2 * math.pi, k)
+        v = rng.uniform(0, 2 * math.pi, 2 * k)
+        v = v[rng.uniform(0, R + r, 2 * k) < R + r * np.cos(v)]
+        u = u[: len(v)]
+        v = v[: len(u)]
+        rho = R + r * np.cos(v)
+        return np.c_[u, np.interp(v, vt, wt)], np.c_[rho * np.cos(u), rho * np.sin(u), r * np.sin(v)]
+
+    U, X = _poisson_disk(sample, rad, np.zeros((0, 3)), n, rng)
+    band = 8 * rad / (R - r)
+    F = _periodic_band_delaunay(U, 2 * math.pi, float(wt[-1]), band, band)
+    return _fast_finish(X, F, _Torus(R, r), np.zeros(len(X), dtype=bool), target, "torus")
+
+
+def _fast_revolution(surface, r, z, rho, cdf, nb: int, target: int, seed: int, name: str):
+    """Sampled on the surface, triangulated in the conformal plane of _revolution_build."""
+    rng = np.random.default_rng(seed)
+    s = surface.s
+    area = float(np.sum(np.pi * (r[1:] + r[:-1]) * np.diff(s)))
+    n_in = (target + nb + 2) // 2 - nb
+    rad = _pd_radius(area, int(0.97 * n_in))
+    tb = 2 * math.pi * np.arange(nb) / nb
+    rim_X = np.c_[r[-1] * np.cos(tb), r[-1] * np.sin(tb), np.full(nb, z[-1])]
+    rim_U = np.c_[rho[-1] * np.cos(tb), rho[-1] * np.sin(tb)]
+
+    def sample(k):
+        S = np.interp(rng.uniform(0.0, 1.0, k), cdf, s)
+        TH = rng.uniform(0.0, 2 * math.pi, k)
+        RR, ZZ, RHO = np.interp(S, s, r), np.interp(S, s, z), np.interp(S, s, rho)
+        keep = S < s[-1]
+        U = np.c_[RHO * np.cos(TH), RHO * np.sin(TH)]
+        X = np.c_[RR * np.cos(TH), RR * np.sin(TH), ZZ]
+        return U[keep], X[keep]
+
+    U, X = _poisson_disk(sample, rad, rim_X, n_in, rng)
+    F = _delaunay_ccw(np.vstack([rim_U, U]))
+    fixed = np.zeros(nb + len(U), dtype=bool)
+    fixed[:nb] = True
+    return _fast_finish(np.vstack([rim_X, X]), F, surface, fixed, target, name)
 
 
 # --------------------------------------------------------------------------------------------
@@ -960,9 +1305,12 @@ def plane(triangles: int = 19602, seed: int = 0) -> Mesh:
         one = np.ones_like(t)
         # counter-clockwise, starting at each corner, so the four corners are vertices
         outline = np.concatenate([np.c_[t, -one], np.c_[one, t], np.c_[-t, one], np.c_[-one, -t]])
+        if _fast(triangles):
+            target = triangles - ((triangles - len(outline)) % 2)
+            return _fast_planar(outline, 4.0, target, seed, lambda P: np.all(np.abs(P) < 1.0, axis=1), "plane")
         return _planar_build(outline, h, triangles, seed, lambda P: np.all(np.abs(P) < 1 - 0.5 * h, axis=1))
 
-    return _check(_cached(spec, build), "plane", 1, 1, triangles)
+    return _check(_cached(spec, build, _fast(triangles)), "plane", 1, 1, triangles)
 
 
 def _planar_build(outline, h, triangles, seed, inside):
@@ -995,9 +1343,11 @@ def disk(triangles: int = 12000, seed: int = 0) -> Mesh:
             nb += 1  # a boundary with the request's parity makes the exact count reachable
         th = 2 * math.pi * np.arange(nb) / nb
         outline = np.c_[np.cos(th), np.sin(th)]
+        if _fast(triangles):
+            return _fast_planar(outline, math.pi, triangles, seed, lambda P: np.hypot(P[:, 0], P[:, 1]) < 1.0, "disk")
         return _planar_build(outline, h, triangles, seed, lambda P: np.hypot(P[:, 0], P[:, 1]) < 1 - 0.5 * h)
 
-    return _check(_cached(spec, build), "disk", 1, 1, triangles)
+    return _check(_cached(spec, build, _fast(triangles)), "disk", 1, 1, triangles)
 
 
 def sphere(triangles: int = 12000, seed: int = 0) -> Mesh:
@@ -1010,6 +1360,8 @@ def sphere(triangles: int = 12000, seed: int = 0) -> Mesh:
 
     def build():
         target = triangles - triangles % 2  # closed genus 0: faces = 2V - 4
+        if _fast(triangles):
+            return _fast_sphere(target, seed)
         h = _target_edge(4 * math.pi, target)
         rng = np.random.default_rng(seed)
         n0 = max(50, int(0.15 * (target + 4) / 2))
@@ -1021,7 +1373,7 @@ def sphere(triangles: int = 12000, seed: int = 0) -> Mesh:
         F0[flip] = F0[flip][:, [0, 2, 1]]
         return _build(P, F0, _Sphere(), h, target)
 
-    return _check(_cached(spec, build), "sphere", 2, 0, triangles)
+    return _check(_cached(spec, build, _fast(triangles)), "sphere", 2, 0, triangles)
 
 
 def cylinder(triangles: int = 12000, seed: int = 0, height: float = 2.0, radius: float = 0.5) -> Mesh:
@@ -1043,6 +1395,8 @@ def cylinder(triangles: int = 12000, seed: int = 0, height: float = 2.0, radius:
         h = _target_edge(area, target)
         circ = 2 * math.pi * radius
         nb = _uniform_count(circ, h, 6)
+        if _fast(triangles):
+            return _fast_cylinder(target, seed, height, radius, nb)
         rng = np.random.default_rng(seed)
         s = circ * np.arange(nb) / nb
         rims = np.concatenate([np.c_[s, np.full(nb, -height / 2)], np.c_[s, np.full(nb, height / 2)]])
@@ -1054,7 +1408,7 @@ def cylinder(triangles: int = 12000, seed: int = 0, height: float = 2.0, radius:
         V0 = np.c_[radius * np.cos(th), radius * np.sin(th), P2[:, 1]]
         return _build(V0, F0, _Cylinder(radius), h, target)
 
-    return _check(_cached(spec, build), "cylinder", 0, 2, triangles)
+    return _check(_cached(spec, build, _fast(triangles)), "cylinder", 0, 2, triangles)
 
 
 def torus(triangles: int = 16000, seed: int = 0, R: float = 1.0, r: float = 0.4) -> Mesh:
@@ -1071,6 +1425,8 @@ def torus(triangles: int = 16000, seed: int = 0, R: float = 1.0, r: float = 0.4)
         target = triangles - triangles % 2  # closed genus 1: faces = 2V
         area = 4 * math.pi**2 * R * r
         h = _target_edge(area, target)
+        if _fast(triangles):
+            return _fast_torus(target, seed, R, r)
         rng = np.random.default_rng(seed)
         n0 = max(int(0.15 * target / 2), _points_for_edge(area, 0.5 * r))
         # area-uniform samples: density along the tube angle v is proportional to R + r cos v
@@ -1087,7 +1443,7 @@ def torus(triangles: int = 16000, seed: int = 0, R: float = 1.0, r: float = 0.4)
         V0 = np.c_[rho * np.cos(u), rho * np.sin(u), r * np.sin(v)]
         return _build(V0, F0, _Torus(R, r), h, target)
 
-    return _check(_cached(spec, build), "torus", 0, 0, triangles)
+    return _check(_cached(spec, build, _fast(triangles)), "torus", 0, 0, triangles)
 
 
 def vase(triangles: int = 16000, seed: int = 0) -> Mesh:
@@ -1108,9 +1464,9 @@ def vase(triangles: int = 16000, seed: int = 0) -> Mesh:
         rw = PchipInterpolator(zk, rk)(zw)
         pts = np.vstack([np.c_[np.linspace(0.0, 0.45, 50)[:-1], np.zeros(49)], np.c_[rw, zw]])
         r, z = _smooth_profile(pts, 0.06)
-        return _revolution_build(r, z, +1, triangles, seed)
+        return _revolution_build(r, z, +1, triangles, seed, "vase")
 
-    return _check(_cached(spec, build), "vase", 1, 1, triangles)
+    return _check(_cached(spec, build, _fast(triangles)), "vase", 1, 1, triangles)
 
 
 def teacup(triangles: int = 24000, seed: int = 0) -> Mesh:
@@ -1140,9 +1496,9 @@ def teacup(triangles: int = 24000, seed: int = 0) -> Mesh:
         foot = np.c_[np.linspace(ro[-1], 0.42, 10)[1:], np.linspace(0.12, 0.03, 10)[1:]]
         outer = np.vstack([np.c_[ro, zo], foot, [[0.4, 0.0]]])
         r, z = _smooth_profile(np.vstack([inner, lip, outer]), 0.025)
-        return _revolution_build(r, z, -1, triangles, seed)
+        return _revolution_build(r, z, -1, triangles, seed, "teacup")
 
-    return _check(_cached(spec, build), "teacup", 1, 1, triangles)
+    return _check(_cached(spec, build, _fast(triangles)), "teacup", 1, 1, triangles)
 
 
 def grid48(n: int = 99) -> Mesh:
