@@ -39,7 +39,8 @@ _MUD_ETA = 18  # the mud preset's η on its 19,602-triangle plane
 
 
 def _data(name: str) -> Path:
-    return Path(__file__).resolve().parents[2].parent / "shared" / "data" / name
+    """A file of the project's shared test data (../shared/data beside the repository)."""
+    return Path(__file__).resolve().parents[3].parent / "shared" / "data" / name
 
 
 @dataclass
@@ -53,6 +54,11 @@ class Scene:
     direction: tuple | None = None
     notes: str = ""
     extra: dict[str, Any] = field(default_factory=dict)
+    #: "thesis": the engine on this mesh with these counts; "spacing": the preset as a material
+    #: (sized by its spacing, finished as the preset says: the scale suite, docs/scale.md)
+    units: str = "thesis"
+    spacing: float | None = None
+    group: str = "performance"
 
 
 def _mud(name: str, triangles: int, quick: bool) -> Scene:
@@ -64,8 +70,7 @@ def _mud(name: str, triangles: int, quick: bool) -> Scene:
 
 
 def scenes() -> list[Scene]:
-    bunny = _data("bunny-56k.obj")
-    glaze_mesh = str(bunny) if bunny.exists() else "builtin:sphere?triangles=56172"
+    glaze_mesh = str(_data("bunny-56k.obj"))  # a missing file fails the scene (run_scene), no stand-in
     return [
         _mud("mud-19602", 19602, True),
         _mud("mud-100k", 100000, True),
@@ -80,7 +85,23 @@ def scenes() -> list[Scene]:
                "relax_steps": 3, "relax_rate": 0.05, "propagation": 0.85, "stress_noise": 0.03},
               True, direction=((1.0, 0.0, 0.0), 0.6), notes="stress across the grain (x), cracks along y (Fig. 4.5), η 15"),
         _mud("mud-1m", 1_000_000, False),
-    ]
+    ] + scale_scenes()
+
+
+def scale_scenes() -> list[Scene]:
+    """The scale suite (`crackle bench --scale`): the same material at every tessellation."""
+    out = []
+    for n, label in ((5000, "5k"), (20000, "20k"), (80000, "80k"), (320000, "320k"), (1_000_000, "1m")):
+        out.append(Scene(f"scale-mud-{label}", f"builtin:plane?triangles={n}", "mud", {}, False,
+                         units="spacing", group="scale", notes="mud preset, default spacing"))
+    for sp in (0.08, 0.16):
+        out.append(Scene(f"scale-mud-80k-spacing-{sp}", "builtin:plane?triangles=80000", "mud", {}, False,
+                         units="spacing", spacing=sp, group="scale", notes=f"mud preset, spacing {sp}"))
+    for name in ("bunny-4k", "bunny-56k"):
+        path = _data(f"{name}.obj")
+        out.append(Scene(f"scale-glaze-{name}", str(path), "glaze", {}, False, units="spacing", group="scale",
+                         notes="glaze preset, default spacing"))
+    return out
 
 
 def run_scene(scene: Scene) -> dict[str, Any]:
@@ -94,10 +115,15 @@ def run_scene(scene: Scene) -> dict[str, Any]:
 
     base_rss = _peak_rss()
     t0 = time.perf_counter()
+    if not scene.mesh.startswith("builtin:") and not Path(scene.mesh).exists():
+        raise FileNotFoundError(f"scene {scene.name} needs {scene.mesh}, which is missing")
     mesh = meshes.from_spec(scene.mesh) if scene.mesh.startswith("builtin:") else load(scene.mesh)
     t_mesh = time.perf_counter() - t0
     cfg = presets.load(scene.preset)
     cfg["params"].update(scene.params)
+    cfg["units"] = scene.units
+    if scene.spacing is not None:
+        cfg["spacing"] = scene.spacing
     if scene.extra.get("free"):
         cfg["fixed"] = []
     t1 = time.perf_counter()
@@ -109,9 +135,11 @@ def run_scene(scene: Scene) -> dict[str, Any]:
         t[:, [0, 1, 2, 3, 4, 5]] = amount * np.array([d[0] * d[0], d[0] * d[1], d[0] * d[2], d[1] * d[1], d[1] * d[2], d[2] * d[2]])
         sim._sim.add_stress(t)
     sim.run(progress=False)
+    if scene.units == "spacing" and cfg.get("finish"):
+        sim.finish()
+    res = sim.result()  # (the carry onto a finer mesh is part of simulating the final)
     t_sim = time.perf_counter() - t1
     peak_sim = _peak_rss()
-    res = sim.result()
     t2 = time.perf_counter()
     with tempfile.TemporaryDirectory() as tmp:
         res.save(tmp)
@@ -119,7 +147,7 @@ def run_scene(scene: Scene) -> dict[str, Any]:
     peak = _peak_rss()
     core = res["seconds"]
     counts = res["counts"]
-    sim_seconds = core["setup"] + core["relax"] + core["separation"] + core["crack"]
+    sim_seconds = core["setup"] + core["relax"] + core["separation"] + core["crack"] + core.get("carry", 0.0)
     tri_steps = counts["relax_tri_steps"]
     work = _work(res)
     return {
@@ -144,6 +172,8 @@ def run_scene(scene: Scene) -> dict[str, Any]:
         "peak_bytes": peak,
         "peak_bytes_simulation": peak_sim,
         "peak_bytes_per_triangle": (peak - base_rss) / counts["triangles_in"],
+        "simulation_seconds": sim_seconds,
+        "pattern": res.get("pattern"),
         **work,
     }
 
@@ -168,9 +198,15 @@ def _work(res) -> dict[str, Any]:
         from crackle.analysis.network import analyze_network
 
         s = analyze_network(res)
-        cells = s.get("cells", {}).get("count")
+        cells = (s.get("cells") or {}).get("count")
+        j = s["junctions"]
+        ends = j["free_ends"] + j["border"]
         return {"t_fraction": s["fractions"]["T"],
-                "cells_per_area": (cells / res["area"]) if cells is not None else None}
+                "cells_per_area": (cells / res["area"]) if cells is not None else None,
+                "corners_per_cell": (s.get("cells") or {}).get("corners_mean"),
+                "spacing": s["spacing_mean"],
+                # free ends, border ends included, of the crack nodes of degree ≠ 2
+                "free_end_share": ends / max(1, ends + j["T"] + j["Y"] + j["X"])}
     except Exception as exc:  # the statistics are context, not the benchmark
         return {"t_fraction": None, "cells_per_area": None, "work_error": str(exc)}
 
@@ -181,14 +217,17 @@ def bandwidth_gbs() -> float:
     return _core.triad_bandwidth(1 << 24, 5, 0)  # 3 × 128 MiB: far beyond any cache
 
 
-def run_suite(quick: bool = False, names: list[str] | None = None, echo=print) -> dict[str, Any]:
+def run_suite(quick: bool = False, names: list[str] | None = None, echo=print, group: str = "performance") -> dict[str, Any]:
     from crackle import _core
 
     bw = bandwidth_gbs()
     echo(f"memory bandwidth (triad, all cores): {bw:.2f} GB/s")
     out = {"bandwidth_gbs": bw, "relax_bytes_per_tri_step": _core.RELAX_BYTES_PER_TRI_STEP, "scenes": []}
     for sc in scenes():
-        if (quick and not sc.quick) or (names and sc.name not in names):
+        if names:
+            if sc.name not in names:
+                continue
+        elif sc.group != group or (quick and not sc.quick):
             continue
         echo(f"running {sc.name} ({sc.notes}) ...")
         with tempfile.NamedTemporaryFile("r", suffix=".json", delete=False) as tf:
@@ -207,6 +246,8 @@ def run_suite(quick: bool = False, names: list[str] | None = None, echo=print) -
             r["relax_bandwidth_ratio"] = None
         r["goals"] = _goal_check(sc.name, r)
         out["scenes"].append(r)
+        if sc.group == "scale":
+            out["scale_goals"] = scale_goals(out["scenes"])
         echo(f"  {sc.name}: {r['seconds']['total']:.2f} s, {r['crack_events']} events")
     return out
 
@@ -223,6 +264,49 @@ def _goal_check(name: str, r: dict) -> dict[str, Any]:
         checks["relax_bandwidth_ratio"] = {"goal": BANDWIDTH_GOAL, "value": r["relax_bandwidth_ratio"],
                                            "met": r["relax_bandwidth_ratio"] >= BANDWIDTH_GOAL}
     return checks
+
+
+def scale_goals(rows: list[dict]) -> dict[str, Any]:
+    """The scale issue's targets over the scale scenes run so far (docs/scale.md)."""
+    by = {r["name"]: r for r in rows}
+    goals: dict[str, Any] = {}
+
+    def check(key, value, ok):
+        goals[key] = {"value": value, "met": bool(ok)}
+
+    muds = [by[f"scale-mud-{k}"] for k in ("5k", "20k", "80k", "320k") if f"scale-mud-{k}" in by]
+    if len(muds) >= 2:
+        sp = [r["spacing"] for r in muds]
+        req = [r["pattern"]["spacing"]["requested"] if isinstance(r["pattern"].get("spacing"), dict)
+               else r["pattern"]["spacing"] for r in muds]
+        check("mud spacing max/min ≤ 1.3", max(sp) / min(sp), max(sp) / min(sp) <= 1.3)
+        err = max(abs(a / b - 1) for a, b in zip(sp, req))
+        check("mud spacing within 15% of requested", err, err <= 0.15)
+        cells = [r["cells_per_area"] for r in muds if r["cells_per_area"]]
+        if cells:
+            check("mud cells/area max/min ≤ 1.35", max(cells) / min(cells), max(cells) / min(cells) <= 1.35)
+        check("mud T ≥ 0.8", min(r["t_fraction"] for r in muds), min(r["t_fraction"] for r in muds) >= 0.8)
+        cc = [r["corners_per_cell"] for r in muds]
+        check("mud corners 3.6-4.8", cc, all(3.6 <= c <= 4.8 for c in cc))
+        fe = max(r["free_end_share"] for r in muds)
+        check("mud free ends ≤ 35%", fe, fe <= 0.35)
+    if "scale-mud-20k" in by and "scale-mud-320k" in by:
+        ratio = by["scale-mud-320k"]["simulation_seconds"] / by["scale-mud-20k"]["simulation_seconds"]
+        check("320k / 20k simulation seconds ≤ 24", ratio, ratio <= 24)
+    if "scale-mud-1m" in by:
+        r = by["scale-mud-1m"]
+        total = r["seconds"]["mesh"] + r["seconds"]["total"]
+        check("1M mud ≤ 60 s with mesh generation", total, total <= 60)
+        check("1M mud ≤ 2 GB", r["peak_bytes"], r["peak_bytes"] <= 2e9)
+    for sp in (0.08, 0.16):
+        r = by.get(f"scale-mud-80k-spacing-{sp}")
+        if r:
+            check(f"spacing {sp} within 15%", r["spacing"], abs(r["spacing"] / sp - 1) <= 0.15)
+    g = [by[k] for k in ("scale-glaze-bunny-4k", "scale-glaze-bunny-56k") if k in by]
+    if len(g) == 2:  # the two files are the same object at different scales: compare to √area
+        rel = [r["spacing"] / r["pattern"]["area"] ** 0.5 for r in g]
+        check("glaze bunny 4k/56k spacing within 1.3×", max(rel) / min(rel), max(rel) / min(rel) <= 1.3)
+    return goals
 
 
 def table(report: dict[str, Any]):
