@@ -8,7 +8,10 @@ import crackle
 from crackle.mesh import meshes
 from crackle.config import presets
 
+from conftest import needs_core
 from netstats import measures
+
+pytestmark = needs_core
 
 
 @pytest.fixture(scope="module")

@@ -16,6 +16,7 @@ import trimesh
 from PIL import Image
 
 from crackle.base.errors import CrackleError
+from conftest import needs_core
 from crackle.outputs import crackmap
 
 
@@ -168,6 +169,7 @@ def test_params_toml_round_trips_exactly():
     assert text == crackle.outputs.records.params_toml(dict(CONFIG), seed=42, mesh="builtin:plane?triangles=2000&seed=0", scale=1.25)
 
 
+@needs_core
 def test_save_writes_the_whole_folder(tmp_path):
     r = synthetic_result()
     paths = crackle.outputs.folder.save(tmp_path / "out", r, CONFIG, 5, "builtin:x", {"mesh": 0.5, "setup": 0.1, "total": 1.0})

@@ -11,18 +11,21 @@ import pytest
 import trimesh
 
 import crackle
+from conftest import needs_core
 from crackle.base.errors import CrackleError
 from crackle.mesh import meshes
 from crackle.mesh import repair
-from crackle._core import check_mesh
 
 DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data"
 FILES = sorted(p for p in DATA.glob("*") if p.suffix.lower() in crackle.mesh.read.MESH_SUFFIXES) if DATA.is_dir() else []
 
 
+@needs_core
 @pytest.mark.skipif(not FILES, reason="../shared/data not present")
 @pytest.mark.parametrize("path", FILES, ids=lambda p: p.name)
 def test_every_shared_mesh_loads_after_repair_or_says_why(path):
+    from crackle._core import check_mesh
+
     try:
         m = crackle.load(path)
     except CrackleError as exc:  # a refusal must name the problem and the file
@@ -47,7 +50,10 @@ def _obj(path, V, F):
     return path
 
 
+@needs_core
 def test_repairs_are_made_and_reported(tmp_path):
+    from crackle._core import check_mesh
+
     ico = trimesh.creation.icosphere(2)
     V, F = np.asarray(ico.vertices), np.asarray(ico.faces)
     bad = F.copy()
@@ -67,7 +73,10 @@ def test_repairs_are_made_and_reported(tmp_path):
     assert notes == ["dropped 1 vertex no face uses"]
 
 
+@needs_core
 def test_a_pinched_vertex_is_split_and_the_core_accepts_it(tmp_path):
+    from crackle._core import check_mesh
+
     # two cones (closed fans) sharing their apex
     ring = [(math.cos(t), math.sin(t), 0.0) for t in np.linspace(0, 2 * math.pi, 7)[:-1]]
     V = [(0.0, 0.0, 0.0)] + [(x, y, 1.0) for x, y, _ in ring] + [(x, y, -1.0) for x, y, _ in ring]
@@ -115,6 +124,7 @@ def test_regular_meshes_warn_and_irregular_ones_do_not(tmp_path):
     assert repair.regularity_warning(ico.vertices, ico.faces) is not None
 
 
+@needs_core
 def test_remesh_breaks_regularity_and_passes_validate(tmp_path):
     g = meshes.grid48(30)
     path = _obj(tmp_path / "grid.obj", g.vertices, g.faces)
@@ -144,6 +154,7 @@ def test_remesh_carries_texture_coordinates(tmp_path):
     assert np.allclose(m.corner_uv, expect, atol=1e-6)
 
 
+@needs_core
 def test_cli_remesh_option_and_clean_errors(tmp_path):
     from typer.testing import CliRunner
 

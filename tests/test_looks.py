@@ -14,7 +14,10 @@ from crackle.config import params
 from crackle.config import presets
 
 from lookstats import length_by, node_degrees, pieces, radial_cos, weighted_abs_cos
+from conftest import needs_core
 from netstats import chains
+
+pytestmark = needs_core
 
 
 def run(name, *sets, seed=0):

@@ -15,12 +15,13 @@ import numpy as np
 import pytest
 import trimesh
 
+import crackle
+from conftest import needs_core
+from crackle.cli.app import app
 from crackle.outputs import export
 from crackle.outputs import post
 
-core = pytest.importorskip("crackle._core")
-import crackle  # noqa: E402
-from crackle.cli.app import app  # noqa: E402
+pytestmark = needs_core
 
 SMALL = "builtin:plane?triangles=2000"
 FEW = {"iterations": 30, "cracks_per_iteration": 6, "toughness": 0.1, "initial_shrinkage": 0.5, "relax_rate": 0.05,
@@ -248,7 +249,6 @@ def test_run_curl_obj_frames_and_finish(tmp_path):
     extra = 1 if crackle.presets.load("mud").get("finish") else 0
     assert sorted(os.listdir(tmp_path / "frames")) == [f"frame_{k:04d}.png" for k in range(5 + extra)]
     assert invoke("run", SMALL, "--frames", "0", "--out", tmp_path / "x").exit_code == 2
-    if hasattr(core.Simulation, "finish"):
-        r = invoke("run", SMALL, "--set", "iterations=20", "--finish", "--out", tmp_path / "f")
-        assert r.exit_code == 0, r.output
-        assert json.loads((tmp_path / "f" / "cracks.json").read_text())["tips"] == []
+    r = invoke("run", SMALL, "--set", "iterations=20", "--finish", "--out", tmp_path / "f")
+    assert r.exit_code == 0, r.output
+    assert json.loads((tmp_path / "f" / "cracks.json").read_text())["tips"] == []

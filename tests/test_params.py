@@ -8,6 +8,7 @@ import math
 
 import pytest
 
+from conftest import needs_core
 from crackle.base.errors import CrackleError
 from crackle.config import params
 from crackle.config import presets
@@ -87,12 +88,14 @@ def test_unknown_key_far_from_everything_has_no_suggestion():
      ("cracks_per_iteration=2.5", ["cracks_per_iteration", "whole"]), ("toughness", ["KEY=VALUE"]),
      ("toughness.x=1", ["toughness", "sub-keys"]), ("seed=-3", ["seed", "non-negative"])],
 )
+@needs_core
 def test_bad_values_are_refused_naming_the_key(assignment, words):
     msg = error_of(params.apply_set, {}, assignment, SPECS)
     for w in words:
         assert w in msg
 
 
+@needs_core
 def test_resolution_order_preset_then_file_then_set(tmp_path):
     f = tmp_path / "p.toml"
     f.write_text('mesh = "builtin:disk"\nseed = 7\n[params]\ntoughness = 0.3\niterations = 50\n'
@@ -181,9 +184,12 @@ THESIS_NAMES = [
 
 @pytest.fixture
 def core():
-    return pytest.importorskip("crackle._core")
+    from crackle import _core
+
+    return _core
 
 
+@needs_core
 def test_core_specs_have_the_design_names_and_kinds(core):
     specs = core.param_specs()
     names = [s["name"] for s in specs]
@@ -196,6 +202,7 @@ def test_core_specs_have_the_design_names_and_kinds(core):
             assert s["default"] == int(s["default"])
 
 
+@needs_core
 def test_every_shipped_preset_resolves(core):
     assert "mud" in presets.names()
     for name in presets.names():
@@ -204,6 +211,7 @@ def test_every_shipped_preset_resolves(core):
         assert set(cfg["params"]) == {s["name"] for s in core.param_specs()}
 
 
+@needs_core
 def test_mud_preset_follows_fig_5_4(core):
     """Fig. 5.4: uniform shrinkage of the surface, α = 0.85, on a plane."""
     cfg = presets.load("mud")
@@ -214,6 +222,7 @@ def test_mud_preset_follows_fig_5_4(core):
     assert cfg["fixed"] == [{"where": "boundary"}]
 
 
+@needs_core
 def test_finish_is_a_recorded_boolean(core):
     assert params.resolve("mud")["finish"] is True  # Fig. 5.4 was finished (§6.4)
     assert "must be true or false" in error_of(params.check_config, {"finish": "yes"})

@@ -8,12 +8,14 @@ import numpy as np
 import pytest
 from PIL import Image, ImageDraw
 
-core = pytest.importorskip("crackle._core")
-import crackle  # noqa: E402
+import crackle
+from conftest import needs_core
 from crackle.outputs import crackmap
 from crackle.outputs import render
-from crackle.outputs import textures  # noqa: E402
-from crackle.cli.app import app  # noqa: E402
+from crackle.outputs import textures
+from crackle.cli.app import app
+
+pytestmark = needs_core
 
 SMALL = "builtin:plane?triangles=2000"
 FEW = {"iterations": 30, "cracks_per_iteration": 6, "toughness": 0.1, "initial_shrinkage": 0.5, "relax_rate": 0.05,

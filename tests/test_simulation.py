@@ -8,8 +8,9 @@ import pytest
 import crackle
 from crackle.base.errors import CrackleError
 from crackle.api.simulation import RESULT_KEYS
+from conftest import needs_core
 
-core = pytest.importorskip("crackle._core")
+pytestmark = needs_core
 
 SMALL = "builtin:plane?triangles=2000"
 FEW = {"iterations": 15, "cracks_per_iteration": 6, "toughness": 0.1, "initial_shrinkage": 0.5, "relax_rate": 0.05,
