@@ -48,13 +48,13 @@ MODULES = {
     "_core": "crackle._core",
 }
 
-__all__ = ["CrackleError", "Simulation", "Result", "load", "presets", "meshes", "params", "__version__"]
+__all__ = ["CrackleError", "Simulation", "Result", "preview", "load", "presets", "meshes", "params", "__version__"]
 
 
 def __getattr__(name):  # lazy: `import crackle` works before the Rust extension is built
     import importlib
 
-    if name in ("Simulation", "Result"):
+    if name in ("Simulation", "Result", "preview"):
         return getattr(importlib.import_module("crackle.api.simulation"), name)
     if name == "load":
         return importlib.import_module("crackle.mesh.read").load

@@ -278,3 +278,18 @@ class Simulation:
         out["seconds"] = dict(data.get("seconds", {}))
         out["stability_dt"] = data.get("stability_dt")
         return out
+
+
+def preview(mesh: Any, preset: str | Mapping[str, Any] = "mud", seed: int = 0, **params: Any) -> Result:
+    """The same material as a final run, simulated on crackle's own mesh of the surface at the
+    pattern's resolution and not carried onto ``mesh`` (docs/scale.md): quick to iterate on
+    seed, spacing and preset. ``preset``: a name or a configuration; ``params``: parameter
+    overrides and the top-level ``spacing`` / ``units``. Finishes as the preset says."""
+    config = _params.resolve(preset=preset) if isinstance(preset, str) else _params.simulation_params(preset)
+    top = {k: params.pop(k) for k in ("units",) + _params.SIZE_KEYS if k in params}
+    config = _params.finish(_params.merge(config, {**top, "params": _params.check_params(params, "preview")}))
+    sim = Simulation(mesh, config, seed=seed, preview=True)
+    sim.run(progress=False)
+    if config.get("finish"):
+        sim.finish()
+    return sim.result()
