@@ -2,6 +2,28 @@
 
 use crate::params::ParamError;
 use std::fmt;
+use std::sync::atomic::{AtomicBool, Ordering};
+
+/// Set from outside (the bindings, on Ctrl-C or SIGTERM) to stop a running computation: the
+/// core's long loops (relaxation steps, crack events, finishing rounds) poll it and return
+/// `Error::Interrupted` within one step.
+static STOP: AtomicBool = AtomicBool::new(false);
+
+/// Asks every running computation to stop (see `Error::Interrupted`).
+pub fn request_stop() {
+    STOP.store(true, Ordering::Relaxed);
+}
+
+/// Clears a stop request (before a new computation starts).
+pub fn clear_stop() {
+    STOP.store(false, Ordering::Relaxed);
+}
+
+/// Whether a stop was requested.
+#[inline]
+pub fn stop_requested() -> bool {
+    STOP.load(Ordering::Relaxed)
+}
 
 /// Errors in input meshes: each names the first offending element, the problem and a fix.
 #[derive(Clone, Debug, PartialEq)]
@@ -82,6 +104,8 @@ pub enum Error {
     Param(ParamError),
     Input(String),
     Numeric(String),
+    /// A stop was requested (`request_stop`) while the computation ran.
+    Interrupted,
 }
 
 impl fmt::Display for Error {
@@ -90,6 +114,7 @@ impl fmt::Display for Error {
             Error::Mesh(e) => write!(f, "bad mesh: {e}"),
             Error::Param(e) => write!(f, "{e}"),
             Error::Input(s) | Error::Numeric(s) => write!(f, "{s}"),
+            Error::Interrupted => write!(f, "interrupted"),
         }
     }
 }

@@ -155,6 +155,16 @@ fn edit_distance(a: &str, b: &str) -> usize {
     row[b.len()]
 }
 
+/// Upper bound of `iterations` (and `curl_iterations`).
+pub const MAX_ITERATIONS: u32 = 1_000_000;
+/// Upper bound of `relax_steps` (per iteration).
+pub const MAX_RELAX_STEPS: u32 = 100_000;
+/// Upper bound of `cracks_per_iteration`.
+pub const MAX_CRACKS_PER_ITERATION: u32 = 1_000_000;
+/// Upper bound of a stress amount (shrinkage and noise): far above physical settings, far
+/// below overflow in relaxation.
+pub const MAX_AMOUNT: f64 = 1e6;
+
 impl Params {
     /// Range checks across parameters: α outside [0, 1] (ρ then grows without bound, §5.1),
     /// Δt ≤ 0, negative amounts that must be non-negative.
@@ -200,6 +210,27 @@ impl Params {
         }
         if !(self.beta_clamp > 0.0) {
             return bad("beta_clamp", "(m) must be > 0");
+        }
+        // counts that make a run take days (or overflow a counter) are refused up front
+        for (n, v, max) in [
+            ("iterations", self.iterations, MAX_ITERATIONS),
+            ("relax_steps", self.relax_steps, MAX_RELAX_STEPS),
+            ("cracks_per_iteration", self.cracks_per_iteration, MAX_CRACKS_PER_ITERATION),
+            ("curl_iterations", self.curl_iterations, MAX_ITERATIONS),
+        ] {
+            if v > max {
+                return bad(n, &format!("must be at most {max}, got {v}"));
+            }
+        }
+        for (n, v) in [
+            ("initial_shrinkage", self.initial_shrinkage),
+            ("shrinkage_rate", self.shrinkage_rate),
+            ("shrinkage_noise", self.shrinkage_noise),
+            ("stress_noise", self.stress_noise),
+        ] {
+            if !(v.abs() <= MAX_AMOUNT) {
+                return bad(n, &format!("must be at most {MAX_AMOUNT:e} in size, got {v}"));
+            }
         }
         Ok(())
     }

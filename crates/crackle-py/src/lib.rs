@@ -26,12 +26,48 @@ fn crackle_err(class: &str, msg: String) -> PyErr {
     })
 }
 
+/// Runs `work` without the GIL on a helper thread while this (the calling, normally the
+/// main) thread checks Python's signals every 50 ms: Ctrl-C, or a SIGTERM handler that
+/// raises, asks the core to stop (`crackle_core::error::request_stop`) and the Python
+/// exception is returned once the work has stopped (within one relaxation step).
+fn interruptible<T: Send>(py: Python<'_>, work: impl FnOnce() -> T + Send) -> PyResult<T> {
+    use std::sync::mpsc;
+    use std::time::Duration;
+    py.check_signals()?;
+    crackle_core::error::clear_stop();
+    std::thread::scope(|s| {
+        let (tx, rx) = mpsc::channel();
+        s.spawn(move || {
+            let _ = tx.send(work());
+        });
+        let rx = std::sync::Mutex::new(rx); // allow_threads needs a Sync receiver
+        loop {
+            match py.allow_threads(|| rx.lock().unwrap().recv_timeout(Duration::from_millis(50))) {
+                Ok(v) => return Ok(v),
+                Err(mpsc::RecvTimeoutError::Disconnected) => {
+                    return Err(PyRuntimeError::new_err("the core's worker thread panicked"))
+                }
+                Err(mpsc::RecvTimeoutError::Timeout) => {}
+            }
+            if let Err(e) = py.check_signals() {
+                crackle_core::error::request_stop();
+                let _ = py.allow_threads(|| rx.lock().unwrap().recv());
+                crackle_core::error::clear_stop();
+                return Err(e);
+            }
+        }
+    })
+}
+
 fn to_py(e: Error) -> PyErr {
+    if matches!(e, Error::Interrupted) {
+        return pyo3::exceptions::PyKeyboardInterrupt::new_err("interrupted");
+    }
     let class = match e {
         Error::Mesh(_) => "MeshError",
         Error::Param(_) => "ParamError",
         Error::Input(_) => "InputError",
-        Error::Numeric(_) => "SimulationError",
+        Error::Numeric(_) | Error::Interrupted => "SimulationError",
     };
     crackle_err(class, e.to_string())
 }
@@ -180,9 +216,10 @@ impl Simulation {
             fixed: fixed.as_deref(),
             sep_scale: sep_scale.as_deref(),
         };
-        let inner = py
-            .allow_threads(|| CoreSim::with_inputs(&pos, &tri, p, seed, inputs, threads))
-            .map_err(to_py)?;
+        let inner = interruptible(py, || {
+            CoreSim::with_inputs(&pos, &tri, p, seed, inputs, threads)
+        })?
+        .map_err(to_py)?;
         Ok(Simulation { inner })
     }
 
@@ -201,14 +238,14 @@ impl Simulation {
 
     fn step(&mut self, py: Python<'_>) -> PyResult<bool> {
         let inner = &mut self.inner;
-        py.allow_threads(|| inner.step()).map_err(to_py)
+        interruptible(py, || inner.step())?.map_err(to_py)
     }
 
     #[pyo3(signature = (callback=None))]
     fn run(&mut self, py: Python<'_>, callback: Option<PyObject>) -> PyResult<()> {
         loop {
             let inner = &mut self.inner;
-            let more = py.allow_threads(|| inner.step()).map_err(to_py)?;
+            let more = interruptible(py, || inner.step())?.map_err(to_py)?;
             if let Some(cb) = &callback {
                 cb.call1(py, (self.inner.iteration, self.inner.params.iterations))?;
             }
@@ -315,7 +352,7 @@ impl Simulation {
     #[pyo3(signature = (max_rounds=1000))]
     fn finish(&mut self, py: Python<'_>, max_rounds: u32) -> PyResult<u32> {
         let inner = &mut self.inner;
-        py.allow_threads(|| inner.finish(max_rounds)).map_err(to_py)
+        interruptible(py, || inner.finish(max_rounds))?.map_err(to_py)
     }
 
     /// The joint set now running (§7).
@@ -417,6 +454,7 @@ impl Simulation {
         }
         d.set_item("seconds", secs)?;
         d.set_item("stability_dt", r.stability_dt / r.scale.powi(0))?;
+        d.set_item("relax_dt", r.relax_dt)?;
         Ok(d.into_any().unbind())
     }
 }

@@ -360,7 +360,27 @@ def main() -> None:
         signal.signal(signal.SIGTERM, _on_sigterm)
     except (ValueError, OSError):  # not the main thread
         pass
-    app(args=_normalize_argv(sys.argv[1:]), prog_name="crackle")
+    try:
+        rv = app(args=_normalize_argv(sys.argv[1:]), prog_name="crackle", standalone_mode=False)
+    except KeyboardInterrupt:
+        typer.echo("crackle: error: interrupted", err=True)
+        sys.exit(130)
+    except Exception as exc:
+        if not (hasattr(exc, "format_message") and hasattr(exc, "exit_code")):  # not a usage error
+            raise
+        # a usage error (click's, as Typer raises it): one line, like every other error
+        ctx = getattr(exc, "ctx", None)
+        hint = f" (see {ctx.command_path} --help)" if ctx is not None else ""
+        if type(exc).__name__ == "Abort":
+            typer.echo("crackle: error: interrupted", err=True)
+            sys.exit(130)
+        message = exc.format_message()
+        if not message:  # `crackle` alone: the help was the answer
+            sys.exit(exc.exit_code)
+        typer.echo(f"crackle: error: {message}{hint}", err=True)
+        sys.exit(2)
+    if isinstance(rv, int) and rv:
+        sys.exit(rv)
 
 
 if __name__ == "__main__":  # pragma: no cover

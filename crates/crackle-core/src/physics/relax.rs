@@ -158,6 +158,35 @@ pub fn apply_strain(
     }
 }
 
+/// Why `Relaxer::run` stopped before its last step.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum RelaxStop {
+    /// A stop was requested (`crate::error::request_stop`).
+    Interrupted,
+    /// max |σ| over the faces exceeded the bound (or became non-finite) after `step` steps.
+    Diverged { step: u32, max_abs: f64 },
+}
+
+/// Steps between two checks of max |σ| against the divergence bound.
+const CHECK_EVERY: u32 = 64;
+
+/// The largest |component| of any face's stress (NaN if one is NaN).
+pub fn max_abs(sigma: &[Sym2]) -> f64 {
+    sigma
+        .par_chunks(CHUNK)
+        .map(|c| {
+            c.iter().fold(0.0f64, |m, s| {
+                let a = s[0].abs().max(s[1].abs()).max(s[2].abs());
+                if a.is_nan() || m.is_nan() {
+                    f64::NAN
+                } else {
+                    m.max(a)
+                }
+            })
+        })
+        .reduce(|| 0.0, |a, b| if a.is_nan() || b.is_nan() { f64::NAN } else { a.max(b) })
+}
+
 /// Scratch buffers for relaxation.
 #[derive(Default)]
 pub struct Relaxer {
@@ -179,11 +208,13 @@ impl Relaxer {
         sigma: &mut [Sym2],
         disp: Option<&mut [[f64; 3]]>,
     ) {
-        self.run(1, csr, el, face_vertices, fixed, dt, gamma, sigma, disp);
+        let _ = self.run(1, csr, el, face_vertices, fixed, dt, gamma, sigma, disp, f64::INFINITY);
     }
 
     /// `steps` explicit relaxation steps; the strain update of one step and the forces of
-    /// the next share one pass over the faces.
+    /// the next share one pass over the faces. Stops early on a stop request (checked every
+    /// step) or when max |σ| exceeds `bound` or is not finite (checked every 64 steps and at
+    /// the end; `bound` = ∞ checks nothing).
     #[allow(clippy::too_many_arguments)]
     pub fn run(
         &mut self,
@@ -196,10 +227,12 @@ impl Relaxer {
         gamma: f64,
         sigma: &mut [Sym2],
         mut disp: Option<&mut [[f64; 3]]>,
-    ) {
+        bound: f64,
+    ) -> Result<(), RelaxStop> {
         if steps == 0 {
-            return;
+            return Ok(());
         }
+        let check = bound.is_finite();
         self.corner_f.resize(face_vertices.len(), [0.0; 3]);
         self.dp.resize(csr.n_vertices(), [0.0; 3]);
         corner_forces(el, sigma, &mut self.corner_f);
@@ -215,7 +248,20 @@ impl Relaxer {
             );
             let next = (k + 1 < steps).then_some(&mut self.corner_f[..]);
             apply_strain(el, face_vertices, &self.dp, sigma, next);
+            if crate::error::stop_requested() {
+                return Err(RelaxStop::Interrupted);
+            }
+            if check && ((k + 1) % CHECK_EVERY == 0 || k + 1 == steps) {
+                let m = max_abs(sigma);
+                if !(m <= bound) {
+                    return Err(RelaxStop::Diverged {
+                        step: k + 1,
+                        max_abs: m,
+                    });
+                }
+            }
         }
+        Ok(())
     }
 
     /// λ_max of the relaxation operator (σ ↦ −(strain of the displacement its forces

@@ -9,6 +9,10 @@ use crate::error::Error;
 use crate::math::{bilinear, Sym3};
 use crate::params::Params;
 
+/// The largest outside stress (sum of |T| entries of one face's tensor) accepted: far above
+/// any physical setting, far below where relaxation's arithmetic would overflow.
+pub const MAX_STRESS: f64 = 1e12;
+
 impl Simulation {
     /// σ_f += Eᵀ T_f E for a world-space symmetric tensor T_f per current face: every stress
     /// field a heuristic defines in world space enters this way (directional d dᵀ, eq. 4.9;
@@ -21,6 +25,17 @@ impl Simulation {
                 "stress tensor of face {i} is not finite"
             )));
         }
+        let biggest = t
+            .iter()
+            .map(|x| x.iter().map(|v| v.abs()).sum::<f64>())
+            .fold(0.0, f64::max);
+        if biggest > MAX_STRESS {
+            return Err(Error::Input(format!(
+                "the outside stress is too large (|T| up to {biggest:.3e}, at most {MAX_STRESS:.0e} \
+                 allowed): lower the stress amounts"
+            )));
+        }
+        self.applied += 2.0 * biggest;
         for (f, tf) in t.iter().enumerate() {
             let e = &self.at.el[f];
             let q = |a: &[f64; 3], b: &[f64; 3]| bilinear(tf, a, b);
@@ -41,6 +56,7 @@ impl Simulation {
                 "stress factor of face {i} is not finite"
             )));
         }
+        self.applied *= k.iter().fold(1.0f64, |m, x| m.max(x.abs()));
         for (s, &kf) in self.at.sigma.iter_mut().zip(k) {
             for x in s.iter_mut() {
                 *x *= kf;
@@ -54,13 +70,16 @@ impl Simulation {
     /// residuals): a stage may change α, τ, relaxation... (Fig. 4.16's second stage).
     pub fn set_params(&mut self, params: Params) -> Result<(), Error> {
         params.validate()?;
-        if params.relax_rate > self.stability_dt {
+        self.params = params;
+        if self.params.relax_rate > self.relax_dt() {
             self.warnings.push(format!(
-                "relax_rate Δt = {} is above the stability limit ≈ {:.4}; lower relax_rate",
-                params.relax_rate, self.stability_dt
+                "relax_rate Δt = {} is above the stability limit ≈ {:.4}: using Δt = {:.4} instead; \
+                 lower relax_rate",
+                self.params.relax_rate,
+                self.stability_dt,
+                self.relax_dt()
             ));
         }
-        self.params = params;
         self.external_stress = true; // τ may have changed: rebuild the queue
         Ok(())
     }

@@ -37,6 +37,10 @@ impl Simulation {
             };
             let mut progressed = false;
             for t in tips {
+                if crate::error::stop_requested() {
+                    self.done = true;
+                    return Err(Error::Interrupted);
+                }
                 stuck.resize(self.mesh.n_vertices(), false);
                 if stuck[t as usize] || !self.is_tip(t) {
                     continue;
@@ -64,7 +68,7 @@ impl Simulation {
                 break;
             }
             self.timings.crack += t0.elapsed().as_secs_f64();
-            self.relax_phase();
+            self.relax_phase()?;
             self.iteration += 1;
             self.finish_rounds += 1;
             rounds += 1;

@@ -218,6 +218,9 @@ impl Simulation {
         };
         let (mut events, mut attempts) = (0, 0);
         while events < eta && attempts < cap {
+            if crate::error::stop_requested() {
+                break; // the caller reports the interruption
+            }
             if self.queue.needs_rebuild() {
                 self.rebuild_queue();
             }

@@ -29,7 +29,7 @@ use crate::error::Error;
 use crate::mesh::{mean_edge_length, LoadReport, Mesh, NONE};
 use crate::params::Params;
 use crate::physics::element::{self, Element};
-use crate::physics::relax::{Csr, Relaxer};
+use crate::physics::relax::{Csr, RelaxStop, Relaxer};
 use rand::{Rng, SeedableRng};
 use std::time::Instant;
 
@@ -42,6 +42,13 @@ pub const SIM_MEAN_EDGE: f64 = 0.75;
 const PATIENCE: u32 = 10;
 /// Lanczos steps for the stability limit (λ_max of the relaxation operator).
 const LANCZOS_STEPS: usize = 30;
+/// A `relax_rate` above the stability limit is replaced by this fraction of the limit (the
+/// Lanczos estimate of λ_max is a lower bound, and cracking refines the mesh a little).
+pub const DT_SAFETY: f64 = 0.9;
+/// Relaxation counts as diverged when max |σ| over the faces exceeds this multiple of the
+/// stress applied so far (`Simulation::applied`): a stable relaxation only redistributes
+/// the stress it was given.
+pub const GROWTH_LIMIT: f64 = 1e3;
 
 /// Per-vertex inputs of a run, indexed like the input positions.
 #[derive(Clone, Copy, Default)]
@@ -84,6 +91,9 @@ pub struct Simulation {
     pub finish_rounds: u32,
     pub triangles_in: usize,
     pub stability_dt: f64,
+    /// An upper bound of the stress magnitude put in so far (shrinkage with its noise,
+    /// outside stress): the reference of the divergence check.
+    pub applied: f64,
     pub warnings: Vec<String>,
     pub timings: Timings,
     rng: rand_pcg::Pcg64,
@@ -165,6 +175,7 @@ impl Simulation {
             noops: 0,
             finish_rounds: 0,
             stability_dt: f64::INFINITY,
+            applied: 0.0,
             warnings: Vec::new(),
             timings: Timings::default(),
             rng: rand_pcg::Pcg64::seed_from_u64(seed),
@@ -188,6 +199,21 @@ impl Simulation {
     /// The stability limit Δt < 2/λ_max of explicit relaxation (eqs. 4.1–4.7) on this mesh,
     /// λ_max by Lanczos; warns when `relax_rate` is above it.
     fn estimate_stability(&mut self, seed: u64) {
+        self.measure_stability(seed);
+        if self.params.relax_rate > self.relax_dt() {
+            self.warnings.push(format!(
+                "relax_rate Δt = {} is above the stability limit ≈ {:.4} (2/λ_max of the relaxation \
+                 on this mesh): using Δt = {:.4} ({DT_SAFETY}× the limit) instead; to silence this, \
+                 lower relax_rate and raise relax_steps",
+                self.params.relax_rate,
+                self.stability_dt,
+                self.relax_dt()
+            ));
+        }
+    }
+
+    /// Measures `stability_dt` = 2/λ_max on the current mesh.
+    fn measure_stability(&mut self, seed: u64) {
         self.ensure_csr();
         let lambda = self.pool.install(|| {
             let fv = self.mesh.face_vertices().to_vec();
@@ -205,19 +231,19 @@ impl Simulation {
         } else {
             f64::INFINITY
         };
-        if self.params.relax_rate > self.stability_dt {
-            self.warnings.push(format!(
-                "relax_rate Δt = {} is above the stability limit ≈ {:.4} (2/λ_max of the relaxation \
-                 on this mesh): relaxation will diverge; lower relax_rate and raise relax_steps instead",
-                self.params.relax_rate, self.stability_dt
-            ));
-        }
+    }
+
+    /// The Δt relaxation uses: `relax_rate`, or `DT_SAFETY` × the stability limit where
+    /// `relax_rate` is above that (explicit relaxation would diverge).
+    pub fn relax_dt(&self) -> f64 {
+        self.params.relax_rate.min(DT_SAFETY * self.stability_dt)
     }
 
     /// σ += (c + r₁) I and σ_xy += r₂ in every triangle's own frame (eqs. 4.8, 4.13, 4.14);
     /// r₁ ~ U[0, χ], r₂ ~ U[0, ψ] drawn afresh per triangle from the run's generator.
     pub fn add_shrinkage(&mut self, c: f64) {
         let (chi, psi) = (self.params.shrinkage_noise, self.params.stress_noise);
+        self.applied += c.abs() + chi + psi;
         for s in self.at.sigma.iter_mut() {
             let r1 = chi * self.rng.gen::<f64>();
             let r2 = psi * self.rng.gen::<f64>();
@@ -235,12 +261,20 @@ impl Simulation {
         }
     }
 
-    /// R explicit relaxation steps (eqs. 4.1–4.7), accumulating D (eq. 6.2).
-    fn relax_phase(&mut self) {
+    /// R explicit relaxation steps (eqs. 4.1–4.7), accumulating D (eq. 6.2). Stops with
+    /// `Error::Interrupted` on a stop request and with `Error::Numeric` when the stress grows
+    /// past `GROWTH_LIMIT` × the applied stress (divergence).
+    pub(crate) fn relax_phase(&mut self) -> Result<(), Error> {
         let t0 = Instant::now();
         self.ensure_csr();
-        let (dt, gamma) = (self.params.relax_rate, self.params.displacement_gain);
+        let (dt, gamma) = (self.relax_dt(), self.params.displacement_gain);
         let steps = self.params.relax_steps;
+        let reference = if self.applied > 0.0 {
+            self.applied
+        } else {
+            crate::physics::relax::max_abs(&self.at.sigma)
+        };
+        let bound = GROWTH_LIMIT * reference.max(1e-300);
         let Simulation {
             relaxer,
             csr,
@@ -250,7 +284,7 @@ impl Simulation {
             ..
         } = self;
         let fv = mesh.face_vertices();
-        pool.install(|| {
+        let outcome = pool.install(|| {
             relaxer.run(
                 steps,
                 csr,
@@ -261,10 +295,30 @@ impl Simulation {
                 gamma,
                 &mut at.sigma,
                 Some(&mut at.disp),
+                bound,
             )
         });
         self.timings.relax_tri_steps += steps as u64 * self.mesh.n_faces() as u64;
         self.timings.relax += t0.elapsed().as_secs_f64();
+        match outcome {
+            Ok(()) => Ok(()),
+            Err(RelaxStop::Interrupted) => {
+                self.done = true;
+                Err(Error::Interrupted)
+            }
+            Err(RelaxStop::Diverged { step, max_abs }) => {
+                self.done = true;
+                Err(Error::Numeric(format!(
+                    "relaxation diverged at iteration {} step {step} (max |σ| = {max_abs:.3e}, over \
+                     {GROWTH_LIMIT:.0e}× the applied stress {:.3e}): lower relax_rate (Δt used {:.4}, \
+                     stability limit on the input mesh ≈ {:.4})",
+                    self.iteration,
+                    reference,
+                    dt,
+                    self.stability_dt
+                )))
+            }
+        }
     }
 
     /// One iteration; false once the run is over.
@@ -281,7 +335,19 @@ impl Simulation {
             self.refresh_all();
         }
         let events = self.crack_phase();
-        self.relax_phase();
+        if crate::error::stop_requested() {
+            self.done = true;
+            return Err(Error::Interrupted);
+        }
+        if events > 0 && self.params.relax_rate > self.relax_dt() {
+            // Δt is clamped to the limit: cracking refines the mesh and lowers the limit, so
+            // measure it again on the cracked mesh (only runs that asked for too large a Δt
+            // pay for this).
+            let t0 = Instant::now();
+            self.measure_stability(0x5eed ^ u64::from(self.iteration));
+            self.timings.setup += t0.elapsed().as_secs_f64();
+        }
+        self.relax_phase()?;
         let c = self.params.shrinkage_rate;
         let adds_stress = c > 0.0 || external;
         if c > 0.0 {
@@ -292,9 +358,12 @@ impl Simulation {
         self.refresh_all();
         if self.at.cache.vplus.iter().any(|v| !v.is_finite()) {
             return Err(Error::Numeric(format!(
-                "the stress field became non-finite at iteration {} (relax_rate {} vs. stability \
-                 limit ≈ {:.4}); lower relax_rate",
-                self.iteration, self.params.relax_rate, self.stability_dt
+                "the stress field became non-finite at iteration {} (Δt used {:.4}, stability \
+                 limit ≈ {:.4}, applied stress {:.3e}); lower relax_rate or the stress amounts",
+                self.iteration,
+                self.relax_dt(),
+                self.stability_dt,
+                self.applied
             )));
         }
         self.iteration += 1;

@@ -33,6 +33,8 @@ pub struct SimResult {
     pub counts: BTreeMap<&'static str, u64>,
     pub seconds: BTreeMap<&'static str, f64>,
     pub stability_dt: f64,
+    /// The Δt relaxation used (`relax_rate`, or just below the stability limit).
+    pub relax_dt: f64,
 }
 
 impl Simulation {
@@ -50,6 +52,7 @@ impl Simulation {
             area: m.total_area() * inv * inv,
             scale: self.scale,
             stability_dt: self.stability_dt,
+            relax_dt: self.relax_dt(),
             ..Default::default()
         };
         let no = m.n_origins as usize;
