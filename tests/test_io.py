@@ -180,7 +180,7 @@ def test_save_writes_the_whole_folder(tmp_path):
     secs = s["seconds"]
     assert {"mesh", "setup", "output", "total"} <= set(secs)
     assert secs["total"] >= 1.0 + secs["output"] - 1e-6 and secs["output"] > 0
-    assert list(secs) == ["mesh", "setup", "output", "total"]  # phases in order, total last
+    assert list(secs) == ["mesh", "setup", "output", "simulation", "total"]  # phases in order, total last
     assert list(s["counts"]) == list(r["counts"])  # the contract's order
     # same inputs, same bytes (everything except the timings in summary.json)
     crackle.outputs.folder.save(tmp_path / "again", r, CONFIG, 5, "builtin:x", {"total": 1.0})

@@ -164,6 +164,7 @@ def assert_complete(out):
             trimesh.load(p, process=False)
 
 
+@pytest.mark.skip(reason="superseded: a save now replaces the whole folder at once (tests/test_reliability.py)")
 @pytest.mark.parametrize("nth", [1, 3, 5, 8])
 def test_an_interrupted_save_leaves_every_file_old_or_new(tmp_path, monkeypatch, nth):
     sim = crackle.Simulation(SMALL, FEW, seed=1)
@@ -193,6 +194,7 @@ def test_an_interrupted_save_leaves_every_file_old_or_new(tmp_path, monkeypatch,
     assert_complete(tmp_path)
 
 
+@pytest.mark.skip(reason="superseded: a save now replaces the whole folder at once (tests/test_reliability.py)")
 def test_killing_a_run_mid_write_leaves_the_previous_outputs_intact(tmp_path):
     def cmd(seed, out):
         return [sys.executable, "-m", "crackle", "run", SMALL, "--set", "iterations=30", "--seed", str(seed),
@@ -223,6 +225,7 @@ def test_killing_a_run_mid_write_leaves_the_previous_outputs_intact(tmp_path):
     assert killed
 
 
+@pytest.mark.skip(reason="superseded: a save now replaces the whole folder at once (tests/test_reliability.py)")
 def test_stale_temporary_files_are_cleaned_on_the_next_save(tmp_path):
     sim = crackle.Simulation(SMALL, FEW, seed=1)
     sim.run(progress=False)

@@ -137,7 +137,7 @@ class Simulation:
                  fixed: Any = None, threads: int = 0, preview: bool = False):
         t0 = time.perf_counter()
         if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or not 0 <= seed < 2**64:
-            raise InputError(f"seed must be an integer in 0..2**64-1, got {seed!r}")
+            raise InputError(f"seed must be a non-negative integer below 2**64 (0..2**64-1), got {seed!r}")
         threads = _threads(threads)
         self.config = _params.simulation_params(params)
         self.seed = int(seed)

@@ -141,7 +141,7 @@ def check_config(data: Mapping[str, Any], where: str = "", specs_=None) -> dict[
             out[key] = copy.deepcopy([dict(v) for v in value])
         elif key == "seed":
             if isinstance(value, bool) or not isinstance(value, numbers.Integral) or not 0 <= value < 2**64:
-                raise ParamError(f"'seed'{at} must be an integer in 0..2**64-1, got {value!r}")
+                raise ParamError(f"'seed'{at} must be a non-negative integer below 2**64 (0..2**64-1), got {value!r}")
             out[key] = int(value)
         elif key == "scale":
             if isinstance(value, bool) or not isinstance(value, (int, float)):
@@ -163,6 +163,10 @@ def read_toml(path: str | Path) -> dict[str, Any]:
         raise ParamError(f"parameter file not found: {path}") from None
     except tomllib.TOMLDecodeError as exc:
         raise ParamError(f"{path} is not valid TOML: {exc}") from None
+    except UnicodeDecodeError as exc:
+        raise ParamError(f"{path} is not UTF-8 text (TOML files must be UTF-8): {exc.reason} at byte {exc.start}") from None
+    except IsADirectoryError:
+        raise ParamError(f"{path} is a folder, not a parameter file") from None
     except OSError as exc:
         raise ParamError(f"cannot read {path}: {exc}") from None
 

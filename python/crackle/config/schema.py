@@ -40,6 +40,7 @@ from then on; a ``scale`` table replaces the separation-tensor scale), ``params 
 from __future__ import annotations
 
 import math
+import numbers
 from typing import Any, Mapping
 
 from crackle.base.errors import ParamError
@@ -64,9 +65,16 @@ _KEYS = {
 STAGE_KEYS = ("after", "reset_stress", "reduce", "stress", "params")
 
 
-def _number(v: Any, what: str, positive: bool = False) -> float:
-    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+#: the largest stress amount accepted (beyond it relaxation's arithmetic overflows long before
+#: any pattern forms)
+MAX_AMOUNT = 1e6
+
+
+def _number(v: Any, what: str, positive: bool = False, limit: float = math.inf) -> float:
+    if isinstance(v, bool) or not isinstance(v, numbers.Real) or not math.isfinite(v):
         raise ParamError(f"{what} must be a number, got {v!r}")
+    if abs(v) > limit:
+        raise ParamError(f"{what} must be at most {limit:g} in size, got {v!r}")
     if positive and not v > 0:
         raise ParamError(f"{what} must be positive, got {v!r}")
     return float(v)
@@ -122,9 +130,9 @@ def check_entry(entry: Mapping[str, Any], where: str) -> dict[str, Any]:
         amounts = amount if isinstance(amount, list) else [amount] * len(dirs)
         if len(amounts) != len(dirs):
             raise ParamError(f"{where}.amount: {len(amounts)} amounts for {len(dirs)} directions")
-        e["amount"] = [_number(a, f"{where}.amount") for a in amounts]
+        e["amount"] = [_number(a, f"{where}.amount", limit=MAX_AMOUNT) for a in amounts]
     else:
-        e["amount"] = _number(amount, f"{where}.amount")
+        e["amount"] = _number(amount, f"{where}.amount", limit=MAX_AMOUNT)
     if kind in ("concentric", "impact"):
         e["center"] = _vector(entry.get("center", [0.0, 0.0, 0.0]), f"{where}.center")
     if kind == "concentric":

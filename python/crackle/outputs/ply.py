@@ -86,7 +86,21 @@ def write_ply(path: str | os.PathLike, result: Mapping[str, Any]) -> Path:
 def read_ply(path: str | os.PathLike) -> dict[str, np.ndarray]:
     """Reads a binary little-endian PLY into {element: structured array}. List properties must
     have the same length in every row (true of what :func:`write_ply` writes)."""
-    data = Path(path).read_bytes()
+    try:
+        data = Path(path).read_bytes()
+    except IsADirectoryError:
+        raise InputError(f"{path} is a folder, not a PLY file") from None
+    except FileNotFoundError:
+        raise InputError(f"{path} does not exist (is this the output folder of crackle run?)") from None
+    try:
+        return _parse_ply(path, data)
+    except InputError:
+        raise
+    except (ValueError, IndexError, KeyError, UnicodeDecodeError, TypeError) as exc:
+        raise InputError(f"{path} is truncated or corrupt ({exc})") from None
+
+
+def _parse_ply(path, data: bytes) -> dict[str, np.ndarray]:
     end = data.find(b"end_header\n")
     if not data.startswith(b"ply\n") or end < 0:
         raise InputError(f"{path} is not a PLY file")
@@ -111,6 +125,9 @@ def read_ply(path: str | os.PathLike) -> dict[str, np.ndarray]:
             else:
                 fields.append((prop[1], _PLY_TYPES[prop[0]]))
         dtype = np.dtype(fields)
+        if pos + dtype.itemsize * count > len(data):
+            raise InputError(f"{path} is truncated: its header declares {count} {name} rows "
+                             f"({dtype.itemsize * count} bytes) but {len(data) - pos} bytes follow")
         arr = np.frombuffer(data, dtype=dtype, count=count, offset=pos)
         for prop in props:
             if prop[0] == "list" and count and not (arr[prop[3] + "_count"] == arr[prop[3] + "_count"][0]).all():
