@@ -58,7 +58,7 @@ MANIFEST = ".crackle-manifest.json"
 #: user's): the run's files, the optional layers and OBJs, the animation, render and textures
 LEGACY_PATTERNS = ("cracked.*", "widened.*", "curled.*", "underlayer.*", "cracks.json", "params.toml",
                    "summary.json", "crackmap.png", "animation.gif", "animation.mp4", "frames/frame_*.png",
-                   "render.png", "textures.json", "crack_mask*.png", "height*.png", "normal*.png")
+                   "render.png", "textures.json", "crack_mask.png", "crack_height.png", "crack_normal.png")
 
 
 def _walk(folder: Path) -> list[str]:
