@@ -186,10 +186,15 @@ def segments_of(result: Mapping[str, Any]) -> np.ndarray:
     return np.stack([nodes[e[:, 0]], nodes[e[:, 1]]], axis=1) if len(e) else np.zeros((0, 2, 3))
 
 
-def tile(result: Mapping[str, Any], mesh_source: str = "", size: int = 480, preset: str = "") -> np.ndarray:
-    """The gallery tile of a result: its cracked surface seen from the mesh's camera."""
-    V = np.asarray(result["vertices"])
-    return draw(V, np.asarray(result["faces"]), segments_of(result), view_for(mesh_source, V, preset), size=size,
+def tile(result: Mapping[str, Any], mesh_source: str = "", size: int = 480, preset: str = "",
+         up: str | None = None) -> np.ndarray:
+    """The gallery tile of a result: its cracked surface, stood on its up axis (``up``, else the
+    mesh's convention: crackle.outputs.axes), seen from the mesh's camera."""
+    from crackle.outputs.axes import to_z_up, up_of
+
+    R = to_z_up(up_of(mesh_source, up))
+    V = np.asarray(result["vertices"], dtype=np.float64) @ R.T
+    return draw(V, np.asarray(result["faces"]), segments_of(result) @ R.T, view_for(mesh_source, V, preset), size=size,
                 line_px=2 if size >= 400 else 1)
 
 
@@ -217,7 +222,7 @@ def contact_sheet(tiles: Sequence[tuple[str, np.ndarray]], path: str | Path, col
 
 
 def run_gallery(out_dir: str | Path, names: Sequence[str] | None = None, seed: int = 0, size: int = 480,
-                sets: Sequence[str] = (), log: Callable[[str], None] | None = None) -> Path:
+                sets: Sequence[str] = (), log: Callable[[str], None] | None = None, up: str | None = None) -> Path:
     """Runs every preset (or ``names``) on its own mesh, saves each run's folder under
     ``out_dir/<preset>/`` and the contact sheet ``out_dir/gallery.png``; returns the sheet."""
     from crackle.api.simulation import Simulation  # lazy: the core loads only for a run
@@ -233,8 +238,10 @@ def run_gallery(out_dir: str | Path, names: Sequence[str] | None = None, seed: i
         sim = Simulation(config["mesh"], config, seed=seed)
         sim.run(progress=False)
         res = sim.result()
+        if up is not None:  # the GLBs' orientation too
+            res.config["up"] = up
         res.save(out / name)
-        img = tile(res, sim.mesh_source, size=size, preset=name)
+        img = tile(res, sim.mesh_source, size=size, preset=name, up=up)
         dt = time.perf_counter() - t0
         c = res.counts
         cap = f"{name} ({config.get('figure', '')})\n{c['triangles_in']} tri, {c['crack_edges']} crack edges, {dt:.0f} s"

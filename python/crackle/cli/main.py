@@ -3,7 +3,7 @@
     crackle run [MESH] [--preset NAME] [--params FILE] [--set KEY=VALUE]... [--seed N] [--out DIR]
                 [--finish] [--curl] [--frames K] [--obj]
     crackle demo [--out DIR]
-    crackle render DIR [--out FILE] [--size WxH] [--spp N] [--look mud|glaze|glass]
+    crackle render DIR [--out FILE] [--size WxH] [--spp N] [--look mud|glaze|glass] [--up x|y|z] [--no-denoise]
     crackle textures DIR [--size N] [--bits 8|16] [--out DIR]
     crackle presets [--keys]
 
@@ -65,11 +65,13 @@ def _check_mesh_hash(params_file: Optional[Path], spec: Optional[str]) -> None:
 def run_job(mesh: Optional[str], preset: Optional[str], params_file: Optional[Path], sets: list[str],
             seed: Optional[int], out: Optional[Path], default_out: Optional[str] = None, finish: bool = False,
             curl: bool = False, frames: Optional[int] = None, obj: bool = False,
-            remesh: Optional[str] = None, preview: bool = False) -> tuple[Any, Path]:
+            remesh: Optional[str] = None, preview: bool = False, up: Optional[str] = None) -> tuple[Any, Path]:
     """Resolves, runs and saves one simulation; prints warnings first and a summary after."""
     from crackle.api.simulation import Simulation  # lazy: the core loads only for a run
+    from crackle.outputs import axes as _axes
     from crackle.outputs import folder as _folder
 
+    up = _axes.check(up)
     config = _params.resolve(preset=preset, params_file=params_file, sets=sets)
     if seed is None:
         seed = config.get("seed", 0)
@@ -99,6 +101,8 @@ def run_job(mesh: Optional[str], preset: Optional[str], params_file: Optional[Pa
     result = sim.result()
     # loading or generating the mesh is part of the run's time
     result.timings["mesh"] = result.timings.get("mesh", 0.0) + t_load
+    if up is not None:  # the GLBs' orientation (crackle.outputs.export), which crackle render then reads
+        result.config["up"] = up
     _folder.save(out_dir, result, result.config, result.seed, result.mesh_source, result.timings, curl=curl,
                  obj=obj, started=_T0)
     import json
@@ -159,6 +163,9 @@ def _normalize_argv(argv: list[str]) -> list[str]:
 
 
 OutOption = Annotated[Optional[Path], typer.Option("--out", "-o", help="Output folder.")]
+UpOption = Annotated[Optional[str], typer.Option(
+    "--up", metavar="x|y|z", help="The axis that points up (default: the mesh's convention: y for OBJ, PLY and "
+                                  "glTF files, z for the built-ins); GLB files are written y-up.")]
 
 
 @app.command()
@@ -184,10 +191,11 @@ def run(
     preview: Annotated[bool, typer.Option(
         "--preview", help="The same material on crackle's own mesh at the pattern's resolution, not carried onto "
                           "MESH: quick to iterate on seed, spacing and preset; drop the flag for the final.")] = False,
+    up: UpOption = None,
 ):
     """Crack a mesh with a preset and overrides; writes the output folder."""
     _, out_dir = run_job(mesh, preset, params_file, set_ or [], seed, out, finish=finish, curl=curl, frames=frames,
-                         obj=obj, remesh=remesh, preview=preview)
+                         obj=obj, remesh=remesh, preview=preview, up=up)
     typer.echo(f"files in {out_dir}/")
 
 
@@ -235,8 +243,11 @@ def render(
     size: Annotated[str, typer.Option("--size", help="Image size WxH.")] = "512x512",
     spp: Annotated[int, typer.Option("--spp", help="Samples per pixel.")] = 16,
     look: Annotated[Optional[str], typer.Option("--look", help="mud | glaze | glass (default: from the preset).")] = None,
+    up: UpOption = None,
+    denoise: Annotated[bool, typer.Option("--denoise/--no-denoise", help="Denoise with Intel Open Image Denoise "
+                                                                      "(albedo and normal guides).")] = True,
 ):
-    """Path-trace an output folder with Mitsuba 3 (CPU): render.png."""
+    """Path-trace an output folder with Mitsuba 3 (CPU), denoised: render.png."""
     from crackle.outputs import render as _render  # lazy: rendering is heavy
     from crackle.outputs.folder import add_to_manifest
 
@@ -244,10 +255,12 @@ def render(
         raise InputError(f"--spp must be between 1 and {MAX_SPP}, got {spp}")
     wh = _size(size)
     _result_folder(folder)
-    info = _render.render(folder, out, wh, spp, look)
+    info = _render.render(folder, out, wh, spp, look, up=up, denoise=denoise)
     add_to_manifest(folder, [info["path"]])
+    if denoise and not info["denoised"]:
+        typer.echo(f"crackle: warning: {info['note']}", err=True)
     typer.echo(f"{info['path']}: {info['look']} look, {info['triangles']} triangles, "
-               f"{size}, {spp} spp, {info['seconds']:.1f} s")
+               f"{size}, {spp} spp{', denoised' if info['denoised'] else ''}, {info['up']} up, {info['seconds']:.1f} s")
 
 
 @app.command()
@@ -302,11 +315,13 @@ def gallery(
     preset: Annotated[Optional[list[str]], typer.Option("--preset", "-p", help="Only these presets.")] = None,
     seed: Annotated[int, typer.Option("--seed", help="Random seed for every run.")] = 0,
     size: Annotated[int, typer.Option("--size", help="Tile size in pixels.")] = 480,
+    up: UpOption = None,
 ):
     """Every preset on its own mesh, one contact sheet (gallery.png) of line drawings."""
     from crackle.cli.gallery import run_gallery
+    from crackle.outputs.axes import check
 
-    sheet = run_gallery(out, names=preset or None, seed=seed, size=size,
+    sheet = run_gallery(out, names=preset or None, seed=seed, size=size, up=check(up),
                         log=lambda m: typer.echo(f"  {m}", err=True))
     typer.echo(f"gallery: {sheet}")
 

@@ -3,9 +3,11 @@
 - :func:`glb_bytes` writes one glTF 2.0 binary with one node per part (e.g. a surface and its
   crack walls), each with positions (float32), smooth normals, vertex colours (COLOR_0, RGBA
   unsigned bytes) and application-specific attributes (``_CRACK_DISTANCE``, ``_GLAZE``,
-  ``_ORIGIN``, float32 as glTF requires for custom attributes). Coordinates are the input's;
-  meshes built by crackle (``builtin:``, z up) get a root-node rotation to glTF's y up, so that
-  a ground plane lies flat in viewers; files a user gave are written in their own frame.
+  ``_ORIGIN``, float32 as glTF requires for custom attributes). Vertex coordinates are the
+  input's; the file is always y up as glTF requires: a mesh whose up axis
+  (:mod:`crackle.outputs.axes`, ``--up``) is z (the built-ins, by default) or x gets a root-node
+  rotation to y up, so that a ground plane lies flat in viewers; a y-up file (OBJ, PLY, glTF
+  by default) needs none.
 - :func:`ply_mesh_bytes` writes a binary little-endian PLY with any per-vertex and per-face
   properties (``widened.ply`` and friends).
 - :func:`obj_bytes` writes positions and triangles (``g`` groups per part), exact to the double.
@@ -25,7 +27,7 @@ import numpy as np
 from crackle.base.files import atomic_write
 from crackle.base.geometry import vertex_normals
 from crackle.base.version import __version__
-from crackle.outputs import looks, post
+from crackle.outputs import axes, looks, post
 
 #: glTF component types
 _FLOAT, _UBYTE, _UINT = 5126, 5121, 5125
@@ -68,8 +70,9 @@ def _pad(b: bytes, fill: bytes) -> bytes:
     return b + fill * (-len(b) % 4)
 
 
-def glb_bytes(parts: Sequence[Mapping[str, Any]], z_up: bool = False) -> bytes:
-    """A glTF 2.0 binary of ``parts`` (see :func:`part`)."""
+def glb_bytes(parts: Sequence[Mapping[str, Any]], z_up: bool = False, up: str | None = None) -> bytes:
+    """A glTF 2.0 binary of ``parts`` (see :func:`part`), y up: ``up`` is the parts' up axis
+    (x, y or z; without it z with ``z_up``, else y), rotated to y at the root node."""
     blob = bytearray()
     views, accessors, meshes, nodes, materials = [], [], [], [], []
 
@@ -123,8 +126,9 @@ def glb_bytes(parts: Sequence[Mapping[str, Any]], z_up: bool = False) -> bytes:
         meshes.append({"name": p["name"], "primitives": [prim]})
         nodes.append({"name": p["name"], "mesh": len(meshes) - 1})
     root = {"name": "crackle", "children": list(range(len(nodes)))}
-    if z_up:
-        root["rotation"] = Z_UP_TO_Y_UP
+    rotation = axes.gltf_rotation(axes.check(up) or ("z" if z_up else "y"))
+    if rotation is not None:
+        root["rotation"] = rotation
     nodes.append(root)
     gltf: dict[str, Any] = {
         "asset": {"version": "2.0", "generator": f"crackle {__version__}"},
@@ -147,6 +151,29 @@ def glb_bytes(parts: Sequence[Mapping[str, Any]], z_up: bool = False) -> bytes:
 
 _PLY = {np.dtype("float64"): "double", np.dtype("float32"): "float", np.dtype("uint32"): "uint",
         np.dtype("int32"): "int", np.dtype("uint8"): "uchar", np.dtype("int64"): "int"}
+
+
+def glb_up(path) -> str | None:
+    """The up axis that a GLB written by :func:`glb_bytes` records (its root rotation): x, y
+    or z; None when the file is missing or not crackle's."""
+    try:
+        with open(path, "rb") as fh:
+            head = fh.read(20)
+            if len(head) < 20 or head[:4] != b"glTF":
+                return None
+            n, kind = struct.unpack("<II", head[12:20])
+            gltf = json.loads(fh.read(n)) if kind == 0x4E4F534A else None
+    except (OSError, ValueError):
+        return None
+    roots = [gltf["nodes"][i] for i in gltf.get("scenes", [{}])[0].get("nodes", [])] if gltf else []
+    if not roots or roots[0].get("name") != "crackle":
+        return None
+    q = roots[0].get("rotation")
+    for axis in axes.AXES:
+        want = axes.gltf_rotation(axis)
+        if (q is None and want is None) or (q is not None and want is not None and np.allclose(q, want, atol=1e-6)):
+            return axis
+    return None
 
 
 def ply_mesh_bytes(vertices: np.ndarray, faces: np.ndarray, vertex_props: Mapping[str, np.ndarray] | None = None,
@@ -266,13 +293,16 @@ def layer_ply_bytes(mesh: Mapping[str, Any]) -> bytes:
     return ply_mesh_bytes(mesh["vertices"], f, vp, fp)
 
 
-def write_post(out, shaded: Mapping[str, Any], config: Mapping[str, Any], z_up: bool, curl: bool = False,
-               obj: bool = False) -> dict[str, Any]:
+def write_post(out, shaded: Mapping[str, Any], config: Mapping[str, Any], z_up: bool = False, curl: bool = False,
+               obj: bool = False, up: str | None = None) -> dict[str, Any]:
     """Writes cracked.glb, widened.ply/.glb, with ``curl`` curled.* and underlayer.*, with
-    ``obj`` an OBJ of each; returns {file name: path}."""
+    ``obj`` an OBJ of each; returns {file name: path}. ``up``: the mesh's up axis, GLBs being
+    rotated from it to y (without it the configuration's ``up``, as ``crackle run --up`` sets
+    it, else z with ``z_up``, else y)."""
     from pathlib import Path
 
     out = Path(out)
+    up = axes.check(up) or axes.check(config.get("up")) or ("z" if z_up else "y")
     look = looks.look_for(config)
     params = config.get("params", {})
     paths: dict[str, Any] = {}
@@ -286,7 +316,7 @@ def write_post(out, shaded: Mapping[str, Any], config: Mapping[str, Any], z_up: 
     for stem, mesh, parts in sets:
         if mesh is not None:
             paths[f"{stem}.ply"] = atomic_write(out / f"{stem}.ply", layer_ply_bytes(mesh))
-        paths[f"{stem}.glb"] = atomic_write(out / f"{stem}.glb", glb_bytes(parts, z_up=z_up))
+        paths[f"{stem}.glb"] = atomic_write(out / f"{stem}.glb", glb_bytes(parts, z_up=z_up, up=up))
         if obj:
             paths[f"{stem}.obj"] = atomic_write(out / f"{stem}.obj", obj_bytes(parts))
     return paths

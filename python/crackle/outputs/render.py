@@ -12,8 +12,12 @@ The look (:mod:`crackle.looks`) picks the meshes and materials:
 
 The camera (:func:`camera`) frames the object: planar meshes from 60° above, looking along
 their second axis (image x is the crackmap's x), other meshes from 25° above at an azimuth of
-−60° (z up); the distance is the smallest one at which every vertex projects inside the frame
-with a 4% margin. :func:`project` gives the pixel of a world point for that camera (tests use it
+−60°, standing on their up axis; the distance is the smallest one at which every vertex
+projects inside the frame with a 4% margin. The up axis (``--up``, :mod:`crackle.outputs.axes`)
+defaults to the folder's: the one its ``cracked.glb`` records, which is the run's ``--up`` or
+the mesh's convention (y for OBJ/PLY/glTF files, z for the built-ins), so that a y-up bunny
+sits upright; the scene is built in a z-up frame and the returned camera is in the folder's own
+coordinates. :func:`project` gives the pixel of a world point for that camera (tests use it
 to check that dark pixels lie on projected cracks). Non-planar meshes stand on a grey ground.
 Progress: the samples are taken in passes (4 per pixel each) with a progress bar.
 """
@@ -32,7 +36,7 @@ from crackle.base.errors import InputError
 from crackle.base.files import atomic_write
 from crackle.base.geometry import plane_frame, vertex_normals
 from crackle.base.progress import progress_callback
-from crackle.outputs import looks
+from crackle.outputs import axes, looks
 from crackle.outputs.ply import read_ply
 
 PLANAR_ELEVATION = 60.0
@@ -42,6 +46,10 @@ FOV = 30.0  # degrees, across the smaller image dimension
 MARGIN = 0.04
 PASS_SPP = 4
 SKY_SAMPLES = 2
+#: Mitsuba's AOV integrator for the denoiser's guide buffers (albedo, shading normal)
+GUIDES = {"type": "aov", "aovs": "albedo:albedo,nn:sh_normal"}
+#: samples per pixel of the guide buffers (at most the render's own)
+GUIDE_SPP = 16
 #: sky radiance and key-light irradiance per look
 #: per look: sky radiance, key-light irradiance, fill and top lights as fractions of the key
 SKY = {"mud": 0.12, "glaze": 0.15, "glass": 0.7}
@@ -333,14 +341,39 @@ def _light_scenes(mi, scene: dict[str, Any], sky, lights, look: str):
         out_scenes.append(("light", mi.load_dict({**scene, f"light{k}": sun, **extra})))
     extra = {} if look == "glass" else {"integrator": direct_sky}
     out_scenes.append(("sky", mi.load_dict({**scene, "sky": sky, **extra})))
+    # the denoiser's guides: albedo and shading normal at the first hit
+    out_scenes.append(("guides", mi.load_dict({**scene, "sky": sky, "integrator": GUIDES})))
     return out_scenes
 
 
+def folder_up(out_dir: str | os.PathLike, up: str | None = None) -> str:
+    """The up axis of an output folder: ``up`` if given, else the one its cracked.glb records,
+    else the convention of the mesh that params.toml names (:func:`crackle.outputs.axes.up_of`)."""
+    import tomllib
+
+    explicit = axes.check(up)
+    if explicit:
+        return explicit
+    from crackle.outputs.export import glb_up
+
+    out = Path(out_dir)
+    recorded = glb_up(out / "cracked.glb")
+    if recorded:
+        return recorded
+    config = tomllib.loads((out / "params.toml").read_text()) if (out / "params.toml").is_file() else {}
+    return axes.up_of(config.get("mesh"))
+
+
+def _rotated(cam: Camera, R: np.ndarray) -> Camera:
+    return Camera(R @ cam.origin, R @ cam.target, R @ cam.up, cam.fov, cam.width, cam.height)
+
+
 def build_scene(out_dir: str | os.PathLike, size: tuple[int, int], spp: int, look: str | None = None,
-                cam: Camera | None = None):
+                cam: Camera | None = None, up: str | None = None):
     """([(kind, scene)], camera, look) for an output folder: the same geometry and camera under
     each light set ("light": one directional light, "sky": the constant sky); the image is the
-    sum of their renders."""
+    sum of their renders. The scenes are in the z-up frame of ``up`` (:func:`folder_up`);
+    ``cam`` and the returned camera are in the folder's coordinates."""
     import tomllib
 
     mi = _mi()
@@ -350,10 +383,13 @@ def build_scene(out_dir: str | os.PathLike, size: tuple[int, int], spp: int, loo
     config = tomllib.loads((out / "params.toml").read_text()) if (out / "params.toml").is_file() else {}
     look = look or looks.look_for(config)
     lk = looks.get(look)
+    R = axes.to_z_up(folder_up(out, up))
     layers = _layers(out, look)
     shading = _read_layer(out / "cracked.ply")
+    for lay in [shading] + [lay for _, lay, _ in layers]:
+        lay["vertices"] = lay["vertices"] @ R.T
     allv = np.concatenate([lay["vertices"] for _, lay, _ in layers])
-    cam = cam if cam is not None else camera(shading["vertices"], size)
+    cam = _rotated(cam, R) if cam is not None else camera(shading["vertices"], size)
     planar = _planar_frame(shading["vertices"])[0]
 
     scene = _base_scene(mi, cam, look)
@@ -366,21 +402,28 @@ def build_scene(out_dir: str | os.PathLike, size: tuple[int, int], spp: int, loo
         scene.update(_layer_meshes(mi, name, lay, under, look, lk))
     if not planar or look == "glass":
         scene["ground"] = _ground(mi, allv, shading["vertices"], planar, look)
-    return _light_scenes(mi, scene, sky, lights, look), cam, look
+    return _light_scenes(mi, scene, sky, lights, look), _rotated(cam, R.T), look
 
 
 def render(out_dir: str | os.PathLike, out_file: str | os.PathLike | None = None, size: tuple[int, int] = (512, 512),
            spp: int = 16, look: str | None = None,
-           progress: bool | Callable[[int, int], None] | None = None, cam: Camera | None = None) -> dict[str, Any]:
+           progress: bool | Callable[[int, int], None] | None = None, cam: Camera | None = None,
+           up: str | None = None, denoise: bool = True, linear: bool = False) -> dict[str, Any]:
     """Renders an output folder to ``out_file`` (default DIR/render.png); returns
-    {"path", "seconds", "look", "camera", "triangles"}."""
+    {"path", "seconds", "look", "camera", "triangles", "up", "denoised", "note"} (and with
+    ``linear`` the linear RGB image as "image"). ``up``: the up axis (:func:`folder_up`);
+    ``denoise``: Intel Open Image Denoise (pyoidn) with albedo and normal guides; "denoised"
+    says whether it ran, "note" why not."""
     t0 = time.perf_counter()
     if spp < 1:
         raise InputError(f"--spp must be at least 1, got {spp}")
     if size[0] < 8 or size[1] < 8:
         raise InputError(f"--size must be at least 8x8, got {size[0]}x{size[1]}")
     mi = _mi()
-    scenes, cam, look = build_scene(out_dir, size, spp, look, cam)
+    up = folder_up(out_dir, up)
+    all_scenes, cam, look = build_scene(out_dir, size, spp, look, cam, up=up)
+    scenes = [(kind, sc) for kind, sc in all_scenes if kind != "guides"]
+    guides = next(sc for kind, sc in all_scenes if kind == "guides")
     triangles = sum(int(s.face_count()) for s in scenes[0][1].shapes() if hasattr(s, "face_count"))
     # samples per pixel: spp under the sky (half of it for the opaque looks, whose sky is
     # dim), spp/4 (at least 4) under each directional light, in passes of PASS_SPP
@@ -391,21 +434,60 @@ def render(out_dir: str | os.PathLike, out_file: str | os.PathLike | None = None
         else:
             share = max(min(spp, 4), spp // 4)
         plan += [(k, min(PASS_SPP, share - j)) for j in range(0, share, PASS_SPP)]
+    denoiser, note = _denoiser() if denoise else (None, "--no-denoise")
+    n_guides = min(spp, GUIDE_SPP) if denoiser else 0
+    plan += [(-1, min(PASS_SPP, n_guides - j)) for j in range(0, n_guides, PASS_SPP)]
     cb, ctx = _progress(progress, len(plan))
     acc = [None] * len(scenes)
     count = [0] * len(scenes)
+    aux, aux_n = None, 0
     with ctx:
         for i, (k, n) in enumerate(plan):
-            img = np.array(mi.render(scenes[k][1], spp=n, seed=i), dtype=np.float64) * n
-            acc[k] = img if acc[k] is None else acc[k] + img
-            count[k] += n
+            if k < 0:
+                g = np.array(mi.render(guides, spp=n, seed=10_000 + i), dtype=np.float64) * n
+                aux, aux_n = (g if aux is None else aux + g), aux_n + n
+            else:
+                img = np.array(mi.render(scenes[k][1], spp=n, seed=i), dtype=np.float64) * n
+                acc[k] = img if acc[k] is None else acc[k] + img
+                count[k] += n
             if cb:
                 cb(i + 1, len(plan))
     img = sum(a / c for a, c in zip(acc, count))
+    if denoiser is not None:
+        aux = aux / aux_n
+        img = denoise_image(img, aux[..., 0:3], aux[..., 3:6], denoiser)
     png = to_png(img)
     path = Path(out_file) if out_file is not None else Path(out_dir) / "render.png"
     atomic_write(path, png)
-    return {"path": path, "seconds": time.perf_counter() - t0, "look": look, "camera": cam, "triangles": triangles}
+    info = {"path": path, "seconds": time.perf_counter() - t0, "look": look, "camera": cam, "triangles": triangles,
+            "up": up, "denoised": denoiser is not None, "note": None if denoiser is not None else note}
+    if linear:
+        info["image"] = img
+    return info
+
+
+def _denoiser():
+    """(pyoidn.denoise, None), or (None, why not) where pyoidn is missing or cannot load."""
+    try:
+        import pyoidn
+    except Exception as exc:  # ImportError, or its shared library failing to load
+        return None, f"not denoised: pyoidn (Intel Open Image Denoise) is not available ({exc})"
+    return pyoidn.denoise, None
+
+
+def denoise_image(color: np.ndarray, albedo: np.ndarray, normal: np.ndarray, denoiser=None) -> np.ndarray:
+    """A linear RGB image denoised by Intel Open Image Denoise (the RT filter, HDR input, with
+    albedo in [0, 1] and unit normals as guides, which OIDN prefilters)."""
+    if denoiser is None:
+        denoiser, note = _denoiser()
+        if denoiser is None:
+            raise InputError(note)
+    c = np.ascontiguousarray(np.maximum(np.nan_to_num(color[..., :3]), 0.0), dtype=np.float32)
+    a = np.ascontiguousarray(np.clip(np.nan_to_num(albedo), 0.0, 1.0), dtype=np.float32)
+    nrm = np.nan_to_num(normal)
+    length = np.linalg.norm(nrm, axis=-1, keepdims=True)
+    nrm = np.ascontiguousarray(np.where(length > 1e-6, nrm / np.maximum(length, 1e-6), 0.0), dtype=np.float32)
+    return np.asarray(denoiser(c, a, nrm, hdr=True), dtype=np.float64)
 
 
 def to_png(linear: np.ndarray) -> bytes:
