@@ -257,12 +257,12 @@ class Simulation:
         core = _params.core()
         V, pairs, masks, its = _carry.carry(data, self.mesh.vertices, self.mesh.faces)
         params = dict(_params.as_core_params(self.config))
-        params["iterations"] = 0.0
+        params.update(iterations=0.0, initial_shrinkage=0.0, stress_noise=0.0, shrinkage_noise=0.0)  # a cut, no run
         cut = core.Simulation(V, np.ascontiguousarray(self.mesh.faces, dtype=np.int64), params, seed=self.seed)
         if len(pairs):
             from scipy.spatial import cKDTree
 
-            current = np.asarray(cut.result()["vertices"]) * 1.0
+            current = np.asarray(cut.vertex_positions()[0])  # the core's own (Morton) vertex order
             to_current = cKDTree(current).query(V)[1]
             cut.carry_cracks(np.ascontiguousarray(to_current[pairs], dtype=np.uint32),
                              np.ascontiguousarray(masks, dtype=np.uint32), np.ascontiguousarray(its, dtype=np.uint32))

@@ -308,8 +308,13 @@ def remesh(vertices: np.ndarray, faces: np.ndarray, edge: float | None = None, c
     if expect > 5e6:
         raise MeshError(f"--remesh {h:g} would make about {expect:.3g} triangles; choose a longer edge "
                            f"(the mesh's mean edge is {mean_edge:.4g})")
+    # remeshing a much finer mesh down is slow (32 s for 320k -> 19k triangles): decimate it
+    # first (quadric error, fast-simplification) to 1.5x the target, then remesh that
+    Vs, Fs = V, F
+    if len(F) > 3 * expect:
+        Vs, Fs = decimate(V, F, int(1.5 * expect))
     try:
-        Vn, Fn = gpy.remesh_botsch(V, F.astype(np.int32), i=int(iterations), h=h, project=True)
+        Vn, Fn = gpy.remesh_botsch(Vs, Fs.astype(np.int32), i=int(iterations), h=h, project=True)
     except Exception as exc:  # gpytoolbox raises assorted errors on bad input
         raise MeshError(f"--remesh failed ({type(exc).__name__}: {exc}); repair the mesh first") from None
     Vn = np.asarray(Vn, dtype=np.float64)
@@ -331,6 +336,18 @@ def remesh(vertices: np.ndarray, faces: np.ndarray, edge: float | None = None, c
     note = (f"remeshed isotropically (remesh_botsch, edge {h:.4g}): {len(F)} -> {len(Fn)} triangles"
             + ("; texture coordinates carried over" if uv is not None else ""))
     return Vn, Fn, uv, note
+
+
+def decimate(vertices: np.ndarray, faces: np.ndarray, target_faces: int) -> tuple[np.ndarray, np.ndarray]:
+    """The mesh simplified to about ``target_faces`` triangles by quadric error collapses
+    (fast-simplification, the library trimesh uses for the same)."""
+    import fast_simplification
+
+    V = np.ascontiguousarray(vertices, dtype=np.float64)
+    F = np.ascontiguousarray(faces, dtype=np.int64)
+    reduction = min(max(1.0 - target_faces / max(len(F), 1), 0.0), 0.99)
+    Vd, Fd = fast_simplification.simplify(V.astype(np.float32), F.astype(np.int32), target_reduction=reduction)
+    return np.asarray(Vd, dtype=np.float64), np.asarray(Fd, dtype=np.int64)
 
 
 class _MeshSurface:

@@ -33,10 +33,15 @@ SMOOTHING = 3
 
 def outline_vertices(faces: np.ndarray, n: int) -> np.ndarray:
     """(n,) bool: vertices on an edge with one face."""
-    e = np.sort(np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]]), axis=1)
-    u, c = np.unique(e, axis=0, return_counts=True)
+    e = np.sort(np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]]), axis=1).astype(np.int64)
+    key = np.sort(e[:, 0] * n + e[:, 1])  # one integer per edge: a 1-D sort, not a row-wise unique
+    single = np.ones(len(key), bool)
+    same = key[1:] == key[:-1]
+    single[1:] &= ~same
+    single[:-1] &= ~same
     mask = np.zeros(n, bool)
-    mask[u[c == 1].ravel()] = True
+    mask[key[single] // n] = True
+    mask[key[single] % n] = True
     return mask
 
 
@@ -280,10 +285,11 @@ def transfer(source: Mapping[str, Any], target: Mapping[str, Any]) -> dict[str, 
     V = np.asarray(target["vertices"], dtype=np.float64)
     F = np.asarray(target["faces"], dtype=np.int64)
     surface = InputSurface(PV, PF)
-    face, _ = surface.locate(V[F].mean(axis=1), k=6)
-    out["face_stress"] = np.asarray(source["face_stress"])[face]
+    # each vertex located once; a face takes the stress of the face its centroid's nearest
+    # corner lies in (stress is constant per simulated face and smooth across its neighbours)
     vface, bary = surface.locate(V, k=6)
     D = np.einsum("nk,nkj->nj", bary, PD[PF[vface]])
+    out["face_stress"] = np.asarray(source["face_stress"])[vface[F[:, 0]]]
     ps = side_orientation(PF, np.asarray(source["crack_sides"], dtype=np.int64), len(PV))
     fs = side_orientation(F, np.asarray(target["crack_sides"], dtype=np.int64), len(V))
     if len(ps) and len(fs):

@@ -15,36 +15,45 @@ struct Graph {
 
 impl Graph {
     fn new(n: usize, tris: &[[u32; 3]]) -> Graph {
-        let mut count: HashMap<(u32, u32), u32> = HashMap::with_capacity(tris.len() * 3 / 2);
-        for t in tris {
-            for k in 0..3 {
-                let (a, b) = (t[k], t[(k + 1) % 3]);
-                *count.entry((a.min(b), a.max(b))).or_insert(0) += 1;
+        // every directed edge once per face side, as one sortable key (a, b) -> a·n + b over
+        // the unordered pair: a sort instead of a hash map (1M faces: 3M keys)
+        let mut keys: Vec<u64> = tris
+            .iter()
+            .flat_map(|t| (0..3).map(move |k| (t[k], t[(k + 1) % 3])))
+            .map(|(a, b)| a.min(b) as u64 * n as u64 + a.max(b) as u64)
+            .collect();
+        keys.sort_unstable();
+        let mut edges: Vec<(u32, u32, bool)> = Vec::with_capacity(keys.len() / 2 + 1);
+        let mut i = 0;
+        while i < keys.len() {
+            let mut j = i + 1;
+            while j < keys.len() && keys[j] == keys[i] {
+                j += 1;
             }
+            let (a, b) = ((keys[i] / n as u64) as u32, (keys[i] % n as u64) as u32);
+            edges.push((a, b, j - i == 1));
+            i = j;
         }
-        let mut deg = vec![0usize; n + 1];
-        for &(a, b) in count.keys() {
-            deg[a as usize + 1] += 1;
-            deg[b as usize + 1] += 1;
+        let mut start = vec![0usize; n + 1];
+        for &(a, b, _) in &edges {
+            start[a as usize + 1] += 1;
+            start[b as usize + 1] += 1;
         }
         for i in 0..n {
-            deg[i + 1] += deg[i];
+            start[i + 1] += start[i];
         }
-        let start = deg.clone();
-        let mut fill = deg;
+        let mut fill = start.clone();
         let mut nbr = vec![0u32; start[n]];
         let mut outline_edge = vec![false; start[n]];
         let mut outline_vertex = vec![false; n];
-        let mut edges: Vec<_> = count.into_iter().collect();
-        edges.sort_unstable(); // deterministic neighbour order
-        for ((a, b), c) in edges {
+        for &(a, b, single) in &edges {
             for (u, w) in [(a, b), (b, a)] {
                 let i = fill[u as usize];
                 nbr[i] = w;
-                outline_edge[i] = c == 1;
+                outline_edge[i] = single;
                 fill[u as usize] += 1;
             }
-            if c == 1 {
+            if single {
                 outline_vertex[a as usize] = true;
                 outline_vertex[b as usize] = true;
             }

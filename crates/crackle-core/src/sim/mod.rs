@@ -91,6 +91,9 @@ pub struct Simulation {
     pub finish_rounds: u32,
     pub triangles_in: usize,
     pub stability_dt: f64,
+    /// The seed of a stability estimate not made yet: a simulation made to run no iteration
+    /// (a network carried onto a mesh, docs/scale.md) measures it at its first relaxation.
+    stability_pending: Option<u64>,
     /// An upper bound of the stress magnitude put in so far (shrinkage with its noise,
     /// outside stress): the reference of the divergence check.
     pub applied: f64,
@@ -175,6 +178,7 @@ impl Simulation {
             noops: 0,
             finish_rounds: 0,
             stability_dt: f64::INFINITY,
+            stability_pending: None,
             applied: 0.0,
             warnings: Vec::new(),
             timings: Timings::default(),
@@ -188,7 +192,11 @@ impl Simulation {
             params,
             pool,
         };
-        sim.estimate_stability(seed);
+        if sim.params.iterations > 0 {
+            sim.estimate_stability(seed);
+        } else {
+            sim.stability_pending = Some(seed);
+        }
         let c0 = sim.params.initial_shrinkage;
         sim.add_shrinkage(c0);
         sim.refresh_all();
@@ -265,6 +273,9 @@ impl Simulation {
     /// `Error::Interrupted` on a stop request and with `Error::Numeric` when the stress grows
     /// past `GROWTH_LIMIT` × the applied stress (divergence).
     pub(crate) fn relax_phase(&mut self) -> Result<(), Error> {
+        if let Some(seed) = self.stability_pending.take() {
+            self.estimate_stability(seed);
+        }
         let t0 = Instant::now();
         self.ensure_csr();
         let (dt, gamma) = (self.relax_dt(), self.params.displacement_gain);
