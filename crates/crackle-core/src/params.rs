@@ -215,7 +215,11 @@ impl Params {
         for (n, v, max) in [
             ("iterations", self.iterations, MAX_ITERATIONS),
             ("relax_steps", self.relax_steps, MAX_RELAX_STEPS),
-            ("cracks_per_iteration", self.cracks_per_iteration, MAX_CRACKS_PER_ITERATION),
+            (
+                "cracks_per_iteration",
+                self.cracks_per_iteration,
+                MAX_CRACKS_PER_ITERATION,
+            ),
             ("curl_iterations", self.curl_iterations, MAX_ITERATIONS),
         ] {
             if v > max {
@@ -229,7 +233,10 @@ impl Params {
             ("stress_noise", self.stress_noise),
         ] {
             if !(v.abs() <= MAX_AMOUNT) {
-                return bad(n, &format!("must be at most {MAX_AMOUNT:e} in size, got {v}"));
+                return bad(
+                    n,
+                    &format!("must be at most {MAX_AMOUNT:e} in size, got {v}"),
+                );
             }
         }
         Ok(())

@@ -184,7 +184,16 @@ pub fn max_abs(sigma: &[Sym2]) -> f64 {
                 }
             })
         })
-        .reduce(|| 0.0, |a, b| if a.is_nan() || b.is_nan() { f64::NAN } else { a.max(b) })
+        .reduce(
+            || 0.0,
+            |a, b| {
+                if a.is_nan() || b.is_nan() {
+                    f64::NAN
+                } else {
+                    a.max(b)
+                }
+            },
+        )
 }
 
 /// Scratch buffers for relaxation.
@@ -208,7 +217,18 @@ impl Relaxer {
         sigma: &mut [Sym2],
         disp: Option<&mut [[f64; 3]]>,
     ) {
-        let _ = self.run(1, csr, el, face_vertices, fixed, dt, gamma, sigma, disp, f64::INFINITY);
+        let _ = self.run(
+            1,
+            csr,
+            el,
+            face_vertices,
+            fixed,
+            dt,
+            gamma,
+            sigma,
+            disp,
+            f64::INFINITY,
+        );
     }
 
     /// `steps` explicit relaxation steps; the strain update of one step and the forces of
