@@ -390,10 +390,13 @@ def test_degenerate_inputs():
     assert s["segments"]["closed_loops"] == 1 and s["junctions"]["total"] == 0
     assert s["cells"]["count"] == 1 and s["cells"]["corners_mean"] == 0
     assert s["cells"]["area_mean"] == pytest.approx(np.pi, rel=0.01)
-    blank = A.analyze_image(np.full((50, 60), 255, np.uint8), threshold=128)
-    assert blank["junctions"]["total"] == 0 and blank["area"] == 3000 and blank["cells"]["total"] == 1
-    with pytest.raises(A.AnalyzeError):
-        A.analyze_image(np.full((50, 60), 255, np.uint8))  # nothing to threshold
+    for blank in (dict(threshold=128), {}):  # blank: nothing to find, with or without a threshold
+        with pytest.raises(A.AnalyzeError, match="blank"):
+            A.analyze_image(np.full((50, 60), 255, np.uint8), **blank)
+    line_only = np.full((80, 120), 255, np.uint8)
+    line_only[40:43, :] = 0  # one crack, no junction: no network to measure
+    with pytest.raises(A.AnalyzeError, match="no crack network"):
+        A.analyze_image(line_only)
     with pytest.raises(A.AnalyzeError):
         A.analyze_network({"nodes": [[0, 0, 0]], "edges": [[0, 3]]})
 

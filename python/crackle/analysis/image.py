@@ -132,17 +132,77 @@ def _scales(mask: np.ndarray, merge_px):
     return width, merge_px, border_px
 
 
-def _prune_paths(skel, deg, src, dst, lengths, near_border, merge_px):
+def _prune_spurs(npx, src, dst, lengths, near_border, keep, spur_px, min_len, edge_dist=None, fork_px=0.0):
+    """Iterative spur pruning on the kept skeleton paths (in place on `keep`).
+
+    A free end's chain (through nodes left with two branches) that reaches a junction within
+    `spur_px` is a spur — grain or a burr of the thinning — and goes, unless the end is at the
+    image edge; a chain with a free end at both ends goes when shorter than `min_len`. Removing
+    a spur can leave its junction with two branches (it dissolves) or one (its chain is measured
+    again), so forked burrs go as a whole while a crack that forks near its tip keeps one fork.
+    A crack that widens where it meets the image edge thins into a fork there: a chain to the
+    edge shorter than `fork_px` from a junction within `fork_px` of the edge (`edge_dist`, px) goes.
+    """
+    if edge_dist is None:
+        edge_dist = np.full(npx, np.inf)
+    deg = np.zeros(npx, np.int64)
+    adj = {}
+    for p in np.flatnonzero(keep).tolist():
+        a, b = int(src[p]), int(dst[p])
+        deg[a] += 1
+        deg[b] += 1
+        adj.setdefault(a, set()).add(p)
+        adj.setdefault(b, set()).add(p)
+    lengths = lengths.tolist()
+    src_l, dst_l = src.tolist(), dst.tolist()
+    queue = [v for v in adj if deg[v] == 1]
+    while queue:
+        e = queue.pop()
+        if deg[e] != 1:
+            continue
+        chain, total, v, p = [], 0.0, e, next(iter(adj[e]))
+        seen = set()
+        while True:
+            chain.append(p)
+            seen.add(p)
+            total += lengths[p]
+            w = dst_l[p] if src_l[p] == v else src_l[p]
+            if deg[w] != 2 or w == e:
+                break
+            nxt = [q for q in adj[w] if q not in seen]
+            if not nxt:
+                break
+            v, p = w, nxt[0]
+        if deg[w] == 1:  # a lone piece; one from edge to edge (a crack across a corner) stays
+            drop = total < min_len and not (near_border[e] and near_border[w])
+        elif deg[w] >= 3:  # a spur; one to the image edge stays unless it forks off a crack at the edge
+            drop = total < spur_px and (not near_border[e] or (total < fork_px and edge_dist[w] < fork_px + 2))
+        else:
+            drop = False
+        if not drop:
+            continue
+        for q in chain:
+            keep[q] = False
+            for u in (src_l[q], dst_l[q]):
+                deg[u] -= 1
+                adj[u].discard(q)
+        if deg[w] == 1:
+            queue.append(w)
+    return keep
+
+
+def _prune_paths(skel, deg, src, dst, lengths, near_border, merge_px, spur_px=None, min_len=None, edge_dist=None):
     """(keep, label): which skeleton paths stay (spurs, specks, tiny loops and the short paths
     between two junctions dropped) and, per pixel, the cluster of junctions merged into one node."""
     npx = len(deg)
     keep = np.ones(skel.n_paths, bool)
     e1, e2 = deg[src] == 1, deg[dst] == 1
-    j1, j2 = deg[src] >= 3, deg[dst] >= 3
-    spur = ((e1 & j2 & ~near_border[src]) | (e2 & j1 & ~near_border[dst])) & (lengths < merge_px)
     speck = e1 & e2 & (lengths < merge_px)
     tiny_loop = (src == dst) & (lengths < 4.0 * merge_px)  # a loop smaller than a merge_px square
-    keep &= ~(spur | speck | tiny_loop)
+    keep &= ~(speck | tiny_loop)
+    spur_px = merge_px if spur_px is None else max(float(spur_px), merge_px)
+    min_len = merge_px if min_len is None else max(float(min_len), merge_px)
+    _prune_spurs(npx, src, dst, lengths, near_border, keep, spur_px, min_len, edge_dist, merge_px)
 
     ends = np.bincount(src[keep], minlength=npx) + np.bincount(dst[keep], minlength=npx)
     junction = ends >= 3
@@ -201,44 +261,134 @@ def _snap_to_edge(pos: np.ndarray, end_nodes: np.ndarray, edges: np.ndarray, W: 
         pos[s[sd == 3], 1] = H - 0.5
 
 
-def image_network(image, invert: bool = False, merge_px=None, threshold=None):
-    """(cracks dict, meta dict) for an image path or array.
+def _lengths(H: int, W: int, width: float, merge_px: float):
+    """(spur_px, min_len): the longest spur pruned and the shortest lone piece kept, in pixels:
+    four crack widths, and at least 1.2% of the image's mean side (a burr of the thinning or a
+    grain speck is small against the picture, a crack is not)."""
+    side = float(np.sqrt(H * W))
+    spur = max(merge_px, 4.0 * width, 0.012 * side)
+    return spur, max(spur, 0.02 * side)
 
-    `merge_px` defaults to twice the measured crack width (at least 3 px): junctions closer than
-    the crack is wide cannot be resolved in the photograph, so they are one junction.
-    """
-    from skimage.morphology import skeletonize
 
-    grey = load_grey(image)
+def extract_mask(grey: np.ndarray, invert=None, threshold=None, debug=None):
+    """(crack mask, meta) of a grey image: drawings and masks thresholded (Otsu, or `threshold`),
+    photographs through `crackle.analysis.photo`; `invert` None detects the polarity."""
+    from crackle.analysis import photo
+
+    meta = {}
+    if grey.dtype == bool:
+        meta.update(mode="mask", polarity="given", invert=False, threshold=None)
+        return grey.copy(), meta
+    lo, hi = photo.grey_levels(grey)
+    if float(grey.max()) - float(grey.min()) < 1e-12 or (threshold is None and hi - lo < 0.02):
+        raise ImageError("the image is blank (a single grey level): no cracks to find")
+    two = threshold is not None or photo.is_two_level(grey)
+    if invert is None:
+        invert = photo.light_cracks(grey, two)
+        meta["polarity"] = "detected"
+    else:
+        meta["polarity"] = "given"
+    meta["invert"] = bool(invert)
+    if two:
+        mask, t = crack_mask(grey, invert, threshold)
+        meta.update(mode="drawing", threshold=t)
+        return mask, meta
+    dark = 1.0 - grey if invert else grey
     H, W = grey.shape
-    if H < 3 or W < 3:
-        raise ImageError(f"image too small ({W} x {H} px)")
-    mask, t = crack_mask(grey, invert, threshold)
-    meta = {"width": W, "height": H, "threshold": t, "invert": bool(invert)}
-    if mask.all():
-        raise ImageError("every pixel is classed as crack: no background left (try --invert or --threshold)")
+    mask, pm = photo.photo_mask(dark, _lengths(H, W, 1.0, 3.0)[1], debug)
+    meta.update(mode="photo", threshold=None, **pm)
+    return mask, meta
 
-    width, merge_px, border_px = _scales(mask, merge_px)
-    meta.update(line_width_px=width, merge_px=merge_px, border_px=border_px)
 
-    small = int(max(4, round(width * width)))
-    mask = _remove_small(_remove_small(mask, small, holes=True), small, holes=False)
+def _kept_pixels(skel, coords, keep, shape):
+    """Boolean image of the pixels on the kept paths."""
+    indptr, ind = skel.paths.indptr, skel.paths.indices
+    pix = ind[np.repeat(keep, np.diff(indptr))]
+    out = np.zeros(shape, bool)
+    out[coords[pix, 0].astype(int), coords[pix, 1].astype(int)] = True
+    return out
 
-    # skeleton of the edge-padded mask, cropped: cracks run straight off the image instead of
-    # forking or shrinking at its edge, so they end on the border
-    pad = int(math.ceil(merge_px)) + 2
-    sk = skeletonize(np.pad(mask, pad, mode="edge"))[pad:-pad, pad:-pad]
-    outline = [[-0.5, -0.5, 0.0], [W - 0.5, -0.5, 0.0], [W - 0.5, H - 0.5, 0.0], [-0.5, H - 0.5, 0.0]]
-    cracks = {"nodes": np.zeros((0, 3)), "normals": np.zeros((0, 3)), "edges": np.zeros((0, 4), int),
-              "tips": [], "outline": [outline], "area": float(W * H), "scale": 1.0}
-    if sk.sum() < 2:
-        return cracks, meta
 
+def _bridges(kept: np.ndarray, gap_px: float, border_px: float, evidence=None, floor=None):
+    """Line segments (r0, c0, r1, c1) that close the gaps in front of free crack ends.
+
+    A crack whose last stretch is too faint for the threshold ends a few pixels short of the
+    crack it runs into. From each free end (one neighbour, not at the image edge) the direction
+    is taken over its last `gap_px / 2` pixels; the nearest crack pixel within `gap_px`, inside
+    a 40 deg cone ahead and not on the end's own chain, is joined to it, if `evidence` (the ridge
+    response) averages at least `floor` along the joining line (photographs) or always (drawings).
+    """
+    from scipy import ndimage
+    from scipy.spatial import cKDTree
+    from skimage.draw import line
+
+    H, W = kept.shape
+    nb = ndimage.convolve(kept.astype(np.int8), np.ones((3, 3), np.int8), mode="constant") - 1
+    ends = np.argwhere(kept & (nb == 1))
+    if not len(ends):
+        return []
+    ends = ends[np.minimum.reduce([ends[:, 0], ends[:, 1], H - 1 - ends[:, 0], W - 1 - ends[:, 1]]) >= border_px]
+    pts = np.argwhere(kept)
+    tree = cKDTree(pts)
+    offs = [(-1, -1), (-1, 0), (-1, 1), (0, -1), (0, 1), (1, -1), (1, 0), (1, 1)]
+    back = max(4, int(round(gap_px / 2)))
+    out = []
+    for r0, c0 in ends.tolist():
+        # walk back along the chain: its pixels are not targets, its direction is the end's
+        own = {(r0, c0)}
+        chain = [(r0, c0)]
+        cur = (r0, c0)
+        for _ in range(int(2 * gap_px)):
+            nxt = [(cur[0] + dr, cur[1] + dc) for dr, dc in offs
+                   if 0 <= cur[0] + dr < H and 0 <= cur[1] + dc < W and kept[cur[0] + dr, cur[1] + dc]
+                   and (cur[0] + dr, cur[1] + dc) not in own]
+            if len(nxt) != 1:
+                own.update(nxt)
+                break
+            cur = nxt[0]
+            own.add(cur)
+            chain.append(cur)
+        if len(chain) < 4:
+            continue
+        ref = np.asarray(chain[min(back, len(chain) - 1)], float)
+        d = np.array([r0, c0], float) - ref
+        if np.linalg.norm(d) < 1e-9:
+            continue
+        d /= np.linalg.norm(d)
+        cand = tree.query_ball_point([r0, c0], gap_px)
+        best, best_score = None, np.inf
+        for k in cand:
+            q = (int(pts[k, 0]), int(pts[k, 1]))
+            if q in own:
+                continue
+            v = pts[k] - [r0, c0]
+            dist = float(np.hypot(*v))
+            if dist < 1.5:
+                continue
+            cosang = float(v @ d) / dist
+            if cosang < np.cos(np.radians(40.0)):
+                continue
+            score = dist * (2.0 - cosang)
+            if score < best_score:
+                best, best_score = q, score
+        if best is None:
+            continue
+        rr, cc = line(r0, c0, best[0], best[1])
+        if evidence is not None and floor is not None and float(np.mean(evidence[rr, cc])) < floor:
+            continue
+        out.append((r0, c0, best[0], best[1]))
+    return out
+
+
+def _skeleton_graph(sk, H, W, border_px, merge_px, spur_px, min_len):
+    """(skel, coords, src, dst, keep, label) of a skeleton image, pruned, or None when empty."""
     import skan
 
+    if sk.sum() < 2:
+        return None
     skel = skan.Skeleton(sk)
     if skel.n_paths == 0:
-        return cracks, meta
+        return None
     coords = np.asarray(skel.coordinates, dtype=np.float64)  # (row, col)
     npx = len(coords)
     deg = np.asarray(skel.degrees)[:npx]
@@ -248,9 +398,73 @@ def image_network(image, invert: bool = False, merge_px=None, threshold=None):
     src = ind[indptr[:-1]]
     dst = ind[indptr[1:] - 1]
     row, col = coords[:, 0], coords[:, 1]
-    near_border = np.minimum.reduce([row, col, H - 1 - row, W - 1 - col]) < border_px
+    edge_dist = np.minimum.reduce([row, col, H - 1 - row, W - 1 - col])
+    keep, label = _prune_paths(skel, deg, src, dst, lengths, edge_dist < border_px, merge_px, spur_px, min_len,
+                               edge_dist)
+    return skel, coords, src, dst, keep, label
 
-    keep, label = _prune_paths(skel, deg, src, dst, lengths, near_border, merge_px)
+
+def image_network(image, invert=None, merge_px=None, threshold=None, debug=None):
+    """(cracks dict, meta dict) for an image path or array.
+
+    `invert` None (the default) detects whether the cracks are dark or light. `merge_px`
+    defaults to twice the measured crack width (at least 3 px): junctions closer than the crack
+    is wide cannot be resolved in the photograph, so they are one junction. `debug`, a dict,
+    receives each stage's image (grey, flattened, ridge, hysteresis, mask, skeleton, pruned).
+    """
+    from skimage.draw import line
+    from skimage.morphology import skeletonize
+
+    grey = load_grey(image)
+    H, W = grey.shape
+    if H < 3 or W < 3:
+        raise ImageError(f"image too small ({W} x {H} px)")
+    dbg = {} if debug is None else debug
+    dbg["grey"] = grey
+    mask, meta = extract_mask(grey, invert, threshold, dbg)
+    meta.update(width=W, height=H)
+    if mask.all():
+        raise ImageError("every pixel is classed as crack: no background left (try --invert or --threshold)")
+
+    width, merge_px, border_px = _scales(mask, merge_px)
+    spur_px, min_len = _lengths(H, W, width, merge_px)
+    gap_px = max(3.0 * merge_px, 0.03 * float(np.sqrt(H * W)))
+    meta.update(line_width_px=width, merge_px=merge_px, border_px=border_px, spur_px=spur_px, min_len_px=min_len,
+                gap_px=gap_px)
+
+    small = int(max(4, round(width * width)))
+    mask = _remove_small(_remove_small(mask, small, holes=True), small, holes=False)
+    dbg["mask"] = mask
+
+    # skeleton of the edge-padded mask, cropped: cracks run straight off the image instead of
+    # forking or shrinking at its edge, so they end on the border
+    pad = int(math.ceil(merge_px)) + 2
+    sk = skeletonize(np.pad(mask, pad, mode="edge"))[pad:-pad, pad:-pad]
+    dbg["skeleton"] = sk
+    outline = [[-0.5, -0.5, 0.0], [W - 0.5, -0.5, 0.0], [W - 0.5, H - 0.5, 0.0], [-0.5, H - 0.5, 0.0]]
+    cracks = {"nodes": np.zeros((0, 3)), "normals": np.zeros((0, 3)), "edges": np.zeros((0, 4), int),
+              "tips": [], "outline": [outline], "area": float(W * H), "scale": 1.0}
+    meta["skeleton_px"] = int(sk.sum())
+    g = _skeleton_graph(sk, H, W, border_px, merge_px, spur_px, min_len)
+    if g is None:
+        return cracks, meta
+    kept = _kept_pixels(g[0], g[1], g[4], (H, W))
+    # close the gaps in front of free ends, then measure the joined skeleton again
+    evidence = dbg.get("ridge")
+    floor = meta.get("ridge_floor")
+    bridges = _bridges(kept, gap_px, border_px, evidence, floor)
+    meta["bridges"] = len(bridges)
+    if bridges:
+        joined = kept.copy()
+        for r0, c0, r1, c1 in bridges:
+            rr, cc = line(r0, c0, r1, c1)
+            joined[rr, cc] = True
+        dbg["bridged"] = joined
+        g = _skeleton_graph(skeletonize(joined), H, W, border_px, merge_px, spur_px, min_len)
+        if g is None:
+            return cracks, meta
+    skel, coords, src, dst, keep, label = g
+    dbg["pruned"] = _kept_pixels(skel, coords, keep, (H, W))
     graph = _path_graph(skel, coords, keep, label, H)
     if graph is None:
         return cracks, meta
@@ -265,5 +479,37 @@ def image_network(image, invert: bool = False, merge_px=None, threshold=None):
     normals = np.tile([0.0, 0.0, 1.0], (n_nodes, 1))
     cracks.update(nodes=nodes, normals=normals,
                   edges=np.column_stack([edges, np.zeros((len(edges), 2), np.int64)]))
-    meta["skeleton_px"] = int(sk.sum())
     return cracks, meta
+
+
+def save_debug(debug: dict, out_dir) -> list:
+    """Write each stage's image of `image_network(..., debug=d)` as DIR/NN-stage.png; the paths."""
+    from pathlib import Path
+
+    from PIL import Image
+
+    out = Path(out_dir)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise ImageError(f"{out}: cannot create the debug folder ({exc})") from None
+    order = ["grey", "flattened", "ridge", "line_response", "hysteresis", "mask", "skeleton", "bridged", "pruned", "network"]
+    paths = []
+    for i, name in enumerate([n for n in order if n in debug]):
+        a = debug[name]
+        if a.dtype == bool:  # crack pixels black on white, as in the photograph
+            img = np.where(a, 0, 255).astype(np.uint8)
+        elif a.ndim == 3:
+            img = np.asarray(a, np.uint8)
+        elif name == "grey":
+            img = np.clip(np.round(a * 255), 0, 255).astype(np.uint8)
+        else:  # a response: 0 white, its 99.5th percentile and above black
+            top = float(np.percentile(a, 99.5)) or float(a.max()) or 1.0
+            img = np.clip(np.round(255 * (1 - a / top)), 0, 255).astype(np.uint8)
+        p = out / f"{i:02d}-{name}.png"
+        try:
+            Image.fromarray(img).save(p)
+        except OSError as exc:
+            raise ImageError(f"{p}: cannot write ({exc})") from None
+        paths.append(p)
+    return paths

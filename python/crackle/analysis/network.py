@@ -709,18 +709,22 @@ def _as_cracks(data):
     return data
 
 
-def _analyze_image(image, axis=None, center=None, invert=False, merge_px=None, threshold=None, dir_len=None):
+def _analyze_image(image, axis=None, center=None, invert=None, merge_px=None, threshold=None, dir_len=None):
     try:
         cracks, meta = image_network(image, invert=invert, merge_px=merge_px, threshold=threshold)
     except ImageError as exc:
         raise AnalyzeError(str(exc)) from None
     L = float(dir_len) if dir_len is not None else max(8.0, 2.0 * meta["merge_px"])
     stats, geom = _analyze_network(cracks, axis, center, dir_len=L, border_tol=1e-6, units="px")
+    if stats["junctions"]["total"] == 0:
+        what = "no crack pixels" if not meta.get("skeleton_px") else "cracks without a single junction"
+        raise AnalyzeError(f"found no crack network in the image ({what}; mode {meta.get('mode')}): "
+                           "nothing to measure")
     stats["image"] = meta
     return stats, geom
 
 
-def analyze_image(image, axis=None, center=None, invert=False, merge_px=None, threshold=None, dir_len=None) -> dict:
+def analyze_image(image, axis=None, center=None, invert=None, merge_px=None, threshold=None, dir_len=None) -> dict:
     """Statistics of a photograph or mask (path or array), in pixels: area = image area.
 
     Dark cracks on a light ground unless `invert`; Otsu threshold unless `threshold` (0-1, or
@@ -763,7 +767,7 @@ def _load(source):
     return "image", p  # any other file is tried as an image; unreadable ones raise a clear error
 
 
-def measure(source, axis=None, center=None, invert=False, merge_px=None, threshold=None, dir_len=None):
+def measure(source, axis=None, center=None, invert=None, merge_px=None, threshold=None, dir_len=None):
     kind, payload = _load(source)
     if kind == "stats":
         return payload, None
@@ -775,7 +779,7 @@ def measure(source, axis=None, center=None, invert=False, merge_px=None, thresho
     return stats, geom
 
 
-def analyze(source, axis=None, center=None, invert=False, merge_px=None, threshold=None, dir_len=None) -> dict:
+def analyze(source, axis=None, center=None, invert=None, merge_px=None, threshold=None, dir_len=None) -> dict:
     """Statistics of an output directory, a cracks.json, an image, a network dict or an image array.
 
     A JSON file written by `crackle analyze --json` is returned as it is (so `compare` takes both).
@@ -908,7 +912,7 @@ def compare_table(cmp: dict, name_a: str, name_b: str):
     return t
 
 
-def plot(source, path, axis=None, center=None, invert=False, merge_px=None, threshold=None, dir_len=None) -> Path:
+def plot(source, path, axis=None, center=None, invert=None, merge_px=None, threshold=None, dir_len=None) -> Path:
     """PNG: the network coloured by junction type, the junction-angle and the cell-area histograms."""
     stats, geom = measure(source, axis, center, invert, merge_px, threshold, dir_len)
     if geom is None:
