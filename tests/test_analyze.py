@@ -584,3 +584,29 @@ def test_cli_errors(tmp_path, cli):
         text = r.output if "error:" in r.output else getattr(r, "stderr", "")
         lines = [ln for ln in text.splitlines() if ln.strip()]
         assert len(lines) == 1 and lines[0].startswith("crackle: error: ") and "Traceback" not in text, text
+
+
+def test_cli_debug_stages_and_light_cracks(tmp_path, cli):
+    """A grainy, unevenly lit photo of light cracks: polarity detected (no --invert), each stage
+    written by --debug, and the network of the drawing found."""
+    from PIL import Image
+    from scipy import ndimage
+
+    cr, _ = voronoi(5, seed=78, lloyd=2)
+    img = 255.0 - render(cr, (0, 0, 1, 1), 400, 400, width=4).astype(float)  # light cracks
+    yy, xx = np.mgrid[0:400, 0:400]
+    img = ndimage.gaussian_filter(img, 1.0) * 0.5 + 60 + 50 * xx / 400  # uneven light
+    img += ndimage.gaussian_filter(np.random.default_rng(1).normal(0, 25, img.shape), 1.0)  # grain
+    p = tmp_path / "light.jpg"
+    Image.fromarray(np.clip(img, 0, 255).astype(np.uint8)).save(p, quality=60)
+    r = cli("analyze", p, "--json", tmp_path / "s.json", "--debug", tmp_path / "dbg", "--plot", tmp_path / "p.png")
+    assert r.exit_code == 0, r.output
+    s = json.loads((tmp_path / "s.json").read_text())
+    sn = A.analyze_network(cr)
+    assert s["image"]["mode"] == "photo" and s["image"]["invert"] is True
+    assert s["cells"]["count"] == sn["cells"]["count"]
+    assert abs(s["junctions"]["total"] - sn["junctions"]["total"]) <= 2
+    names = sorted(f.name for f in (tmp_path / "dbg").iterdir())
+    assert names[0] == "00-grey.png" and any("ridge" in n for n in names) and any("pruned" in n for n in names)
+    r = cli("analyze", tmp_path / "s.json", "--debug", tmp_path / "dbg2")
+    assert r.exit_code == 2 and "not an image" in r.output

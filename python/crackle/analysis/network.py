@@ -709,9 +709,11 @@ def _as_cracks(data):
     return data
 
 
-def _analyze_image(image, axis=None, center=None, invert=None, merge_px=None, threshold=None, dir_len=None):
+def _analyze_image(image, axis=None, center=None, invert=None, merge_px=None, threshold=None, dir_len=None,
+                   debug=None):
+    stages = {} if debug is None else debug
     try:
-        cracks, meta = image_network(image, invert=invert, merge_px=merge_px, threshold=threshold)
+        cracks, meta = image_network(image, invert=invert, merge_px=merge_px, threshold=threshold, debug=stages)
     except ImageError as exc:
         raise AnalyzeError(str(exc)) from None
     L = float(dir_len) if dir_len is not None else max(8.0, 2.0 * meta["merge_px"])
@@ -721,6 +723,7 @@ def _analyze_image(image, axis=None, center=None, invert=None, merge_px=None, th
         raise AnalyzeError(f"found no crack network in the image ({what}; mode {meta.get('mode')}): "
                            "nothing to measure")
     stats["image"] = meta
+    geom["image"] = stages.get("grey")
     return stats, geom
 
 
@@ -767,12 +770,14 @@ def _load(source):
     return "image", p  # any other file is tried as an image; unreadable ones raise a clear error
 
 
-def measure(source, axis=None, center=None, invert=None, merge_px=None, threshold=None, dir_len=None):
+def measure(source, axis=None, center=None, invert=None, merge_px=None, threshold=None, dir_len=None, debug=None):
+    """(stats, geometry for plotting) of anything `analyze` takes; `debug` (a dict) receives an
+    image's extraction stages (see `crackle.analysis.image.save_debug`)."""
     kind, payload = _load(source)
     if kind == "stats":
         return payload, None
     if kind == "image":
-        stats, geom = _analyze_image(payload, axis, center, invert, merge_px, threshold, dir_len)
+        stats, geom = _analyze_image(payload, axis, center, invert, merge_px, threshold, dir_len, debug)
     else:
         stats, geom = _analyze_network(payload, axis, center, dir_len)
     stats["source"] = {"kind": kind, "path": None if isinstance(source, (dict, np.ndarray)) else str(source)}
@@ -937,20 +942,33 @@ def plot_figure(stats, geom, path) -> Path:
         loops = [lp[:, :2] for lp in net.loops]
     colours = {TYPE_T: "tab:red", TYPE_Y: "tab:blue", TYPE_X: "tab:green", TYPE_FREE: "tab:orange",
                TYPE_BORDER: "0.5"}
+    grey = geom.get("image")
+    if grey is not None:  # image input: draw in the image's own orientation (row 0 at the top), over it
+        H = grey.shape[0]
+        xy = np.column_stack([xy[:, 0], H - 1 - xy[:, 1]])
+        loops = [np.column_stack([lp[:, 0], H - 1 - lp[:, 1]]) for lp in loops]
     fig = Figure(figsize=(16, 5.2), dpi=110)
     FigureCanvasAgg(fig)
     ax0, ax1, ax2 = fig.subplots(1, 3, gridspec_kw={"width_ratios": [1.3, 1, 1]})
+    if grey is not None:
+        ax0.imshow(grey, cmap="gray", vmin=0, vmax=1, origin="upper", alpha=0.6,
+                   extent=(-0.5, grey.shape[1] - 0.5, grey.shape[0] - 0.5, -0.5))
     for lp in loops:
         c = np.vstack([lp, lp[:1]])
         ax0.plot(c[:, 0], c[:, 1], color="0.75", lw=0.8)
     if len(net.edges):
-        ax0.add_collection(LineCollection(xy[net.edges], colors="k", linewidths=0.6))
+        ax0.add_collection(LineCollection(xy[net.edges], colors="tab:red" if grey is not None else "k",
+                                          linewidths=0.8 if grey is not None else 0.6))
     for t, col in colours.items():
         sel = types == t
         if sel.any():
             ax0.scatter(xy[sel, 0], xy[sel, 1], s=14, c=col, label=f"{TYPE_NAMES[t]} ({int(sel.sum())})", zorder=3)
     ax0.set_aspect("equal")
     ax0.autoscale_view()
+    if grey is not None:
+        ax0.set_ylim(grey.shape[0] - 0.5, -0.5)  # rows down, as the image is shown
+        ax0.set_xlabel("column (px)")
+        ax0.set_ylabel("row (px)")
     ax0.set_title(f"network ({stats.get('units')} units)")
     if (types > 0).any():
         ax0.legend(loc="upper right", fontsize=7, framealpha=0.8)

@@ -10,6 +10,7 @@ import typer
 
 from crackle.analysis.network import (AnalyzeError, analyze, compare, compare_table, measure, parse_vector,
                                       plot_figure, stats_table, write_json)
+from crackle.analysis.image import save_debug
 from crackle.cli.app import fail as _fail_line
 
 
@@ -29,16 +30,25 @@ def register(app) -> None:
         plot_out: Optional[Path] = typer.Option(None, "--plot", help="write a PNG with histograms and the network"),
         axis: Optional[str] = typer.Option(None, "--axis", help="orientation axis x,y,z (default: principal axis)"),
         center: Optional[str] = typer.Option(None, "--center", help="centre x,y,z for radial alignment"),
-        invert: bool = typer.Option(False, "--invert", help="images: cracks are lighter than the ground"),
+        invert: Optional[bool] = typer.Option(None, "--invert/--no-invert",
+                                              help="images: cracks lighter / darker than the ground (default: detected)"),
         merge: Optional[float] = typer.Option(None, "--merge", help="images: merge junctions closer than PX"),
         threshold: Optional[float] = typer.Option(None, "--threshold",
                                                   help="images: grey threshold 0-1 (or 0-255); default Otsu"),
+        debug: Optional[Path] = typer.Option(None, "--debug", metavar="DIR",
+                                             help="images: write each extraction stage as DIR/NN-stage.png"),
     ):
         """Crack-pattern statistics: junction types and angles, segments, cells, orientation, density."""
         from rich.console import Console
 
         try:
-            stats, geom = measure(source, parse_vector(axis, "axis"), parse_vector(center, "center"), invert, merge, threshold)
+            stages = {} if debug is not None else None
+            stats, geom = measure(source, parse_vector(axis, "axis"), parse_vector(center, "center"), invert, merge,
+                                  threshold, debug=stages)
+            if debug is not None:
+                if not stages:
+                    raise AnalyzeError("--debug shows an image's extraction stages; the source is not an image")
+                save_debug(stages, debug)
             Console().print(stats_table(stats, f"crackle analyze {source}"))
             if json_out is not None:
                 write_json(stats, json_out)
@@ -59,7 +69,8 @@ def register(app) -> None:
         b: str = typer.Argument(..., help="second pattern"),
         json_out: Optional[Path] = typer.Option(None, "--json", help="write the comparison to this JSON file"),
         axis: Optional[str] = typer.Option(None, "--axis", help="orientation axis x,y,z for both"),
-        invert: bool = typer.Option(False, "--invert", help="images: cracks are lighter than the ground"),
+        invert: Optional[bool] = typer.Option(None, "--invert/--no-invert",
+                                              help="images: cracks lighter / darker than the ground (default: detected)"),
         merge: Optional[float] = typer.Option(None, "--merge", help="images: merge junctions closer than PX"),
         threshold: Optional[float] = typer.Option(None, "--threshold", help="images: grey threshold"),
     ):
