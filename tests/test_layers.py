@@ -19,7 +19,7 @@ LAYERS = {
     "sim": 3,
     "outputs": 4,
     "analysis": 5, "api": 5,
-    "cli": 6,
+    "cli": 6, "blender": 6,
     "__main__": 7,
 }
 
