@@ -354,6 +354,12 @@ def _register_extras() -> None:
 
     try:
         importlib.import_module("crackle.cli.analyze").register(app)
+        for name in ("crackle.cli.fit", "crackle.cli.batch"):
+            try:
+                importlib.import_module(name).register(app)
+            except ModuleNotFoundError as exc:
+                if exc.name != name:
+                    raise
     except ModuleNotFoundError as exc:
         if exc.name != "crackle.cli.analyze":
             typer.echo(f"crackle: note: analysis commands unavailable ({exc})", err=True)
