@@ -180,3 +180,38 @@ def test_unregister_removes_the_operator(session):
     assert not hasattr(bpy.types, "CRACKLE_OT_crack")
     crackle.blender.register()  # for the fixture's unregister
     assert bpy.ops.object.crackle_crack.idname() == "OBJECT_OT_crackle_crack"
+
+
+INSTALL = r"""
+import sys, bpy
+bpy.ops.wm.read_factory_settings(use_empty=True)
+print("INSTALL", bpy.ops.extensions.package_install_files(filepath=sys.argv[1], repo="user_default",
+                                                          enable_on_install=True))
+print("ENABLED", "bl_ext.user_default.crackle" in bpy.context.preferences.addons)
+bpy.ops.mesh.primitive_ico_sphere_add(subdivisions=3)
+print("RUN", bpy.ops.object.crackle_crack(preset="mud", seed=1, iterations=20))
+"""
+
+
+def test_the_zip_installs_through_the_extension_api(tmp_path):
+    """``make blender``'s zip in a clean session (its own user resources folder): installed
+    and enabled through Blender's extension API, its wheels unpacked, the operator runs."""
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    zips = sorted((Path(__file__).resolve().parents[1] / "dist").glob("crackle-blender-*.zip"))
+    if not zips:
+        pytest.skip("no dist/crackle-blender-*.zip: `make blender` builds it")
+    script = tmp_path / "install.py"
+    script.write_text(INSTALL)
+    env = {**os.environ, "BLENDER_USER_RESOURCES": str(tmp_path / "user")}
+    r = subprocess.run([sys.executable, str(script), str(zips[-1])], env=env, capture_output=True, text=True,
+                       timeout=600)
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert "INSTALL {'FINISHED'}" in r.stdout and "ENABLED True" in r.stdout and "RUN {'FINISHED'}" in r.stdout, r.stdout
+    site = list((tmp_path / "user" / "extensions" / ".local" / "lib").glob("python3*/site-packages"))
+    assert site and (site[0] / "crackle" / "blender" / "operator.py").is_file()
+    assert (site[0] / "scipy").is_dir()
+    assert (tmp_path / "user" / "extensions" / "user_default" / "crackle" / "blender_manifest.toml").is_file()

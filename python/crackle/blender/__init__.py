@@ -19,6 +19,8 @@ def register() -> None:
 
     from crackle.blender import operator
 
+    if getattr(operator.CRACKLE_OT_crack, "is_registered", False):  # again (e.g. after factory settings)
+        unregister()
     for cls in operator.CLASSES:
         bpy.utils.register_class(cls)
     bpy.types.VIEW3D_MT_object.append(operator.menu_func)
