@@ -13,7 +13,9 @@ import pytest
 
 from crackle.cli import batch as B
 
-pytestmark = pytest.mark.needs_core
+from conftest import needs_core
+
+pytestmark = needs_core
 
 MESH = "builtin:plane?triangles=1200"
 SETS = ["spacing=0.5"]
