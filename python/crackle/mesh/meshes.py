@@ -138,7 +138,7 @@ def _boundary_loops(F: np.ndarray) -> list[list[int]]:
     n = int(F.max()) + 1 if F.size else 0
     key = he[:, 0] * n + he[:, 1]
     rkey = he[:, 1] * n + he[:, 0]
-    bnd = he[~np.isin(key, rkey)]
+    bnd = he[~_contains(np.sort(key), rkey)]  # no twin (as np.isin(key, rkey), by one sort)
     nxt = {int(a): int(b) for a, b in bnd}
     loops: list[list[int]] = []
     seen: set[int] = set()
@@ -659,7 +659,7 @@ def _compact(V, F, *masks):
     return (V[used], remap[F], *(m[used] for m in masks))
 
 
-def _collapse_bad(V, F, fixed, surface: _Surface, min_angle_deg: float):
+def _collapse_bad(V, F, fixed, surface: _Surface, min_angle_deg: float, mark: bool = False, fast: bool = False):
     """Collapse the shortest collapsible edge of every triangle whose minimum angle is below
     ``min_angle_deg``; returns (V, F, fixed, number of collapses).
 
@@ -669,18 +669,36 @@ def _collapse_bad(V, F, fixed, surface: _Surface, min_angle_deg: float):
     manifold of the same topology (link condition), never moves a fixed (boundary) vertex and
     folds no triangle. Sequential and in Python: it touches a handful of triangles.
     """
-    ang = _corner_angles(V, F).min(axis=1)
+    if fast:  # the angles of the faces that may be bad only (the law of cosines picks them)
+        P0, P1, P2 = V[F[:, 0]], V[F[:, 1]], V[F[:, 2]]
+        l0, l1, l2 = (_dot(e, e) for e in (P2 - P1, P0 - P2, P1 - P0))
+        c2 = math.cos(math.radians(min_angle_deg)) ** 2 * 0.999
+        may = np.zeros(len(F), dtype=bool)
+        for lo, la, lb in ((l0, l1, l2), (l1, l2, l0), (l2, l0, l1)):
+            num = la + lb - lo
+            may |= (num > 0) & (num * num > 4.0 * c2 * la * lb)
+        may = np.nonzero(may)[0]
+        ang = np.full(len(F), np.inf)
+        ang[may] = _corner_angles(V, F[may]).min(axis=1)
+    else:
+        ang = _corner_angles(V, F).min(axis=1)
     bad = np.nonzero(ang < math.radians(min_angle_deg))[0]
     if len(bad) == 0:
-        return V, F, fixed, 0
+        return (V, F, fixed, 0, np.zeros(len(V), dtype=bool)) if mark else (V, F, fixed, 0)
     bad = bad[np.argsort(ang[bad], kind="stable")]
+    touched = np.zeros(len(V), dtype=bool)
     V = V.copy()
-    Fl = F.tolist()
+    # every vertex a collapse touches is a vertex of a bad triangle (the kept one of a collapse
+    # is), so the faces around those are all the bookkeeping needs
+    near = np.zeros(len(V), dtype=bool)
+    near[F[bad].ravel()] = True
+    local = np.nonzero(near[F].any(axis=1))[0]
+    Fl = dict(zip(local.tolist(), F[local].tolist()))
     alive = np.ones(len(F), dtype=bool)
-    vf: list[list[int]] = [[] for _ in range(len(V))]
-    for f, tri in enumerate(Fl):
+    vf: dict[int, list[int]] = {}
+    for f, tri in Fl.items():
         for v in tri:
-            vf[v].append(f)
+            vf.setdefault(v, []).append(f)
 
     def faces_of(v):
         return {f for f in vf[v] if alive[f]}
@@ -725,6 +743,7 @@ def _collapse_bad(V, F, fixed, surface: _Surface, min_angle_deg: float):
             if not ok:
                 V[keep] = old
                 continue
+            touched[keep] = True
             for f in shared:
                 alive[f] = False
             for f, nt in zip(moved, newtris.tolist()):
@@ -733,7 +752,12 @@ def _collapse_bad(V, F, fixed, surface: _Surface, min_angle_deg: float):
                     vf[keep].append(f)
             done += 1
             break
-    F = np.asarray(Fl, dtype=np.int64)[alive]
+    F = F.copy()
+    F[local] = np.asarray([Fl[f] for f in local.tolist()], dtype=np.int64).reshape(-1, 3)
+    F = F[alive]
+    if mark:
+        V, F, fixed, touched = _compact(V, F, fixed, touched)
+        return V, F, fixed, done, touched
     V, F, fixed = _compact(V, F, fixed)
     return V, F, fixed, done
 
@@ -831,7 +855,8 @@ def _check(mesh: Mesh, name: str, euler: int, loops: int, requested: int | None 
     when its minimum angle is below the floor the simulation is calibrated on."""
     V, F = mesh.vertices, mesh.faces
     he = np.concatenate([F[:, [1, 2]], F[:, [2, 0]], F[:, [0, 1]]])
-    if len(np.unique(he, axis=0)) != len(he):
+    key = np.sort(he[:, 0] * (int(F.max()) + 1) + he[:, 1])
+    if (key[1:] == key[:-1]).any():
         raise RuntimeError(f"builtin:{name}: a directed edge occurs twice (non-manifold or mis-oriented)")
     q = quality(V, F)
     if q["euler_characteristic"] != euler or q["boundary_loops"] != loops:
@@ -964,13 +989,17 @@ def _uniform_count(length: float, h: float, minimum: int = 3) -> int:
 # use below it (the defaults, the presets' 72,202, the bench's 79,202) keeps its exact mesh.
 _FAST_ABOVE = 80_000
 # Cache key version of the fast construction (bump when it changes).
-_FAST_VERSION = 1
+_FAST_VERSION = 2
 # Random sequential adsorption (a maximal Poisson-disk sampling in random order) jams at a disk
 # packing fraction of 0.547: n points of exclusion radius r cover n * pi r^2 / 4 = 0.547 * area.
 _RSA_PACKING = 0.547
 # Smoothing passes (Delaunay flips + one ODT step each) of the fast construction: enough to
 # lift the minimum angle above 30°, few enough that the mesh stays unstructured.
 _FAST_SMOOTH = 4
+# Exclusion radius of the fast sampling relative to the jamming radius: a few rounds of darts
+# reach the requested count at this radius (at the jamming radius they take tens of rounds).
+_PD_SCALE = 0.84
+_DEBUG = bool(os.environ.get('MW_DEBUG'))
 
 
 def _greedy_mis(n: int, pairs: np.ndarray, rng) -> np.ndarray:
@@ -998,13 +1027,14 @@ def _greedy_mis(n: int, pairs: np.ndarray, rng) -> np.ndarray:
     return np.nonzero(chosen)[0]
 
 
-def _poisson_disk(sample: Callable, r: float, fixed_X: np.ndarray, count: int, rng, rounds: int = 10):
-    """Maximal Poisson-disk points (no two closer than ``r`` in the embedding, none within ``r``
-    of ``fixed_X``), about ``count`` of them, by rounds of dart throwing: each round throws
-    uniform candidates, drops those within ``r`` of the points so far and keeps a greedy maximal
-    independent set of the rest. When the rounds are done and points are still missing, further
-    rounds at a radius shrinking by 4% fill the largest gaps; the result is cut to exactly
-    ``count`` points (a random subset of the last round's, or of all when there are too many).
+def _poisson_disk(sample: Callable, r: float, fixed_X: np.ndarray, count: int, rng, rounds: int = 6):
+    """Poisson-disk points (no two closer than ``_PD_SCALE * r`` in the embedding, none that
+    close to ``fixed_X``), exactly ``count`` of them, by rounds of dart throwing: each round
+    throws ``2 * count`` uniform candidates, drops those too close to the points so far and keeps
+    a greedy maximal independent set of the rest (random sequential adsorption). ``r`` is the
+    radius at which a maximal sampling would have ``count`` points; at ``_PD_SCALE * r`` a few
+    rounds reach the count, the last round is cut to a random subset. Should the rounds not
+    reach it, further ones at a radius shrinking by 4% fill the largest gaps.
 
     ``sample(k)`` returns (U, X): k candidates uniform by area, as parameters U and embedding
     coordinates X. Returns (U, X) of the chosen points.
@@ -1016,34 +1046,32 @@ def _poisson_disk(sample: Callable, r: float, fixed_X: np.ndarray, count: int, r
     Xs: list[np.ndarray] = []
     have = 0
     block = fixed_X
-    rad = r
+    rad = _PD_SCALE * r
     for k in range(rounds + 40):
+        if have >= count:
+            break
         if k >= rounds:
-            if have >= count:
-                break
             rad *= 0.96
         U, X = sample(max(2 * count, 1000) if k < rounds else max(4 * (count - have), 1000))
         dim_u = U.shape[1]
         if len(block):
-            d, _ = cKDTree(block).query(X, distance_upper_bound=rad)
+            d, _ = cKDTree(block).query(X, distance_upper_bound=rad, workers=-1)
             keep = ~(d < rad)
             U, X = U[keep], X[keep]
         if len(X) == 0:
             continue
         pairs = cKDTree(X).query_pairs(rad, output_type="ndarray")
         sel = _greedy_mis(len(X), pairs, rng)
-        if k >= rounds and have + len(sel) > count:
-            sel = rng.choice(sel, count - have, replace=False)
-            sel.sort()
+        if have + len(sel) > count:
+            sel = np.sort(rng.choice(sel, count - have, replace=False))
         Us.append(U[sel])
         Xs.append(X[sel])
         have += len(sel)
+        if _DEBUG:
+            print(f"  round {k}: {len(X)} survivors, {len(sel)} chosen, {have}/{count}")
         block = np.vstack([block, X[sel]]) if len(block) else X[sel]
     U = np.concatenate(Us) if Us else np.zeros((0, dim_u or 2))
     X = np.concatenate(Xs) if Xs else np.zeros((0, fixed_X.shape[1]))
-    if len(X) > count:  # the first rounds overshot: drop random points
-        keep = np.sort(rng.choice(len(X), count, replace=False))
-        U, X = U[keep], X[keep]
     return U, X
 
 
@@ -1060,23 +1088,42 @@ def _fast_finish(V, F, surface: _Surface, fixed: np.ndarray, target: int, name: 
     if len(F) != target:
         raise RuntimeError(f"builtin:{name}: fast construction made {len(F)} triangles, expected {target}")
     movable = ~fixed
+    normal = surface.normal
+    twin = _twins(F)
     for _ in range(_FAST_SMOOTH):
-        F = _fast_flips(V, F, surface.normal, 3)
-        V = _odt_step(V, F, surface, movable)
-    F = _fast_flips(V, F, surface.normal)
+        F, twin = _fast_flips(V, F, twin, normal, 3)
+        V = _odt_fast(V, F, surface, movable)
+    F, twin = _fast_flips(V, F, twin, normal)
     # the few triangles still below 30° (where the sampling left a gap or a cluster): collapse
     # their shortest edge, restore the count by centroid splits, smooth again
     for _ in range(3):
-        V, F, fixed, collapsed = _collapse_bad(V, F, fixed, surface, _COLLAPSE_BELOW)
+        V, F, fixed, collapsed, touched = _collapse_bad(V, F, fixed, surface, _COLLAPSE_BELOW, mark=True, fast=True)
         if collapsed == 0:
             break
         n0 = len(V)
         V, F = _split_largest(V, F, surface, (target - len(F)) // 2)
         fixed = np.concatenate([fixed, np.zeros(len(V) - n0, dtype=bool)])
+        touched = np.concatenate([touched, np.ones(len(V) - n0, dtype=bool)])
+        twin = _twins(F)
+        # flips and ODT only around the changes (three rings of the kept and the new vertices)
+        region = touched
+        for _ in range(3):
+            fm = region[F].any(axis=1)
+            region = np.zeros(len(V), dtype=bool)
+            region[F[fm].ravel()] = True
+        move = region & ~fixed
+        faces = np.nonzero(move[F].any(axis=1))[0]
+        m = len(F)
+
+        def local_edges():
+            h = (np.arange(3)[:, None] * m + faces[None, :]).ravel()
+            tw = twin[h]
+            return np.unique(np.minimum(h, tw)[tw >= 0])
+
         for _ in range(2):
-            F = _fast_flips(V, F, surface.normal)
-            V = _odt_step(V, F, surface, ~fixed)
-        F = _fast_flips(V, F, surface.normal)
+            F, twin = _fast_flips(V, F, twin, normal, active=local_edges())
+            V = _odt_fast(V, F, surface, move, faces)
+        F, twin = _fast_flips(V, F, twin, normal, active=local_edges())
     return V, F
 
 
@@ -1131,55 +1178,175 @@ def _fast_planar(outline: np.ndarray, area: float, target: int, seed: int, insid
     return _fast_finish(V, F, _PlaneZ(), fixed, target, name)
 
 
-def _fast_flips(V, F, normal_of: Callable, max_rounds: int = 30):
-    """Lawson's Delaunay flips for the fast construction: the rounds of :func:`_flip_round`
-    (independent set by faces, no duplicate edge, no fold), with the twins found by one sort of
-    the undirected edge keys (no per-half-edge search), which is what makes it fast at 1M."""
-    n = len(V)
-    for _ in range(max_rounds):
-        m = len(F)
-        a_all = F.T.ravel()  # half-edge (face f, corner k): F[f, k+1] -> F[f, k+2]
-        A = np.concatenate([F[:, 1], F[:, 2], F[:, 0]])
-        Bv = np.concatenate([F[:, 2], F[:, 0], F[:, 1]])
-        ukey = np.minimum(A, Bv) * n + np.maximum(A, Bv)
-        order = np.argsort(ukey)
-        sk = ukey[order]
-        twin = np.nonzero(sk[1:] == sk[:-1])[0]
-        h1, h2 = order[twin], order[twin + 1]
-        f, k = h1 % m, h1 // m
-        g, l = h2 % m, h2 // m
-        c, d = a_all[h1], a_all[h2]
-        a, b = A[h1], Bv[h1]
+def _cross(u: np.ndarray, w: np.ndarray) -> np.ndarray:
+    """Row-wise cross product of (n, 3) arrays (np.cross without its generality)."""
+    u0, u1, u2 = u[:, 0], u[:, 1], u[:, 2]
+    w0, w1, w2 = w[:, 0], w[:, 1], w[:, 2]
+    return np.stack([u1 * w2 - u2 * w1, u2 * w0 - u0 * w2, u0 * w1 - u1 * w0], axis=1)
+
+
+def _dot(u: np.ndarray, w: np.ndarray) -> np.ndarray:
+    return np.einsum("ij,ij->i", u, w)
+
+
+def _corner_cots(V: np.ndarray, F: np.ndarray, corner: np.ndarray | None = None) -> np.ndarray:
+    """Cotangents of the corner angles, (m, 3); with ``corner`` only that corner of each face."""
+    P0, P1, P2 = V[F[:, 0]], V[F[:, 1]], V[F[:, 2]]
+    e0, e1, e2 = P2 - P1, P0 - P2, P1 - P0  # edge opposite corner k
+    inv = 1.0 / np.sqrt(_dot(n := _cross(e2, -e1), n))
+    if corner is None:
+        return np.stack([-_dot(e2, e1), -_dot(e0, e2), -_dot(e1, e0)], axis=1) * inv[:, None]
+    E = np.stack([e0, e1, e2])  # (3, m, 3)
+    i = np.arange(len(F))
+    u, w = E[(corner + 2) % 3, i], E[(corner + 1) % 3, i]
+    return -_dot(u, w) * inv
+
+
+def _twins(F: np.ndarray) -> np.ndarray:
+    """Twin of every half-edge h = k * m + f (the edge opposite corner k of face f, from
+    F[f, k+1] to F[f, k+2]) as a half-edge index, -1 on the boundary: one sort of the
+    undirected edge keys."""
+    m = len(F)
+    n = int(F.max()) + 1
+    A = F[:, [1, 2, 0]].T.ravel()
+    B = F[:, [2, 0, 1]].T.ravel()
+    ukey = np.minimum(A, B) * n + np.maximum(A, B)
+    order = np.argsort(ukey, kind="stable")
+    sk = ukey[order]
+    i = np.nonzero(sk[1:] == sk[:-1])[0]
+    twin = np.full(3 * m, -1, dtype=np.int64)
+    twin[order[i]] = order[i + 1]
+    twin[order[i + 1]] = order[i]
+    return twin
+
+
+def _fast_flips(V, F, twin, normal_of: Callable, max_rounds: int = 30, active: np.ndarray | None = None):
+    """Lawson's Delaunay flips for the fast construction, in rounds of simultaneous flips (an
+    independent set by faces, no fold against the surface normal, no flip at a valence-3
+    vertex, no two flips making the same edge), on a half-edge structure (``twin``, see
+    :func:`_twins`) that is updated in place of a new sort: the first round checks every
+    interior edge (or the half-edges ``active``), each later one only the edges of the faces
+    the round before flipped. Returns (F, twin)."""
+    m = len(F)
+    F = F.copy()
+    twin = twin.copy()
+    val = np.bincount(F.ravel(), minlength=len(V))
+    ident = np.arange(3 * m)
+    for rnd in range(max_rounds):
+        if rnd == 0 and active is None:
+            # every interior edge, from the cotangents of all corners (one pass over the faces)
+            h = np.nonzero(twin > ident)[0]
+            cot = _corner_cots(V, F).T.ravel()
+            gain = -(cot[h] + cot[twin[h]])
+        else:
+            h = active
+            if len(h) == 0:
+                break
+            hf, hk = h % m, h // m
+            t = twin[h]
+            tf, tk = t % m, t // m
+            gain = -(_corner_cots(V, F[hf], hk) + _corner_cots(V, F[tf], tk))
+        if _DEBUG:
+            print("  active", len(h))
         # locally Delaunay unless cot(angle at c) + cot(angle at d) < 0
-        u1, w1 = V[a] - V[c], V[b] - V[c]
-        u2, w2 = V[a] - V[d], V[b] - V[d]
-        cot1 = np.einsum("ij,ij->i", u1, w1) / np.linalg.norm(np.cross(u1, w1), axis=1)
-        cot2 = np.einsum("ij,ij->i", u2, w2) / np.linalg.norm(np.cross(u2, w2), axis=1)
-        gain = -(cot1 + cot2)
-        cand = np.nonzero(gain > 1e-9)[0]
-        if len(cand) == 0:
+        s = np.nonzero(gain > 1e-9)[0]
+        if len(s) == 0:
             break
-        ca, cb, cc_, cd = a[cand], b[cand], c[cand], d[cand]
-        n1 = np.cross(V[ca] - V[cc_], V[cd] - V[cc_])
-        n2 = np.cross(V[cb] - V[cd], V[cc_] - V[cd])
-        ref = normal_of((V[cc_] + V[cd] + V[ca] + V[cb]) / 4.0)
+        h, gain = h[s], gain[s]
+        t = twin[h]
+        f, k = h % m, h // m
+        g, l = t % m, t // m
+        c = F[f, k]
+        a = F[f, (k + 1) % 3]
+        b = F[f, (k + 2) % 3]
+        d = F[g, l]
+        Va, Vb, Vc, Vd = V[a], V[b], V[c], V[d]
+        n1 = _cross(Va - Vc, Vd - Vc)
+        n2 = _cross(Vb - Vd, Vc - Vd)
+        ref = normal_of((Va + Vb + Vc + Vd) / 4.0)
         ok = (np.einsum("ij,ij->i", n1, ref) > 0) & (np.einsum("ij,ij->i", n2, ref) > 0)
-        ok &= ~_contains(sk, np.minimum(cc_, cd) * n + np.maximum(cc_, cd))
-        cand = cand[ok]
-        if len(cand) == 0:
+        ok &= (val[a] > 3) & (val[b] > 3)
+        s = np.nonzero(ok)[0]
+        if len(s) == 0:
             break
-        pri = gain[cand] + 1e-12 * np.arange(len(cand)) / len(cand)
+        pri = gain[s] + 1e-12 * np.arange(len(s)) / len(s)
         best = np.full(m, -np.inf)
-        np.maximum.at(best, f[cand], pri)
-        np.maximum.at(best, g[cand], pri)
-        cand = cand[(best[f[cand]] == pri) & (best[g[cand]] == pri)]
-        key = np.minimum(c[cand], d[cand]) * n + np.maximum(c[cand], d[cand])
+        np.maximum.at(best, f[s], pri)
+        np.maximum.at(best, g[s], pri)
+        s = s[(best[f[s]] == pri) & (best[g[s]] == pri)]
+        key = np.minimum(c[s], d[s]) * len(V) + np.maximum(c[s], d[s])
         _, first = np.unique(key, return_index=True)
-        cand = cand[np.sort(first)]
-        F = F.copy()
-        F[f[cand]] = np.stack([c[cand], a[cand], d[cand]], axis=1)
-        F[g[cand]] = np.stack([d[cand], b[cand], c[cand]], axis=1)
-    return F
+        first = np.sort(first)
+        lost = h[s[np.setdiff1d(np.arange(len(s)), first)]]  # same new edge: try again next round
+        s = s[first]
+        f, k, g, l, a, b, c, d = (x[s] for x in (f, k, g, l, a, b, c, d))
+        # new faces f = (c, a, d), g = (d, b, c); the four outer edges keep their twins
+        old = np.concatenate([((l + 1) % 3) * m + g, ((k + 2) % 3) * m + f, ((k + 1) % 3) * m + f, ((l + 2) % 3) * m + g])
+        new = np.concatenate([f, 2 * m + f, g, 2 * m + g])
+        ext = twin[old]
+        ident[old] = new
+        ext_new = np.where(ext >= 0, ident[np.maximum(ext, 0)], -1)
+        ident[old] = old
+        twin[new] = ext_new
+        inner = ext >= 0
+        twin[ext_new[inner]] = new[inner]
+        twin[m + f] = m + g
+        twin[m + g] = m + f
+        F[f] = np.stack([c, a, d], axis=1)
+        F[g] = np.stack([d, b, c], axis=1)
+        np.subtract.at(val, a, 1)
+        np.subtract.at(val, b, 1)
+        np.add.at(val, c, 1)
+        np.add.at(val, d, 1)
+        # next round: the outer edges of the flipped faces
+        tw = twin[new]
+        active = np.unique(np.concatenate([np.minimum(new, tw)[tw >= 0], lost]))
+    return F, twin
+
+
+def _odt_fast(V, F, surface: _Surface, movable: np.ndarray, faces: np.ndarray | None = None):
+    """:func:`_odt_step` for the fast construction: the same move, with the fold check done
+    once over the faces and then only over the faces of the vertices it reverted. ``faces``:
+    only these faces (which must hold every face of the movable vertices) take part."""
+    if faces is not None:
+        F = F[faces]
+    P0, P1, P2 = V[F[:, 0]], V[F[:, 1]], V[F[:, 2]]
+    ab, ac = P1 - P0, P2 - P0
+    n = _cross(ab, ac)
+    nn = _dot(n, n)
+    cc = P0 + (_cross(n, ab) * _dot(ac, ac)[:, None] + _cross(ac, n) * _dot(ab, ab)[:, None]) / (2.0 * nn[:, None])
+    area = 0.5 * np.sqrt(nn)
+    before = _dot(n, surface.normal((P0 + P1 + P2) / 3.0))
+    idx = F.T.ravel()
+    w = np.tile(area, 3)
+    wsum = np.bincount(idx, weights=w, minlength=len(V))
+    mv = np.nonzero(movable)[0]
+    target = np.stack([np.bincount(idx, weights=np.tile(cc[:, d] * area, 3), minlength=len(V))[mv] for d in range(3)], axis=1)
+    target /= np.maximum(wsum[mv], 1e-300)[:, None]
+    disp = target - V[mv]
+    N = surface.normal(V[mv])
+    disp -= _dot(disp, N)[:, None] * N
+    Vn = V.copy()
+    Vn[mv] = surface.project(V[mv] + disp)
+
+    def signed_area(X, faces):
+        Q0, Q1, Q2 = X[faces[:, 0]], X[faces[:, 1]], X[faces[:, 2]]
+        return _dot(_cross(Q1 - Q0, Q2 - Q0), surface.normal((Q0 + Q1 + Q2) / 3.0))
+
+    after = signed_area(Vn, F)
+    bad = np.nonzero((after <= 0.0) | (after < 0.2 * before))[0]
+    reverted = np.zeros(len(V), dtype=bool)
+    for _ in range(10):
+        vi = np.unique(F[bad].ravel())
+        vi = vi[~reverted[vi]]
+        if len(vi) == 0:
+            break
+        Vn[vi] = V[vi]
+        reverted[vi] = True
+        near = np.nonzero(reverted[F].any(axis=1))[0]
+        a = signed_area(Vn, F[near])
+        bad = near[(a <= 0.0) | (a < 0.2 * before[near])]
+    return Vn
 
 
 def _fast_sphere(target: int, seed: int):
