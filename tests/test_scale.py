@@ -44,6 +44,9 @@ def test_the_mode_follows_the_mesh_resolution():
         assert sz.mode == (mode if mode != "carry" or spacing / per / h >= scale.CARRY else "refine"), (spacing, sz)
         assert sz.edge == pytest.approx(spacing / per)
     assert scale.sizing(plane, {**cfg, "spacing": per * h * 2}, preview=True).mode == "refine"
+    # a host application's object keeps its own triangles whenever they are finer
+    assert scale.sizing(plane, {**cfg, "spacing": per * h * 1.3}, keep_mesh=True).mode == "carry"
+    assert scale.sizing(plane, {**cfg, "spacing": per * h / 1.3}, keep_mesh=True).mode == "refine"
     assert scale.sizing(plane, {**cfg, "units": "thesis"}).mode == "thesis"
 
 

@@ -134,7 +134,7 @@ class Simulation:
     """
 
     def __init__(self, mesh: Any, params: Mapping[str, Any] | None = None, seed: int = 0,
-                 fixed: Any = None, threads: int = 0, preview: bool = False):
+                 fixed: Any = None, threads: int = 0, preview: bool = False, keep_mesh: bool = False):
         t0 = time.perf_counter()
         if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or not 0 <= seed < 2**64:
             raise InputError(f"seed must be a non-negative integer below 2**64 (0..2**64-1), got {seed!r}")
@@ -146,7 +146,7 @@ class Simulation:
         if not self.mesh.source.startswith("builtin:"):  # the core's checks before any sizing
             core.check_mesh(self.mesh.vertices, self.mesh.faces)
         # the pattern's size and the mesh it is simulated on (crackle.sim.scale, docs/scale.md)
-        self.sizing = _scale.sizing(self.mesh, self.config, preview=preview)
+        self.sizing = _scale.sizing(self.mesh, self.config, preview=preview, keep_mesh=keep_mesh)
         self.sim_mesh = _scale.simulation_mesh(self.mesh, self.sizing)
         run_config = _scale.scaled_config(self.config, self.sizing)
         t_mesh = time.perf_counter()

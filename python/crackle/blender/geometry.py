@@ -82,15 +82,9 @@ def start(vertices: np.ndarray, faces: np.ndarray, config: Mapping[str, Any], se
     object keeps its own mesh whenever it is finer than the pattern's resolution: where the
     sizing would return crackle's coarser remesh ("refine", docs/scale.md), the network is
     carried onto the object's triangles instead ("carry" on the same simulation mesh)."""
-    import dataclasses
-
     from crackle.api.simulation import Simulation
 
-    sim = Simulation((vertices, faces), config, seed=int(seed))
-    sz = sim.sizing
-    if sz.mode == "refine" and sz.mesh_edge < sz.edge:
-        sim.sizing = dataclasses.replace(sz, mode="carry")
-    return sim
+    return Simulation((vertices, faces), config, seed=int(seed), keep_mesh=True)
 
 
 def total_iterations(sim) -> int:

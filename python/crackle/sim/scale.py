@@ -68,8 +68,10 @@ def mean_edge(V: np.ndarray, F: np.ndarray) -> float:
     return float(np.linalg.norm(e, axis=2).mean())
 
 
-def sizing(mesh: meshes.Mesh, config: Mapping[str, Any], preview: bool = False) -> Sizing:
-    """The sizing of ``config`` on ``mesh`` (see the module doc). ``preview``: never carry."""
+def sizing(mesh: meshes.Mesh, config: Mapping[str, Any], preview: bool = False, keep_mesh: bool = False) -> Sizing:
+    """The sizing of ``config`` on ``mesh`` (see the module doc). ``preview``: never carry;
+    ``keep_mesh``: carry onto any mesh finer than the simulation's, so the result is always
+    on the user's triangles when it can be (a host application's object keeps its mesh)."""
     V, F = mesh.vertices, mesh.faces
     area = float(face_areas(V, F).sum())
     h = mean_edge(V, F)
@@ -99,7 +101,7 @@ def sizing(mesh: meshes.Mesh, config: Mapping[str, Any], preview: bool = False) 
     q = h / edge
     if 1 / DIRECT <= q <= DIRECT:
         mode = "direct"
-    elif q <= 1 / CARRY and not preview:
+    elif not preview and (q <= 1 / CARRY or (keep_mesh and q < 1)):
         mode = "carry"
     else:
         mode = "refine"
