@@ -27,6 +27,12 @@ def param_specs() -> list[ParamSpec]:
 def triad_bandwidth(n: int = 1 << 24, reps: int = 5, threads: int = 0) -> float:
     """STREAM-like triad a = b + s·c over n doubles, best of reps: GB/s (24 bytes/element)."""
 
+def segment_distances(points: npt.NDArray[np.float64], a: npt.NDArray[np.float64], b: npt.NDArray[np.float64],
+                      cap: float) -> npt.NDArray[np.float64]:
+    """Distance from each (n, 3) point to the nearest segment a[i]-b[i], at most cap (exact)."""
+    ...
+
+
 def trace_segments(vertices: npt.NDArray[np.float64], faces: npt.NDArray[np.uint32],
                    segments: npt.NDArray[np.uint32], guide_points: Optional[npt.NDArray[np.float64]] = None,
                    guide_offsets: Optional[npt.NDArray[np.int64]] = None) -> list[npt.NDArray[np.uint32]]:

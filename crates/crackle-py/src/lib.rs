@@ -529,6 +529,37 @@ fn trace_segments(
         .collect())
 }
 
+/// Distance from each point to the nearest segment a[i]-b[i], at most cap (exact;
+/// crackle_core::mesh::nearest): the crack distance of the outputs.
+#[pyfunction]
+fn segment_distances<'py>(
+    py: Python<'py>,
+    points: PyReadonlyArray2<'_, f64>,
+    a: PyReadonlyArray2<'_, f64>,
+    b: PyReadonlyArray2<'_, f64>,
+    cap: f64,
+) -> PyResult<PyObject> {
+    let rows3 = |x: &PyReadonlyArray2<'_, f64>| -> PyResult<Vec<[f64; 3]>> {
+        let x = x.as_array();
+        if x.ncols() != 3 {
+            return Err(crackle_err(
+                "InputError",
+                "segment_distances takes (n, 3) arrays".into(),
+            ));
+        }
+        Ok(x.rows().into_iter().map(|r| [r[0], r[1], r[2]]).collect())
+    };
+    let (p, a, b) = (rows3(&points)?, rows3(&a)?, rows3(&b)?);
+    if a.len() != b.len() {
+        return Err(crackle_err(
+            "InputError",
+            "segment_distances: a and b differ in length".into(),
+        ));
+    }
+    let d = py.allow_threads(|| crackle_core::mesh::nearest::segment_distances(&p, &a, &b, cap));
+    Ok(d.into_pyarray_bound(py).into_any().unbind())
+}
+
 #[pymodule]
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
@@ -536,6 +567,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(check_mesh, m)?)?;
     m.add_function(wrap_pyfunction!(triad_bandwidth, m)?)?;
     m.add_function(wrap_pyfunction!(trace_segments, m)?)?;
+    m.add_function(wrap_pyfunction!(segment_distances, m)?)?;
     // Constants Python needs; the package reads them here instead of copying them.
     m.add("MEAN_EDGE", crackle_core::sim::SIM_MEAN_EDGE)?;
     m.add("MAX_SETS", crackle_core::sim::MAX_SETS)?;

@@ -31,8 +31,12 @@ def vertex_normals(V: np.ndarray, F: np.ndarray) -> np.ndarray:
     """Area-weighted unit vertex normals (zero for vertices no face uses)."""
     fn = face_normals(V, F, unit=False)
     n = np.zeros_like(V)
-    for k in range(3):
-        np.add.at(n, F[:, k], fn)
+    if len(F):
+        # np.bincount adds in input order, as np.add.at over the corners 0, 1, 2 did: the same
+        # sums, bit for bit, several times faster
+        idx = np.asarray(F, dtype=np.intp).T.ravel()
+        for c in range(3):
+            n[:, c] = np.bincount(idx, weights=np.tile(fn[:, c], 3), minlength=len(V))[:len(V)]
     return n / np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-300)
 
 

@@ -367,7 +367,24 @@ def _register_extras() -> None:
         typer.echo(f"crackle: note: analysis commands unavailable ({type(exc).__name__}: {exc})", err=True)
 
 
-_register_extras()
+#: the commands defined in this file: a `crackle` process running one of them does not import the
+#: analysis commands (they import numpy and the statistics; a run needs neither at start-up)
+_OWN_COMMANDS = frozenset({"run", "demo", "render", "textures", "presets", "gallery", "bench"})
+
+
+def _runs_own_command(argv: list[str]) -> bool:
+    """True when this process is the ``crackle`` command (console script or ``python -m crackle``)
+    and its command is one of ``_OWN_COMMANDS``; importers (tests, ``--help``) get every command."""
+    if len(argv) < 2:
+        return False
+    exe = Path(argv[0])
+    if not (exe.name == "crackle" or (exe.name == "__main__.py" and exe.parent.name == "crackle")):
+        return False
+    return argv[1] in _OWN_COMMANDS
+
+
+if not _runs_own_command(sys.argv):
+    _register_extras()
 
 
 def _on_sigterm(signum, frame):  # pragma: no cover - exercised through subprocesses

@@ -44,7 +44,9 @@ def part(name: str, vertices: np.ndarray, faces: np.ndarray, colors: np.ndarray 
     f = np.asarray(faces, dtype=np.int64).reshape(-1, 3)
     keep = np.arange(len(v))
     if compact and len(f):
-        keep = np.unique(f)
+        used = np.zeros(len(v), dtype=bool)
+        used[f.ravel()] = True
+        keep = np.flatnonzero(used)  # np.unique(f), without the sort
         remap = np.full(len(v), -1, dtype=np.int64)
         remap[keep] = np.arange(len(keep))
         f = remap[f]

@@ -174,38 +174,21 @@ def shade_split(result: Mapping[str, Any]) -> dict[str, Any]:
     return out
 
 
-def _segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    ab = b - a
-    t = np.einsum("...i,...i->...", p - a, ab) / np.maximum(np.einsum("...i,...i->...", ab, ab), 1e-300)
-    q = a + np.clip(t, 0.0, 1.0)[..., None] * ab
-    return np.linalg.norm(p - q, axis=-1)
-
-
 def crack_distance(result: Mapping[str, Any], points: np.ndarray | None = None, k: int = 8) -> np.ndarray:
     """Distance from each vertex (or each of ``points``) to the nearest crack segment, in input
-    units; 0 on crack vertices, capped at the bounding-box diagonal (module doc)."""
-    from scipy.spatial import cKDTree
+    units; 0 on crack vertices, capped at the bounding-box diagonal (module doc). Exact (the
+    core's segment grid, ``_core.segment_distances``; ``k`` is kept for callers and unused)."""
+    from crackle import _core
 
     v = np.asarray(result["vertices"], dtype=np.float64).reshape(-1, 3)
     p = v if points is None else np.asarray(points, dtype=np.float64).reshape(-1, 3)
     cap = float(np.linalg.norm(np.ptp(v, axis=0))) if len(v) else 1.0
     sides = np.asarray(result["crack_sides"], dtype=np.int64).reshape(-1, 4)
-    d = np.full(len(p), cap)
     if len(sides) == 0 or len(p) == 0:
-        return d
-    a, b = v[sides[:, 0]], v[sides[:, 1]]
-    samples = np.concatenate([a, b, 0.5 * (a + b), 0.75 * a + 0.25 * b, 0.25 * a + 0.75 * b])
-    owner = np.tile(np.arange(len(sides)), 5)
-    kk = min(k, len(samples))
-    tree = cKDTree(samples)
-    # In chunks: the (points × k × 3) temporaries of a million-vertex mesh would take over
-    # a gigabyte at once (measured 131 MB peak at 100k vertices unchunked).
-    chunk = 1 << 14
-    for s0 in range(0, len(p), chunk):
-        q = p[s0:s0 + chunk]
-        _, idx = tree.query(q, k=kk)
-        seg = owner[idx.reshape(len(q), kk)]
-        d[s0:s0 + chunk] = np.minimum(_segment_distance(q[:, None, :], a[seg], b[seg]).min(axis=1), cap)
+        return np.full(len(p), cap)
+    a = np.ascontiguousarray(v[sides[:, 0]])
+    b = np.ascontiguousarray(v[sides[:, 1]])
+    d = np.asarray(_core.segment_distances(np.ascontiguousarray(p), a, b, cap))
     if points is None:
         d[crack_vertex_mask(result)] = 0.0
     return d
@@ -270,8 +253,25 @@ def untangle(v: np.ndarray, f: np.ndarray, offset: np.ndarray, rounds: int = 50)
     then the offsets of any still inverted are zeroed. Slivers made by crack splits are what
     invert (measured on mud: 14 of 25,593 triangles at the defaults)."""
     off = np.array(offset, dtype=np.float64)
+    f = np.asarray(f, dtype=np.int64)
+    v = np.asarray(v, dtype=np.float64)
+    n0 = face_normals(v, f, unit=False)
+
+    def inverted(cand: np.ndarray) -> np.ndarray:
+        # only faces with a moved corner can change their state, and every inverted face is one
+        # of them (all its corners move): checking those gives the same set as checking all
+        fc = f[cand]
+        n1 = face_normals(v + off, fc, unit=False) if len(cand) == len(f) else \
+            np.cross((v[fc[:, 1]] + off[fc[:, 1]]) - (v[fc[:, 0]] + off[fc[:, 0]]),
+                     (v[fc[:, 2]] + off[fc[:, 2]]) - (v[fc[:, 0]] + off[fc[:, 0]]))
+        return cand[np.einsum("ij,ij->i", n0[cand], n1) <= 0]
+
+    def touching(moved: np.ndarray) -> np.ndarray:
+        return np.flatnonzero(moved[f].any(axis=1))
+
+    cand = np.arange(len(f))
     for _ in range(rounds):
-        bad = inverted_faces(v, v + off, f)
+        bad = inverted(cand)
         if len(bad) == 0:
             return off
         acc = np.zeros_like(off)
@@ -282,11 +282,16 @@ def untangle(v: np.ndarray, f: np.ndarray, offset: np.ndarray, rounds: int = 50)
             np.add.at(cnt, f[bad, k], 1.0)
         hit = cnt > 0
         off[hit] = acc[hit] / cnt[hit, None]
+        cand = touching(hit)
+    bad = inverted(cand)
     while True:  # last resort: hold the corners of what is still inverted (all held: none is)
-        corners = np.unique(f[inverted_faces(v, v + off, f)])
+        corners = np.unique(f[bad])
         if not off[corners].any():  # nothing left to hold (only degenerate input triangles)
             return off
         off[corners] = 0.0
+        moved = np.zeros(len(off), dtype=bool)
+        moved[corners] = True
+        bad = inverted(touching(moved))
 
 
 def _walls(f: np.ndarray, sides: np.ndarray, nv: int, bottom: np.ndarray) -> np.ndarray:

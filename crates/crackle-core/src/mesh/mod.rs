@@ -20,6 +20,7 @@
 
 mod build;
 mod geometry;
+pub mod nearest;
 mod surgery;
 pub mod trace;
 mod validate;
