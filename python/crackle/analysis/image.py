@@ -513,3 +513,82 @@ def save_debug(debug: dict, out_dir) -> list:
             raise ImageError(f"{p}: cannot write ({exc})") from None
         paths.append(p)
     return paths
+
+
+# ----------------------------------------------------------------------------- a network photographed
+
+
+def photograph(cracks: dict, width: int = 640, seed: int = 0, crack_px=(2.0, 4.0), grain: float = 0.06,
+               light: float = 0.35, blur: float = 0.8, quality: int = 75, box=None) -> np.ndarray:
+    """A planar crack network (the `cracks.json` dict; x right, y up) as a greyscale photograph
+    (uint8, H x W), for the round-trip self-check of the extraction.
+
+    Not a path tracer: each crack is drawn dark on a light glaze, anti-aliased (4x supersampled
+    distance to the segments), its width varying smoothly along the network between `crack_px`
+    and its darkness between 55% and 85%; then the ground gets grain (fine noise plus a coarser
+    mottle, `grain` of the grey range), the light falls off across the picture (a linear ramp and
+    a vignette, `light` from brightest to dimmest), a Gaussian blur of `blur` px and JPEG at
+    `quality`. `box` (x0, y0, x1, y1) is the part of the plane in the picture (default: the
+    network's outline, else its nodes' bounds); the height follows its aspect ratio.
+    """
+    import io
+
+    from PIL import Image
+    from scipy import ndimage
+
+    P = np.asarray(cracks["nodes"], float)[:, :2]
+    E = np.asarray(cracks["edges"], int)[:, :2]
+    if box is None:
+        outline = cracks.get("outline") or []
+        pts = np.asarray([q[:2] for loop in outline for q in loop], float).reshape(-1, 2)
+        if len(pts) == 0:
+            pts = P
+        box = (*pts.min(0), *pts.max(0))
+    x0, y0, x1, y1 = map(float, box)
+    W = int(width)
+    H = max(8, int(round(W * (y1 - y0) / (x1 - x0))))
+    rng = np.random.default_rng(seed)
+    ss = 4  # supersampling
+    sc = W * ss / (x1 - x0)
+    a = (P[E[:, 0]] - [x0, y0]) * sc
+    b = (P[E[:, 1]] - [x0, y0]) * sc
+    a[:, 1] = H * ss - a[:, 1]
+    b[:, 1] = H * ss - b[:, 1]
+    # a smooth random field sets each segment's width and darkness (cracks widen and fade along their run)
+    field = ndimage.gaussian_filter(rng.standard_normal((H // 8 + 2, W // 8 + 2)), 2.0)
+    field = (field - field.min()) / max(float(np.ptp(field)), 1e-12)
+    mid = 0.5 * (a + b) / (8 * ss)
+    f = field[np.clip(mid[:, 1].astype(int), 0, field.shape[0] - 1), np.clip(mid[:, 0].astype(int), 0, field.shape[1] - 1)]
+    half = 0.5 * ss * (crack_px[0] + (crack_px[1] - crack_px[0]) * f)
+    dark = 0.55 + 0.3 * f
+    ink = np.zeros((H * ss, W * ss))
+    for (ax, ay), (bx, by), h, dk in zip(a, b, half, dark):
+        r0 = int(max(0, math.floor(min(ay, by) - h - 1)))
+        r1 = int(min(H * ss, math.ceil(max(ay, by) + h + 2)))
+        c0 = int(max(0, math.floor(min(ax, bx) - h - 1)))
+        c1 = int(min(W * ss, math.ceil(max(ax, bx) + h + 2)))
+        if r0 >= r1 or c0 >= c1:
+            continue
+        yy, xx = np.mgrid[r0:r1, c0:c1] + 0.5
+        dx, dy = bx - ax, by - ay
+        L2 = dx * dx + dy * dy
+        t = np.clip(((xx - ax) * dx + (yy - ay) * dy) / L2, 0, 1) if L2 > 0 else 0.0
+        d = np.hypot(xx - ax - t * dx, yy - ay - t * dy)
+        sub = ink[r0:r1, c0:c1]
+        np.maximum(sub, np.where(d <= h, dk, 0.0), out=sub)
+    ink = ink.reshape(H, ss, W, ss).mean(axis=(1, 3))
+    ground = 0.82 + grain * (rng.standard_normal((H, W))
+                             + 1.5 * ndimage.gaussian_filter(rng.standard_normal((H, W)), 3.0) * 3.0)
+    img = ground * (1.0 - ink)
+    yy, xx = np.mgrid[0:H, 0:W]
+    th = rng.uniform(0, 2 * np.pi)
+    ramp = ((xx / W - 0.5) * math.cos(th) + (yy / H - 0.5) * math.sin(th))
+    vign = ((xx / W - 0.5) ** 2 + (yy / H - 0.5) ** 2)
+    illum = 1.0 - light * (0.5 + ramp) * 0.7 - light * 0.6 * vign
+    img = ndimage.gaussian_filter(img * illum, blur) if blur > 0 else img * illum
+    out = np.clip(np.round(img * 255), 0, 255).astype(np.uint8)
+    buf = io.BytesIO()
+    Image.fromarray(out).save(buf, format="JPEG", quality=int(quality))
+    buf.seek(0)
+    with Image.open(buf) as im:
+        return np.asarray(im.convert("L"))

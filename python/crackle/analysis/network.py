@@ -10,7 +10,9 @@ Definitions (the parameters used are echoed in the result's `params`):
 * Directions at a node are measured in its tangent plane (the node normal), from the node to the
   centroid of the segment's points within arc length `dir_len` (default 5 median edge lengths;
   for images 2 x merge_px, at least 8 px), never further than the segment's other end: a crack is
-  jagged at the mesh (or pixel) scale, and its first edge says little about its direction.
+  jagged at the mesh (or pixel) scale, and its first edge says little about its direction. On
+  images the directions start at arc `dir_skip` = merge_px / 2 (the crack width) from the node:
+  the skeleton within a crack width of a junction bends towards the other branches.
 * Nodes of degree 2 are interior points of segments, not junctions. A node on the outline (within
   `border_tol`) is a **border junction** whatever its degree: a crack ending on the surface's
   boundary makes a junction with the boundary, not a free end; border junctions are reported apart
@@ -319,7 +321,7 @@ def _simplify(P: np.ndarray, offs: np.ndarray, eps: float) -> np.ndarray:
 class _Paths:
     """Segments as one concatenated point array, with the per-segment measures used everywhere."""
 
-    def __init__(self, segs, pos, L):
+    def __init__(self, segs, pos, L, skip=0.0):
         ns = np.array([len(s) for s in segs], dtype=np.int64)
         self.ns = ns
         self.offs = np.concatenate([[0], np.cumsum(ns)])
@@ -340,13 +342,17 @@ class _Paths:
         total = C[last] - C[first]
         b = total[sid] - a
         CP = np.vstack([np.zeros((1, 3)), np.cumsum(P, axis=0)])
-        # start direction: centroid of the points after the start within arc L (at least one)
-        cnt = np.bincount(sid, weights=((local >= 1) & (a < L)).astype(float), minlength=S).astype(np.int64)
-        m = np.clip(cnt + 1, 1, ns - 1)
-        self.dir_start = CP[first + 1 + m] - CP[first + 1] - m[:, None] * P[first]
-        cnt = np.bincount(sid, weights=((local <= ns[sid] - 2) & (b < L)).astype(float), minlength=S).astype(np.int64)
-        m = np.clip(cnt + 1, 1, ns - 1)
-        self.dir_end = CP[last] - CP[last - m] - m[:, None] * P[last]
+        # start direction: from the point at arc `skip` (the node itself when 0) to the centroid
+        # of the points after it within arc L (at least one)
+        def count(sel):
+            return np.bincount(sid, weights=sel.astype(float), minlength=S).astype(np.int64)
+
+        m = np.clip(count((local >= 1) & (a < skip + L)) + 1, 1, ns - 1)
+        k = np.minimum(count((local >= 1) & (a < skip)), m - 1) if skip > 0 else np.zeros(S, np.int64)
+        self.dir_start = CP[first + 1 + m] - CP[first + 1 + k] - (m - k)[:, None] * P[first + k]
+        m = np.clip(count((local <= ns[sid] - 2) & (b < skip + L)) + 1, 1, ns - 1)
+        k = np.minimum(count((local <= ns[sid] - 2) & (b < skip)), m - 1) if skip > 0 else np.zeros(S, np.int64)
+        self.dir_end = CP[last - k] - CP[last - m] - (m - k)[:, None] * P[last - k]
         self.start = self.flat[first]
         self.end = self.flat[last]
         self.raw_length = total
@@ -593,7 +599,7 @@ def _cell_stats(net: _Net, paths, junction, on_outline, seg_of, t_of, L, tol, co
 
 
 def _analyze_network(cracks: dict, axis=None, center=None, dir_len=None, t_angle=T_ANGLE_DEG,
-                     corner_turn=CORNER_TURN_DEG, border_tol=None, units="input"):
+                     corner_turn=CORNER_TURN_DEG, border_tol=None, units="input", dir_skip=0.0):
     """(stats, geometry for plotting) of a network; see the module docstring for the definitions."""
     net = _Net(cracks)
     axis = parse_vector(axis, "axis")
@@ -604,7 +610,7 @@ def _analyze_network(cracks: dict, axis=None, center=None, dir_len=None, t_angle
     on_outline, seg_of, t_of = _outline_nodes(net, active, tol)
     key = active & ((net.deg != 2) | on_outline)
     segs = _walk_segments(net.n, net.edges, key)
-    paths = _Paths(segs, net.pos, L) if segs else None
+    paths = _Paths(segs, net.pos, L, dir_skip) if segs else None
 
     # junctions: branch directions at each interior node of degree >= 3
     junction = active & (net.deg >= 3) & ~on_outline
@@ -637,7 +643,7 @@ def _analyze_network(cracks: dict, axis=None, center=None, dir_len=None, t_angle
         "area": area,
         "network": {"nodes": int(active.sum()), "edges": int(len(net.edges)), "planar": net.planar,
                     "tips_listed": int(len(cracks.get("tips") or []))},
-        "params": {"dir_len": L, "t_angle_deg": float(t_angle), "corner_turn_deg": float(corner_turn),
+        "params": {"dir_len": L, "dir_skip": float(dir_skip), "t_angle_deg": float(t_angle), "corner_turn_deg": float(corner_turn),
                    "border_tol": tol, "spacing": "2 * area / crack_length",
                    "border_junctions": "nodes on the outline; not free ends, not in T/Y/X fractions"},
     }
@@ -717,7 +723,10 @@ def _analyze_image(image, axis=None, center=None, invert=None, merge_px=None, th
     except ImageError as exc:
         raise AnalyzeError(str(exc)) from None
     L = float(dir_len) if dir_len is not None else max(8.0, 2.0 * meta["merge_px"])
-    stats, geom = _analyze_network(cracks, axis, center, dir_len=L, border_tol=1e-6, units="px")
+    # the skeleton within a crack width of a junction is the junction's blob, bent towards its
+    # branches: directions are measured from there on (merge_px is twice the width)
+    stats, geom = _analyze_network(cracks, axis, center, dir_len=L, border_tol=1e-6, units="px",
+                                   dir_skip=0.5 * meta["merge_px"])
     if stats["junctions"]["total"] == 0:
         what = "no crack pixels" if not meta.get("skeleton_px") else "cracks without a single junction"
         raise AnalyzeError(f"found no crack network in the image ({what}; mode {meta.get('mode')}): "

@@ -1,0 +1,56 @@
+"""The round-trip self-check of photo extraction (issue 14): crackle's own network, simulated on a
+flat patch, photographed (`crackle.analysis.image.photograph`: anti-aliased cracks of varying
+width and darkness, grain and mottle, uneven light, blur, JPEG; a drawing, not Mitsuba, which
+takes far longer than a test may), analysed as an image; its statistics match the network's own:
+T/Y/X fractions within 0.10, corners per cell and spacing (relative to the picture) within 10%."""
+
+import numpy as np
+import pytest
+
+from conftest import needs_core
+
+pytestmark = needs_core
+
+CASES = [("mud", 0.25, 0), ("glaze", 0.25, 0), ("crackle-glass", 0.4, 0)]
+
+
+def _patch():
+    from crackle.mesh.meshes import plane
+
+    m = plane(triangles=8000)
+    return np.asarray(m.vertices, float), np.asarray(m.faces, np.int64)
+
+
+def round_trip(preset, spacing, seed, width=640):
+    import crackle
+    from crackle.analysis.image import photograph
+    from crackle.analysis.network import analyze, analyze_network
+    from crackle.cli.fit import summary
+    from crackle.outputs.records import cracks_dict
+
+    cr = cracks_dict(crackle.preview(_patch(), preset, seed, spacing=spacing, units="spacing"))
+    img = photograph(cr, width, seed=seed + 1)
+    return summary(analyze_network(cr)), summary(analyze(img))
+
+
+@pytest.mark.parametrize("preset,spacing,seed", CASES)
+def test_round_trip(preset, spacing, seed):
+    net, img = round_trip(preset, spacing, seed)
+    for k in ("T", "Y", "X"):
+        assert img[k] == pytest.approx(net[k], abs=0.10), (k, net, img)
+    assert img["corners"] == pytest.approx(net["corners"], rel=0.10), (net, img)
+    assert img["spacing"] == pytest.approx(net["spacing"], rel=0.10), (net, img)
+
+
+def test_photograph_is_a_photograph():
+    """Not a two-level drawing: grain, uneven light, JPEG; cracks dark on a lighter ground."""
+    from crackle.analysis.image import photograph
+    from crackle.analysis.photo import is_two_level
+
+    cr = {"nodes": [[0, 0, 0], [1, 1, 0], [0, 1, 0], [1, 0, 0]], "edges": [[0, 1, 0, 0], [2, 3, 0, 0]],
+          "outline": [[[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0]]]}
+    img = photograph(cr, 200, seed=3)
+    assert img.shape == (200, 200) and img.dtype == np.uint8
+    assert not is_two_level(img / 255.0)
+    assert img[100, 100] < np.median(img) - 40  # the crossing is dark
+    assert np.std(img[5:40, 80:120]) > 3  # grain on the ground
