@@ -653,7 +653,9 @@ def _split_largest(V, F, surface: _Surface, count: int):
 
 def _compact(V, F, *masks):
     """Drop unused vertices; ``masks`` (per-vertex arrays) are compacted alongside."""
-    used = np.unique(F.ravel())
+    mask = np.zeros(len(V), dtype=bool)
+    mask[F.ravel()] = True
+    used = np.nonzero(mask)[0]  # = np.unique(F.ravel()), without the sort
     remap = np.full(len(V), -1, dtype=np.int64)
     remap[used] = np.arange(len(used))
     return (V[used], remap[F], *(m[used] for m in masks))
@@ -999,7 +1001,6 @@ _FAST_SMOOTH = 4
 # Exclusion radius of the fast sampling relative to the jamming radius: a few rounds of darts
 # reach the requested count at this radius (at the jamming radius they take tens of rounds).
 _PD_SCALE = 0.84
-_DEBUG = bool(os.environ.get('MW_DEBUG'))
 
 
 def _greedy_mis(n: int, pairs: np.ndarray, rng) -> np.ndarray:
@@ -1067,8 +1068,6 @@ def _poisson_disk(sample: Callable, r: float, fixed_X: np.ndarray, count: int, r
         Us.append(U[sel])
         Xs.append(X[sel])
         have += len(sel)
-        if _DEBUG:
-            print(f"  round {k}: {len(X)} survivors, {len(sel)} chosen, {have}/{count}")
         block = np.vstack([block, X[sel]]) if len(block) else X[sel]
     U = np.concatenate(Us) if Us else np.zeros((0, dim_u or 2))
     X = np.concatenate(Xs) if Xs else np.zeros((0, fixed_X.shape[1]))
@@ -1127,6 +1126,26 @@ def _fast_finish(V, F, surface: _Surface, fixed: np.ndarray, target: int, name: 
     return V, F
 
 
+def _fast_delaunay(P2: np.ndarray) -> np.ndarray:
+    """:func:`_delaunay_ccw` for the fast construction: gpytoolbox's CDT (an incremental
+    Delaunay, about five times faster than Qhull here, the same triangles for points in general
+    position), Qhull where it is missing or fails."""
+    try:
+        import gpytoolbox as gpy
+
+        V2, T = gpy.triangulate_polygon(P2, None, 0.0, 0.0)
+        if V2.shape != P2.shape or not np.array_equal(V2, P2) or len(T) == 0:
+            raise ValueError("CDT changed the points")
+    except Exception:
+        return _delaunay_ccw(P2)
+    T = np.asarray(T, dtype=np.int64)
+    a, b, c = P2[T[:, 0]], P2[T[:, 1]], P2[T[:, 2]]
+    area2 = (b[:, 0] - a[:, 0]) * (c[:, 1] - a[:, 1]) - (b[:, 1] - a[:, 1]) * (c[:, 0] - a[:, 0])
+    T[area2 < 0] = T[area2 < 0][:, [0, 2, 1]]
+    scale = np.ptp(P2, axis=0).max() ** 2
+    return T[np.abs(area2) > 1e-12 * scale]
+
+
 def _periodic_band_delaunay(P2: np.ndarray, period_x: float, period_y: float | None, band_x: float,
                             band_y: float = 0.0) -> np.ndarray:
     """:func:`_periodic_delaunay` with copies only of the points within a band of the seams
@@ -1150,7 +1169,7 @@ def _periodic_band_delaunay(P2: np.ndarray, period_x: float, period_y: float | N
             ids.append(np.nonzero(ok)[0])
     Q = np.concatenate(tiles)
     ids = np.concatenate(ids)
-    T = _delaunay_ccw(Q)
+    T = _fast_delaunay(Q)
     cen = Q[T].mean(axis=1)
     keep = (cen[:, 0] >= 0.0) & (cen[:, 0] < period_x)
     if period_y is not None:
@@ -1171,7 +1190,7 @@ def _fast_planar(outline: np.ndarray, area: float, target: int, seed: int, insid
 
     inner, _ = _poisson_disk(sample, r, outline, n_in, rng)
     P2 = np.vstack([outline, inner])
-    F = _delaunay_ccw(P2)
+    F = _fast_delaunay(P2)
     V = np.c_[P2, np.zeros(len(P2))]
     fixed = np.zeros(len(V), dtype=bool)
     fixed[:B] = True
@@ -1246,8 +1265,6 @@ def _fast_flips(V, F, twin, normal_of: Callable, max_rounds: int = 30, active: n
             t = twin[h]
             tf, tk = t % m, t // m
             gain = -(_corner_cots(V, F[hf], hk) + _corner_cots(V, F[tf], tk))
-        if _DEBUG:
-            print("  active", len(h))
         # locally Delaunay unless cot(angle at c) + cot(angle at d) < 0
         s = np.nonzero(gain > 1e-9)[0]
         if len(s) == 0:
@@ -1442,7 +1459,7 @@ def _fast_revolution(surface, r, z, rho, cdf, nb: int, target: int, seed: int, n
         return U[keep], X[keep]
 
     U, X = _poisson_disk(sample, rad, rim_X, n_in, rng)
-    F = _delaunay_ccw(np.vstack([rim_U, U]))
+    F = _fast_delaunay(np.vstack([rim_U, U]))
     fixed = np.zeros(nb + len(U), dtype=bool)
     fixed[:nb] = True
     return _fast_finish(np.vstack([rim_X, X]), F, surface, fixed, target, name)
