@@ -789,6 +789,9 @@ def measure(source, axis=None, center=None, invert=None, merge_px=None, threshol
         stats, geom = _analyze_image(payload, axis, center, invert, merge_px, threshold, dir_len, debug)
     else:
         stats, geom = _analyze_network(payload, axis, center, dir_len)
+        from crackle.analysis.clean import measures as _clean  # doubled cracks, outline band, degenerate faces
+
+        stats["clean"] = _clean(geom, source)
     stats["source"] = {"kind": kind, "path": None if isinstance(source, (dict, np.ndarray)) else str(source)}
     return stats, geom
 

@@ -177,3 +177,26 @@ def side_orientation(f: np.ndarray, sides: np.ndarray, nv: int) -> np.ndarray:
     s = sides[:, :2]
     fwd = hkey[np.minimum(np.searchsorted(hkey, s[:, 0] * nv + s[:, 1]), len(hkey) - 1)] == s[:, 0] * nv + s[:, 1]
     return np.where(fwd[:, None], s, s[:, ::-1])
+
+
+#: a face is degenerate at area <= DEGENERATE_AREA x the median face area, an edge at length <=
+#: DEGENERATE_EDGE x the median edge (the core's Mesh::validate rule; renderers, remeshers and
+#: FEM tools fail on them)
+DEGENERATE_AREA = 1e-10
+DEGENERATE_EDGE = 1e-6
+
+
+def degenerate_counts(V: np.ndarray, F: np.ndarray) -> dict:
+    """{faces, edges, median_area, median_edge}: the degenerate faces and vanishing edges of a
+    triangle mesh (edges by vertex ids, each once)."""
+    V = np.asarray(V, dtype=np.float64).reshape(-1, 3)
+    F = np.asarray(F, dtype=np.int64).reshape(-1, 3)
+    if not len(F):
+        return {"faces": 0, "edges": 0, "median_area": 0.0, "median_edge": 0.0}
+    a = face_areas(V, F)
+    e = np.sort(np.vstack([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]]), axis=1)
+    e = np.unique(e, axis=0)
+    ln = np.linalg.norm(V[e[:, 0]] - V[e[:, 1]], axis=1)
+    ma, me = float(np.median(a)), float(np.median(ln))
+    return {"faces": int(np.sum(a <= DEGENERATE_AREA * ma)), "edges": int(np.sum(ln <= DEGENERATE_EDGE * me)),
+            "median_area": ma, "median_edge": me}
