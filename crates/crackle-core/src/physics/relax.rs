@@ -1,10 +1,14 @@
 //! Stress relaxation (thesis §4.1, eqs. 4.1–4.7): passes over contiguous arrays.
 //!
-//! One explicit step: corner forces f_j = −A E σ b_j per triangle (eq. 3.1, reduced), node
-//! forces F_n by a CSR gather over the node's corners (no scattered adds, so the result is
-//! independent of the thread count), virtual displacement Δp_n = Δt F_n (eq. 4.1; zero at
-//! fixed nodes), and the stress update σ += ½(L + Lᵀ) with L = Eᵀ Σ_j Δp_j b_jᵀ, the
-//! linearised Green strain that eq. 4.6 intends (stress = strain, constant 1).
+//! One explicit step, two passes: over the nodes, the node force F_n = Σ_j f_j summed over
+//! the node's corners (CSR) with each corner force f_j = −A E σ b_j (eq. 3.1, reduced)
+//! computed where it is summed — the gather formulation: no per-corner force array is
+//! written and read back (144 of the 368 bytes per triangle-step the earlier scheme moved),
+//! and no scattered adds, so the result is independent of the thread count — then the
+//! virtual displacement Δp_n = Δt F_n (eq. 4.1; zero at fixed nodes); over the faces, the
+//! stress update σ += ½(L + Lᵀ) with L = Eᵀ Σ_j Δp_j b_jᵀ, the linearised Green strain that
+//! eq. 4.6 intends (stress = strain, constant 1). The corner forces and their order of
+//! summation are those of the earlier scheme, so the results are the same bit for bit.
 
 use super::element::Element;
 use crate::math::Sym2;
@@ -45,27 +49,14 @@ impl Csr {
 
 const CHUNK: usize = 1024;
 
-/// Corner forces of every triangle (eq. 3.1), three per face.
-pub fn corner_forces(el: &[Element], sigma: &[Sym2], out: &mut [[f64; 3]]) {
-    out.par_chunks_mut(3 * CHUNK)
-        .enumerate()
-        .for_each(|(ci, chunk)| {
-            let f0 = ci * CHUNK;
-            for (k, fc) in chunk.chunks_mut(3).enumerate() {
-                let e = &el[f0 + k];
-                let s = &sigma[f0 + k];
-                for j in 0..3 {
-                    fc[j] = super::stress::corner_force(e, s, j);
-                }
-            }
-        });
-}
-
-/// Node forces F_n = Σ corners, then Δp_n = Δt F_n (zero where fixed); also accumulates
-/// the widening displacement D_n += γ F_n (eq. 6.2) when `disp` is given.
+/// Node forces F_n = Σ over the node's corners of f_j (eq. 3.1, computed in place from the
+/// corner's face), then Δp_n = Δt F_n (zero where fixed); also accumulates the widening
+/// displacement D_n += γ F_n (eq. 6.2) when `disp` is given.
+#[allow(clippy::too_many_arguments)]
 pub fn gather(
     csr: &Csr,
-    corner_f: &[[f64; 3]],
+    el: &[Element],
+    sigma: &[Sym2],
     fixed: &[bool],
     dt: f64,
     gamma: f64,
@@ -76,7 +67,8 @@ pub fn gather(
         let mut f = [0.0; 3];
         if !fixed[v] {
             for &c in csr.of(v) {
-                let x = corner_f[c as usize];
+                let face = (c / 3) as usize;
+                let x = super::stress::corner_force(&el[face], &sigma[face], (c % 3) as usize);
                 f[0] += x[0];
                 f[1] += x[1];
                 f[2] += x[2];
@@ -107,55 +99,31 @@ pub fn gather(
     }
 }
 
-/// σ += ½(L + Lᵀ), L = Σ_j (Eᵀ Δp_j) b_jᵀ (eqs. 4.5–4.7, linearised); then, if `forces`
-/// is given, the new corner forces of the face (fused, to read each face once per step).
-pub fn apply_strain(
-    el: &[Element],
-    face_vertices: &[u32],
-    dp: &[[f64; 3]],
-    sigma: &mut [Sym2],
-    forces: Option<&mut [[f64; 3]]>,
-) {
-    let update = |f: usize, s: &mut Sym2| {
-        let e = &el[f];
-        let (mut lxx, mut lxy, mut lyx, mut lyy) = (0.0, 0.0, 0.0, 0.0);
-        for j in 0..3 {
-            let d = dp[face_vertices[3 * f + j] as usize];
-            let qx = e.u[0] * d[0] + e.u[1] * d[1] + e.u[2] * d[2];
-            let qy = e.v[0] * d[0] + e.v[1] * d[1] + e.v[2] * d[2];
-            let b = e.b[j];
-            lxx += qx * b[0];
-            lxy += qx * b[1];
-            lyx += qy * b[0];
-            lyy += qy * b[1];
-        }
-        s[0] += lxx;
-        s[1] += 0.5 * (lxy + lyx);
-        s[2] += lyy;
-    };
-    match forces {
-        Some(out) => sigma
-            .par_chunks_mut(CHUNK)
-            .zip(out.par_chunks_mut(3 * CHUNK))
-            .enumerate()
-            .for_each(|(ci, (chunk, fc))| {
-                for (k, s) in chunk.iter_mut().enumerate() {
-                    let f = ci * CHUNK + k;
-                    update(f, s);
-                    for j in 0..3 {
-                        fc[3 * k + j] = super::stress::corner_force(&el[f], s, j);
-                    }
+/// σ += ½(L + Lᵀ), L = Σ_j (Eᵀ Δp_j) b_jᵀ (eqs. 4.5–4.7, linearised).
+pub fn apply_strain(el: &[Element], face_vertices: &[u32], dp: &[[f64; 3]], sigma: &mut [Sym2]) {
+    sigma
+        .par_chunks_mut(CHUNK)
+        .enumerate()
+        .for_each(|(ci, chunk)| {
+            for (k, s) in chunk.iter_mut().enumerate() {
+                let f = ci * CHUNK + k;
+                let e = &el[f];
+                let (mut lxx, mut lxy, mut lyx, mut lyy) = (0.0, 0.0, 0.0, 0.0);
+                for j in 0..3 {
+                    let d = dp[face_vertices[3 * f + j] as usize];
+                    let qx = e.u[0] * d[0] + e.u[1] * d[1] + e.u[2] * d[2];
+                    let qy = e.v[0] * d[0] + e.v[1] * d[1] + e.v[2] * d[2];
+                    let b = e.b[j];
+                    lxx += qx * b[0];
+                    lxy += qx * b[1];
+                    lyx += qy * b[0];
+                    lyy += qy * b[1];
                 }
-            }),
-        None => sigma
-            .par_chunks_mut(CHUNK)
-            .enumerate()
-            .for_each(|(ci, chunk)| {
-                for (k, s) in chunk.iter_mut().enumerate() {
-                    update(ci * CHUNK + k, s);
-                }
-            }),
-    }
+                s[0] += lxx;
+                s[1] += 0.5 * (lxy + lyx);
+                s[2] += lyy;
+            }
+        });
 }
 
 /// Why `Relaxer::run` stopped before its last step.
@@ -199,7 +167,6 @@ pub fn max_abs(sigma: &[Sym2]) -> f64 {
 /// Scratch buffers for relaxation.
 #[derive(Default)]
 pub struct Relaxer {
-    pub corner_f: Vec<[f64; 3]>,
     pub dp: Vec<[f64; 3]>,
 }
 
@@ -231,10 +198,9 @@ impl Relaxer {
         );
     }
 
-    /// `steps` explicit relaxation steps; the strain update of one step and the forces of
-    /// the next share one pass over the faces. Stops early on a stop request (checked every
-    /// step) or when max |σ| exceeds `bound` or is not finite (checked every 64 steps and at
-    /// the end; `bound` = ∞ checks nothing).
+    /// `steps` explicit relaxation steps (a node pass and a face pass each). Stops early on a
+    /// stop request (checked every step) or when max |σ| exceeds `bound` or is not finite
+    /// (checked every 64 steps and at the end; `bound` = ∞ checks nothing).
     #[allow(clippy::too_many_arguments)]
     pub fn run(
         &mut self,
@@ -253,21 +219,19 @@ impl Relaxer {
             return Ok(());
         }
         let check = bound.is_finite();
-        self.corner_f.resize(face_vertices.len(), [0.0; 3]);
         self.dp.resize(csr.n_vertices(), [0.0; 3]);
-        corner_forces(el, sigma, &mut self.corner_f);
         for k in 0..steps {
             gather(
                 csr,
-                &self.corner_f,
+                el,
+                sigma,
                 fixed,
                 dt,
                 gamma,
                 &mut self.dp,
                 disp.as_deref_mut(),
             );
-            let next = (k + 1 < steps).then_some(&mut self.corner_f[..]);
-            apply_strain(el, face_vertices, &self.dp, sigma, next);
+            apply_strain(el, face_vertices, &self.dp, sigma);
             if crate::error::stop_requested() {
                 return Err(RelaxStop::Interrupted);
             }
