@@ -33,13 +33,16 @@ pub fn triad_bandwidth(n: usize, reps: usize, threads: usize) -> f64 {
     })
 }
 
-/// Bytes the relaxation kernel must move per triangle-step (the byte model of the bench):
-/// per face, its element (basis 6, area 1, gradients 6 doubles = 104 B), its stress read and
-/// written (2 × 24 B), its three corner forces written and read back by the gather
-/// (2 × 72 B), three corner indices (12 B); per vertex (≈ ½ per triangle on a surface), the
-/// CSR corner list (≈ 6 × 4 B), the displacement Δp written and read once (2 × 24 B) and the
-/// widening displacement D read and written (2 × 24 B).
-pub const RELAX_BYTES_PER_TRI_STEP: f64 = 104.0 + 48.0 + 144.0 + 12.0 + 0.5 * (24.0 + 48.0 + 48.0);
+/// Bytes the relaxation kernel must move per triangle-step (the byte model of the bench), for
+/// the gather formulation's two passes: the node pass reads each face's element (basis 6, area
+/// 1, gradients 6 doubles = 104 B) and stress (24 B) once, the face pass reads them again and
+/// writes the stress (104 + 48 B) with its three corner indices (12 B); per vertex (≈ ½ per
+/// triangle on a surface) the CSR corner list (≈ 6 × 4 B), Δp written and read (2 × 24 B) and
+/// the widening displacement D read and written (2 × 24 B). (The stored-corner-force scheme
+/// before it moved 368 B: its corner forces written and read back, 144 B, instead of the second
+/// element and stress read, 128 B.) Compare kernels by triangle-steps per GB/s of triad, which
+/// does not depend on this model.
+pub const RELAX_BYTES_PER_TRI_STEP: f64 = 104.0 + 24.0 + 104.0 + 48.0 + 12.0 + 0.5 * (24.0 + 48.0 + 48.0);
 
 #[cfg(test)]
 mod tests {

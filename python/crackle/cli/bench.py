@@ -33,6 +33,25 @@ GOALS = {
     "glaze-bunny-56k": {"crack_events_per_s": 5000.0},
 }
 BANDWIDTH_GOAL = 0.5  # relaxation at ≥ 50% of the measured bandwidth (meshes beyond cache)
+#: the second performance issue (#16): whole processes, previews, threads
+PROCESS_GOALS = {"run-mud": 0.5, "mud-thesis-19602": 2.5}
+PREVIEW_GOAL = 0.1  # seconds for crackle.preview of a preset, mesh in memory
+#: relaxation triangle-steps/s per GB/s of triad on main before #16 (measured with the same
+#: bench on these machines: 49/45/27 M/s at 20k/100k/1M against 28 GB/s), and its goals
+RELAX_PER_GBS_BEFORE = {"mud-100k": 1.6e6, "mud-1m": 0.96e6}
+RELAX_PER_GBS_GOAL = {"mud-100k": 2.0, "mud-1m": 2.5}  # × the figure before
+
+#: whole `crackle run` processes timed from outside (wall clock and CPU), exactly as a user types them
+PROCESS_SCENES = {
+    "run-mud": ["run", "--preset", "mud"],
+    # the thesis's §8.2 sweep parameters filling the plane like Fig. 5.4 (the numpy
+    # implementation of the same method: 50 s)
+    "mud-thesis-19602": ["run", "builtin:plane", "--preset", "mud", "--set", "units=thesis", "--set", "toughness=0.05",
+                         "--set", "iterations=1200", "--set", "cracks_per_iteration=3", "--set", "relax_steps=7",
+                         "--set", "relax_rate=0.005", "--set", "initial_shrinkage=0.5", "--set", "shrinkage_rate=0.01",
+                         "--set", "shrinkage_noise=0.1", "--set", "stress_noise=0", "--set", "propagation=0.85",
+                         "--set", "finish=false"],
+}
 
 _MUD_TRIANGLES = 19602
 _MUD_ETA = 18  # the mud preset's η on its 19,602-triangle plane
@@ -242,14 +261,113 @@ def run_suite(quick: bool = False, names: list[str] | None = None, echo=print, g
             os.unlink(path)
         if r["relax_tri_steps_per_s"]:
             r["relax_bandwidth_ratio"] = r["relax_tri_steps_per_s"] * _core.RELAX_BYTES_PER_TRI_STEP / (bw * 1e9)
+            # the byte model changes with the kernel; triangle-steps per GB/s of triad does not
+            r["relax_tri_steps_per_s_per_gbs"] = r["relax_tri_steps_per_s"] / bw
         else:
             r["relax_bandwidth_ratio"] = None
+            r["relax_tri_steps_per_s_per_gbs"] = None
         r["goals"] = _goal_check(sc.name, r)
         out["scenes"].append(r)
         if sc.group == "scale":
             out["scale_goals"] = scale_goals(out["scenes"])
         echo(f"  {sc.name}: {r['seconds']['total']:.2f} s, {r['crack_events']} events")
+    if group == "performance" and not names:
+        out["processes"] = {}
+        for name, args in PROCESS_SCENES.items():
+            echo(f"running the process {name}: crackle {' '.join(args)} ...")
+            out["processes"][name] = run_process(name, args)
+            echo(f"  {name}: {out['processes'][name]['wall_s']:.2f} s wall, {out['processes'][name]['cpu_s']:.2f} s CPU")
+        echo("timing previews (crackle.preview, mesh in memory) ...")
+        out["previews"] = pv = _in_subprocess("_previews")
+        echo(f"  previews: worst {pv['worst']:.2f} s ({'met' if pv['met'] else 'MISSED'} ≤ {pv['goal']} s): "
+             + ", ".join(f"{k} {v['seconds']:.2f}" for k, v in pv["presets"].items()))
+        echo("relaxation on 1 and 2 threads at 100k ...")
+        out["threads"] = th = _in_subprocess("_threads")
+        echo(f"  threads: {th['speedup_1_to_2']:.2f}x from 1 to 2 threads, bitwise identical: {th['bitwise_identical']}")
+        out["load_average"] = os.getloadavg() if hasattr(os, "getloadavg") else None
     return out
+
+
+def run_process(name: str, args: list[str]) -> dict[str, Any]:
+    """One whole `crackle ...` process: wall clock, its CPU time (user + system), its own
+    timings (summary.json) and the goal."""
+    import resource
+
+    with tempfile.TemporaryDirectory() as tmp:
+        before = resource.getrusage(resource.RUSAGE_CHILDREN)
+        t0 = time.perf_counter()
+        proc = subprocess.run([sys.executable, "-m", "crackle", *args, "--out", str(Path(tmp) / "out")],
+                              capture_output=True, text=True)
+        wall = time.perf_counter() - t0
+        after = resource.getrusage(resource.RUSAGE_CHILDREN)
+        if proc.returncode != 0:
+            raise RuntimeError(f"process {name} failed:\n{proc.stderr[-2000:]}")
+        summary = json.loads((Path(tmp) / "out" / "summary.json").read_text())
+    cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+    goal = PROCESS_GOALS.get(name)
+    return {"command": "crackle " + " ".join(args), "wall_s": wall, "cpu_s": cpu, "seconds": summary.get("seconds"),
+            "counts": summary.get("counts"),
+            "goal": None if goal is None else {"goal": goal, "value": wall, "met": wall <= goal}}
+
+
+def _in_subprocess(what: str) -> Any:
+    with tempfile.NamedTemporaryFile("r", suffix=".json", delete=False) as tf:
+        path = tf.name
+    try:
+        proc = subprocess.run([sys.executable, "-m", "crackle.cli.bench", what, path], capture_output=True, text=True)
+        if proc.returncode != 0:
+            raise RuntimeError(f"{what} failed:\n{proc.stderr[-2000:]}")
+        return json.loads(Path(path).read_text())
+    finally:
+        os.unlink(path)
+
+
+def previews() -> dict[str, Any]:
+    """Seconds of ``crackle.preview(mesh, preset)`` per preset, its mesh already in memory (best
+    of two: a slider re-cracks the same mesh), against PREVIEW_GOAL."""
+    from crackle.api.simulation import as_mesh, preview
+    from crackle.config import presets
+
+    out: dict[str, Any] = {}
+    for name in sorted(p.stem for p in (Path(presets.__file__).parent / "presets").glob("*.toml")):
+        cfg = presets.load(name)
+        mesh = as_mesh(cfg["mesh"])
+        best = float("inf")
+        for seed in (1, 2):
+            t0 = time.perf_counter()
+            res = preview(mesh, name, seed=seed)
+            best = min(best, time.perf_counter() - t0)
+        out[name] = {"seconds": best, "simulation_triangles": res["counts"]["triangles_in"],
+                     "met": best <= PREVIEW_GOAL}
+    worst = max(v["seconds"] for v in out.values())
+    return {"goal": PREVIEW_GOAL, "worst": worst, "met": worst <= PREVIEW_GOAL, "presets": out}
+
+
+def threads_report(triangles: int = 100000, iterations: int = 30) -> dict[str, Any]:
+    """Relaxation on 1 and 2 threads: triangle-steps per second and the speed-up, with the
+    results compared bit for bit (mud on the 100k plane, η scaled as mud-100k, a few iterations)."""
+    import numpy as np
+
+    from crackle.api.simulation import Simulation, as_mesh
+    from crackle.config import presets
+
+    mesh = as_mesh(f"builtin:plane?triangles={triangles}")
+    rates, results = {}, {}
+    for threads in (1, 2, 1, 2):
+        cfg = presets.load("mud")
+        cfg["units"] = "thesis"
+        cfg["params"].update({"iterations": iterations,
+                              "cracks_per_iteration": max(1, round(_MUD_ETA * triangles / _MUD_TRIANGLES))})
+        sim = Simulation(mesh, cfg, seed=1, threads=threads)
+        sim.run(progress=False)
+        res = sim.result()
+        r = res["counts"]["relax_tri_steps"] / res["seconds"]["relax"]
+        rates[threads] = max(rates.get(threads, 0.0), r)
+        results[threads] = res
+    a, b = results[1], results[2]
+    same = all(np.array_equal(np.asarray(a[k]), np.asarray(b[k])) for k in ("vertices", "faces", "face_stress"))
+    return {"triangles": triangles, "iterations": iterations, "relax_tri_steps_per_s": rates,
+            "speedup_1_to_2": rates[2] / rates[1], "bitwise_identical": bool(same)}
 
 
 def _goal_check(name: str, r: dict) -> dict[str, Any]:
@@ -260,6 +378,10 @@ def _goal_check(name: str, r: dict) -> dict[str, Any]:
         v = got[key]
         ok = v <= goal if key != "crack_events_per_s" else v >= goal
         checks[key] = {"goal": goal, "value": v, "met": bool(ok)}
+    if name in RELAX_PER_GBS_BEFORE and r.get("relax_tri_steps_per_s_per_gbs"):
+        x = r["relax_tri_steps_per_s_per_gbs"] / RELAX_PER_GBS_BEFORE[name]
+        checks["relax_per_gbs_vs_before"] = {"goal": RELAX_PER_GBS_GOAL[name], "value": x,
+                                             "met": x >= RELAX_PER_GBS_GOAL[name]}
     if r["triangles_in"] >= 50000 and r.get("relax_bandwidth_ratio") is not None:
         checks["relax_bandwidth_ratio"] = {"goal": BANDWIDTH_GOAL, "value": r["relax_bandwidth_ratio"],
                                            "met": r["relax_bandwidth_ratio"] >= BANDWIDTH_GOAL}
@@ -327,6 +449,8 @@ def table(report: dict[str, Any]):
     rows += [
         ("relax Mtri-steps/s", lambda r: f(r["relax_tri_steps_per_s"] / 1e6 if r["relax_tri_steps_per_s"] else None, 1)),
         ("relax bandwidth / triad", lambda r: f(r["relax_bandwidth_ratio"])),
+        ("relax Mtri-steps/s per GB/s", lambda r: f(r["relax_tri_steps_per_s_per_gbs"] / 1e6
+                                                   if r.get("relax_tri_steps_per_s_per_gbs") else None)),
         ("crack events", lambda r: str(r["crack_events"])),
         ("crack events/s", lambda r: f(r["crack_events_per_s"], 0)),
         ("peak MB", lambda r: f(r["peak_bytes"] / 1e6, 0)),
@@ -342,6 +466,9 @@ def table(report: dict[str, Any]):
 
 
 def _main(argv: list[str]) -> int:
+    if len(argv) == 2 and argv[0] in ("_previews", "_threads"):
+        Path(argv[1]).write_text(json.dumps(previews() if argv[0] == "_previews" else threads_report()))
+        return 0
     if len(argv) == 3 and argv[0] == "_scene":
         sc = next(s for s in scenes() if s.name == argv[1])
         Path(argv[2]).write_text(json.dumps(run_scene(sc)))
