@@ -354,3 +354,107 @@ fn outside_stress_draws_no_noise_and_params_change_between_iterations() {
     s.step().unwrap();
     assert!(s.crack_events > 0, "lower τ from now on");
 }
+
+/// Node n = (0, 0.02) just above the edge (−1,0)–(1,0), whose far side has apex (0, −1); a
+/// crack across n along the y axis: its lower branch would split that edge 0.02 from n.
+fn cap(lift: f64) -> (Simulation, u32) {
+    let v = vec![
+        [0.0, 0.02, 0.0],
+        [-1.0, 0.0, 0.0],
+        [1.0, 0.0, 0.0],
+        [0.0, -1.0, lift],
+        [1.0, 1.0, 0.0],
+        [0.5, 1.2, 0.0],
+        [-1.0, 1.0, 0.0],
+    ];
+    let f = vec![
+        [1, 2, 0],
+        [2, 1, 3],
+        [0, 2, 4],
+        [0, 4, 5],
+        [0, 5, 6],
+        [0, 6, 1],
+    ];
+    let sim = Simulation::new(&v, &f, Params::default(), 0, None, 1).unwrap();
+    let n = (0..sim.mesh.n_vertices() as u32)
+        .find(|&i| sim.mesh.pos[i as usize][0] == 0.0 && sim.mesh.pos[i as usize][1] > 0.0)
+        .unwrap();
+    (sim, n)
+}
+
+/// Crack edges at n, as (length, head position) in input units.
+fn crack_edges_at(sim: &Simulation, n: u32) -> Vec<(f64, [f64; 3])> {
+    let o = sim.mesh.origin[n as usize];
+    (0..sim.mesh.n_halfedges() as u32)
+        .filter(|&h| sim.mesh.is_crack(h) && sim.mesh.origin[sim.mesh.vert(h) as usize] == o)
+        .map(|h| {
+            let p = sim.mesh.pos[sim.mesh.head(h) as usize].map(|x| x / sim.scale);
+            let q = sim.mesh.pos[n as usize].map(|x| x / sim.scale);
+            (
+                ((p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2) + (p[2] - q[2]).powi(2)).sqrt(),
+                p,
+            )
+        })
+        .collect()
+}
+
+#[test]
+fn a_split_next_to_the_node_flips_the_crossed_edge_instead() {
+    let (mut sim, n) = cap(0.0);
+    let tag = CrackTag {
+        set: 0,
+        iteration: 0,
+    };
+    let ev = crack_node(
+        &mut sim.mesh,
+        &mut sim.at,
+        n,
+        1.0,
+        [1.0, 0.0, 0.0],
+        &settings(),
+        tag,
+    );
+    sim.mesh.validate().unwrap();
+    // (every ring vertex is on the outline: the branch ends are junctions)
+    assert!(
+        matches!(ev, Event::Cracked { ref junctions, .. } if junctions.len() == 2),
+        "{ev:?}"
+    );
+    let edges = crack_edges_at(&sim, n);
+    assert_eq!(edges.len(), 2, "{edges:?}");
+    assert!(
+        edges.iter().all(|&(l, _)| l > 0.5),
+        "no crack edge 0.02 long: {edges:?}"
+    );
+    assert!(
+        edges
+            .iter()
+            .any(|&(_, p)| p[1] < -0.99 && p[0].abs() < 1e-9),
+        "the lower branch runs to the far apex along the flipped edge: {edges:?}"
+    );
+}
+
+#[test]
+fn a_split_next_to_the_node_on_a_curved_surface_is_dropped() {
+    let (mut sim, n) = cap(0.3); // the quad is not flat: no flip
+    let tag = CrackTag {
+        set: 0,
+        iteration: 0,
+    };
+    let ev = crack_node(
+        &mut sim.mesh,
+        &mut sim.at,
+        n,
+        1.0,
+        [1.0, 0.0, 0.0],
+        &settings(),
+        tag,
+    );
+    sim.mesh.validate().unwrap();
+    assert!(
+        matches!(ev, Event::Cracked { ref junctions, .. } if junctions.len() == 1),
+        "{ev:?}"
+    );
+    let edges = crack_edges_at(&sim, n);
+    assert!(edges.iter().all(|&(l, _)| l > 0.5), "{edges:?}");
+}

@@ -3,7 +3,7 @@
 
 use crackle_core::math::{cross, dot, normalize};
 use crackle_core::mesh::vertex_normal;
-use crackle_core::mesh::{CrackTag, MeshError, NoObserver};
+use crackle_core::mesh::{prev, CrackTag, MeshError, NoObserver};
 use crackle_core::sim::{crack_node, CrackSettings, Event};
 use crackle_core::{testing, Mesh, Params, Simulation};
 use proptest::prelude::*;
@@ -287,4 +287,187 @@ proptest! {
         let (v, f) = testing::grid_plane(n, jitter, seed);
         random_cracks(&v, &f, 300, seed, 1);
     }
+}
+
+/// Random crack events mixed with tips run exactly straight on, as finishing runs them
+/// (§6.4: each tip keeps the crack plane it was made with): tips meet tips and cracks at every
+/// angle and distance. Validates (topology, and no degenerate face or vanishing edge) every
+/// `validate_every` events; returns the events that cracked.
+fn random_cracks_and_tips(
+    v: &[[f64; 3]],
+    f: &[[i64; 3]],
+    events: usize,
+    seed: u64,
+    validate_every: usize,
+) -> usize {
+    let mut sim = Simulation::new(v, f, Params::default(), seed, None, 1).unwrap();
+    let mut rng = rand_pcg::Pcg64::seed_from_u64(seed ^ 0xf1);
+    let s = CrackSettings {
+        tau: 0.0,
+        ..CrackSettings::from(&Params::default())
+    };
+    let mut plane: std::collections::BTreeMap<u32, [f64; 3]> = Default::default();
+    let mut cracked = 0;
+    for i in 0..events {
+        plane.retain(|&t, _| sim.is_tip(t));
+        let pick = if !plane.is_empty() && rng.gen_bool(0.8) {
+            let k = rng.gen_range(0..plane.len());
+            plane.iter().nth(k).map(|(&t, &d)| (t, d))
+        } else {
+            None
+        };
+        let (n, d) = pick.unwrap_or_else(|| {
+            let n = rng.gen_range(0..sim.mesh.n_vertices()) as u32;
+            let normal = vertex_normal(&sim.mesh, n);
+            let a = normalize(&cross(&normal, &[0.577, 0.577, 0.577]));
+            let b = cross(&normal, &a);
+            let th: f64 = rng.gen_range(0.0..std::f64::consts::PI);
+            (
+                n,
+                [
+                    a[0] * th.cos() + b[0] * th.sin(),
+                    a[1] * th.cos() + b[1] * th.sin(),
+                    a[2] * th.cos() + b[2] * th.sin(),
+                ],
+            )
+        });
+        let tag = CrackTag {
+            set: 0,
+            iteration: i as u32,
+        };
+        match crack_node(&mut sim.mesh, &mut sim.at, n, 1.0, d, &s, tag) {
+            Event::Cracked { tips, .. } => {
+                cracked += 1;
+                plane.remove(&n);
+                plane.extend(tips.into_iter().map(|t| (t, d)));
+            }
+            Event::NoOp => {
+                plane.remove(&n);
+            }
+        }
+        sim.at.dirty.clear();
+        sim.at.touched.clear();
+        if i % validate_every == 0 || i + 1 == events {
+            if let Err(e) = sim.mesh.validate() {
+                panic!("after event {i} (seed {seed}): {e}");
+            }
+        }
+    }
+    cracked
+}
+
+#[test]
+fn tips_running_straight_on_never_stack_vertices() {
+    for seed in 0..6 {
+        let (v, f) = testing::grid_plane(16, 0.4, seed);
+        let c = random_cracks_and_tips(&v, &f, 1500, seed, 25);
+        assert!(c > 300, "most events crack: {c}");
+    }
+    let (v, f) = testing::icosphere(3);
+    random_cracks_and_tips(&v, &f, 1500, 7, 25);
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 12, .. ProptestConfig::default() })]
+    #[test]
+    fn random_events_and_straight_tips_leave_no_degenerate_face(seed in 0u64..1_000_000, n in 6usize..16, jitter in 0.0f64..0.6) {
+        let (v, f) = testing::grid_plane(n, jitter, seed);
+        random_cracks_and_tips(&v, &f, 400, seed, 20);
+    }
+}
+
+#[test]
+fn flipping_edges_keeps_the_mesh_valid_with_its_links_and_area() {
+    let (v, f) = testing::grid_plane(5, 0.25, 3);
+    let mut m = Mesh::from_triangles(&v, &f).unwrap().0;
+    let a0 = m.total_area();
+    // A crack first, so that some flipped quads have crack sides among their outer edges.
+    let h = (0..m.n_halfedges() as u32)
+        .find(|&h| !m.is_boundary(h) && !m.is_boundary_vertex(m.vert(h)))
+        .unwrap();
+    let tag = CrackTag {
+        set: 0,
+        iteration: 3,
+    };
+    m.crack_edges(&[h], tag, &mut NoObserver);
+    let sides = |m: &Mesh| {
+        (0..m.n_halfedges() as u32)
+            .filter(|&h| m.is_crack(h))
+            .count()
+    };
+    let (s0, nv, nf) = (sides(&m), m.n_vertices(), m.n_faces());
+    let mut flipped = 0;
+    for h in 0..m.n_halfedges() as u32 {
+        if !m.can_flip_edge(h, 1e-6) {
+            continue;
+        }
+        let (c, d) = (m.vert(prev(h)), m.vert(prev(m.twin(h))));
+        m.flip_edge(h, &mut NoObserver);
+        m.validate()
+            .unwrap_or_else(|e| panic!("after flipping {h}: {e}"));
+        assert_eq!((m.vert(h), m.head(h)), (d, c), "h is the new edge d→c");
+        assert!(m.find_halfedge(c, d).is_some());
+        flipped += 1;
+    }
+    assert!(flipped > 10, "{flipped}");
+    assert_eq!((sides(&m), m.n_vertices(), m.n_faces()), (s0, nv, nf));
+    assert!((0..m.n_halfedges() as u32)
+        .filter(|&h| m.is_crack(h))
+        .all(|h| m.tag(h) == tag));
+    assert!(((m.total_area() - a0) / a0).abs() < 1e-12);
+}
+
+#[test]
+fn edges_that_must_stay_are_not_flipped() {
+    let mut m = square();
+    // Outline edges and crack sides have no twin.
+    let b = (0..m.n_halfedges() as u32)
+        .find(|&h| m.is_boundary(h))
+        .unwrap();
+    assert!(!m.can_flip_edge(b, 0.0));
+    // The 2×2 grid's diagonals flip (its quads are squares); a joint-marked edge does not.
+    let h = (0..m.n_halfedges() as u32)
+        .find(|&h| m.can_flip_edge(h, 0.0))
+        .unwrap();
+    m.set_joint(
+        h,
+        crackle_core::mesh::JointMark {
+            mask: 1,
+            iteration: 0,
+        },
+    );
+    assert!(!m.can_flip_edge(h, 0.0));
+    // Curved: no edge of an icosphere flips (the surface would change).
+    let (v, f) = testing::icosphere(2);
+    let s = Mesh::from_triangles(&v, &f).unwrap().0;
+    assert!((0..s.n_halfedges() as u32).all(|h| !s.can_flip_edge(h, 0.0)));
+    // A quad that is not convex at an end of the edge: (0,0) (2,0) (1,1) and (1,0.2) below.
+    let v = vec![
+        [0.0, 0.0, 0.0],
+        [2.0, 0.0, 0.0],
+        [1.0, 1.0, 0.0],
+        [1.0, -0.2, 0.0],
+        [-1.0, -3.0, 0.0],
+    ];
+    let q = Mesh::from_triangles(&v, &[[0, 1, 2], [1, 0, 3]]).unwrap().0;
+    let h = (0..q.n_halfedges() as u32)
+        .find(|&h| !q.is_boundary(h))
+        .unwrap();
+    assert!(
+        q.can_flip_edge(h, 0.0),
+        "convex: (0,0) (1,-0.2) (2,0) (1,1)"
+    );
+    let v2 = vec![
+        [0.0, 0.0, 0.0],
+        [2.0, 0.0, 0.0],
+        [1.0, 1.0, 0.0],
+        [2.5, -0.2, 0.0],
+    ];
+    let q = Mesh::from_triangles(&v2, &[[0, 1, 2], [1, 0, 3]])
+        .unwrap()
+        .0;
+    let h = (0..q.n_halfedges() as u32)
+        .find(|&h| !q.is_boundary(h))
+        .unwrap();
+    assert!(!q.can_flip_edge(h, 0.0), "reflex at (2,0)");
 }

@@ -36,6 +36,7 @@ from typing import Any, Mapping
 import numpy as np
 
 from crackle.base.errors import InputError
+from crackle.base.geometry import degenerate_counts
 from crackle.base.files import (atomic_path, atomic_write, fsync_dir, is_temporary,  # noqa: F401
                                 remove_stale_temporaries, swap_dirs, temporary_name)
 from crackle.base.version import __version__
@@ -264,6 +265,25 @@ def _params_text(config, seed, mesh, result, params_extra) -> str:
     return _records._PARAMS_HEADER + tomli_w.dumps(data)
 
 
+def mesh_quality(folder: Path) -> dict[str, dict[str, int]]:
+    """The writers' check of every PLY in ``folder``: {file: {degenerate_faces, vanishing_edges}}
+    (faces with area <= 1e-10 x the median, edges <= 1e-6 x the median edge:
+    ``crackle.base.geometry.degenerate_counts``, the core's ``Mesh::validate`` rule). Both are 0
+    for every mesh crackle makes from a clean input; a warning names any that is not."""
+    import warnings
+
+    out = {}
+    for p in sorted(Path(folder).glob("*.ply")):
+        data = read_ply(p)
+        v = data["vertex"]
+        d = degenerate_counts(np.column_stack([v["x"], v["y"], v["z"]]), data["face"]["vertex_indices"])
+        out[p.name] = {"degenerate_faces": d["faces"], "vanishing_edges": d["edges"]}
+        if d["faces"] or d["edges"]:
+            warnings.warn(f"{p.name} has {d['faces']} degenerate faces and {d['edges']} vanishing edges "
+                          "(area <= 1e-10 x the median, length <= 1e-6 x the median edge)", stacklevel=2)
+    return out
+
+
 def _write_all(stage: Path, result, config, seed, mesh, seconds, curl, obj, t0, started,
                extra_summary, params_extra) -> dict[str, Path]:
     shaded = post.shaded(result, config)
@@ -301,6 +321,7 @@ def _write_all(stage: Path, result, config, seed, mesh, seconds, curl, obj, t0, 
         # request was above it), and the limit measured on the mesh
         summary["relax_rate"] = {"requested": float(requested), "used": round(float(result["relax_dt"]), 9),
                                  "stability_limit": round(float(result.get("stability_dt") or 0.0), 9)}
+    summary["mesh_quality"] = mesh_quality(stage)
     if extra_summary:
         summary.update(extra_summary)
     paths["summary.json"] = atomic_write(stage / "summary.json", json.dumps(summary, indent=2) + "\n")

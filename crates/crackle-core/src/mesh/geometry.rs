@@ -1,7 +1,7 @@
 //! Geometric and topological queries on a mesh: corner positions, areas, vertex normals,
 //! edge lengths, outline loops, annotated edges.
 
-use super::{Mesh, NONE};
+use super::{Mesh, DEGENERATE_AREA, DEGENERATE_EDGE, NONE};
 use crate::math::{cross, norm, normalize, sub, tri_area};
 use std::collections::HashMap;
 
@@ -72,6 +72,75 @@ impl Mesh {
             loops.push(lp);
         }
         loops
+    }
+}
+
+/// Degenerate elements of a mesh (`Mesh::degenerate`): faces with area at most
+/// `DEGENERATE_AREA` × the median face area, edges (each counted once, crack sides apart)
+/// at most `DEGENERATE_EDGE` × the median edge, and the first of each.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Degenerate {
+    pub faces: usize,
+    pub edges: usize,
+    pub first_face: Option<u32>,
+    /// The first vanishing edge, as one of its half-edges.
+    pub first_edge: Option<u32>,
+    pub median_area: f64,
+    pub median_edge: f64,
+}
+
+impl Degenerate {
+    pub fn is_clean(&self) -> bool {
+        self.faces == 0 && self.edges == 0
+    }
+}
+
+fn median(mut x: Vec<f64>) -> f64 {
+    if x.is_empty() {
+        return 0.0;
+    }
+    let k = x.len() / 2;
+    *x.select_nth_unstable_by(k, f64::total_cmp).1
+}
+
+impl Mesh {
+    /// Counts the degenerate faces and vanishing edges (see `Degenerate`).
+    pub fn degenerate(&self) -> Degenerate {
+        let areas: Vec<f64> = (0..self.n_faces() as u32)
+            .map(|f| self.face_area(f))
+            .collect();
+        let edges: Vec<u32> = (0..self.n_halfedges() as u32)
+            .filter(|&h| self.twin(h) == NONE || h < self.twin(h))
+            .collect();
+        let len = |h: u32| {
+            norm(&sub(
+                &self.pos[self.head(h) as usize],
+                &self.pos[self.vert(h) as usize],
+            ))
+        };
+        let lengths: Vec<f64> = edges.iter().map(|&h| len(h)).collect();
+        let mut d = Degenerate {
+            median_area: median(areas.clone()),
+            median_edge: median(lengths.clone()),
+            ..Degenerate::default()
+        };
+        let (amin, lmin) = (
+            DEGENERATE_AREA * d.median_area,
+            DEGENERATE_EDGE * d.median_edge,
+        );
+        for (f, &a) in areas.iter().enumerate() {
+            if a <= amin {
+                d.faces += 1;
+                d.first_face.get_or_insert(f as u32);
+            }
+        }
+        for (&h, &l) in edges.iter().zip(&lengths) {
+            if l <= lmin {
+                d.edges += 1;
+                d.first_edge.get_or_insert(h);
+            }
+        }
+        d
     }
 }
 

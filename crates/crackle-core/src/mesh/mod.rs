@@ -27,10 +27,17 @@ mod validate;
 
 pub use crate::error::MeshError;
 pub use build::LoadReport;
-pub use geometry::{mean_edge_length, vertex_normal};
+pub use geometry::{mean_edge_length, vertex_normal, Degenerate};
+pub use surgery::altitude_and_normal;
 
 /// Absent index (no twin, no mate, no tag).
 pub const NONE: u32 = u32::MAX;
+
+/// A face is degenerate when its area is at most this fraction of the median face area
+/// (`Mesh::degenerate`; renderers, remeshers and FEM tools fail on such faces).
+pub const DEGENERATE_AREA: f64 = 1e-10;
+/// An edge is degenerate (vanishing) when it is at most this fraction of the median edge.
+pub const DEGENERATE_EDGE: f64 = 1e-6;
 
 /// Which crack (joint set and iteration) a crack half-edge belongs to.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -116,6 +123,11 @@ pub trait MeshObserver {
     fn edge_split(&mut self, _a: u32, _b: u32, _t: f64, _new: u32) {}
     /// Vertex `copy` was split off `src` (same origin and position).
     fn vertex_copied(&mut self, _src: u32, _copy: u32) {}
+    /// The edge between faces `h / 3` and `g / 3` was flipped (`Mesh::flip_edge`): h's face
+    /// is now (d, c, a) with corner positions `p1`, g's face (c, d, b) with `p2`. Corner
+    /// slots h, next h, prev h took the corners of d (from prev g), c (prev h), a (h); slots
+    /// g, next g, prev g those of c (prev h), d (prev g), b (g) — before the flip.
+    fn edge_flipped(&mut self, _h: u32, _g: u32, _p1: &[[f64; 3]; 3], _p2: &[[f64; 3]; 3]) {}
     /// Vertices were renumbered by `merge_cracks`: old vertex v is now `remap[v]` (copies of
     /// one origin map to one vertex); new vertex i keeps the attributes of old vertex
     /// `kept[i]` (the lowest-numbered copy).

@@ -7,7 +7,28 @@
 //! observer hears. `Mesh::validate` checks the invariants that hold after each of them.
 
 use super::{face_of, next, prev, CrackTag, JointMark, Mesh, MeshObserver, NONE};
-use crate::math::lerp;
+use crate::math::{cross, dot, lerp, norm, normalize, sub};
+
+/// The links of one half-edge slot (twin, mate, tag, mark, joint mark), moved as a unit by
+/// `flip_edge`.
+type Links = (u32, u32, CrackTag, bool, JointMark);
+
+/// How far (relative to the edge) the fourth corner may lie off the plane of a flipped edge's
+/// first face: rounding only, so a flip never changes the surface.
+pub const FLAT_TOLERANCE: f64 = 1e-9;
+
+/// The smallest altitude (twice the area over the longest side) of triangle (a, b, c), and
+/// its raw normal (b − a) × (c − a).
+pub fn altitude_and_normal(a: &[f64; 3], b: &[f64; 3], c: &[f64; 3]) -> (f64, [f64; 3]) {
+    let n = cross(&sub(b, a), &sub(c, a));
+    let longest = norm(&sub(b, a)).max(norm(&sub(c, b))).max(norm(&sub(a, c)));
+    let h = if longest > 0.0 {
+        norm(&n) / longest
+    } else {
+        0.0
+    };
+    (h, n)
+}
 
 impl Mesh {
     /// True if `split_edge(h, t)` is allowed: t strictly inside (0, 1).
@@ -113,6 +134,120 @@ impl Mesh {
         obs.face_split(f, g);
         obs.corner_split(h, t, g);
         g0
+    }
+
+    /// True if `flip_edge(h, …)` is allowed with altitude floor `min_height`: the two faces are
+    /// flat (d within `FLAT_TOLERANCE` × |ab| of the plane of (a, b, c)), h's edge is
+    /// interior, unmarked and carries no joint mark (a merged crack of an earlier set keeps its
+    /// place, §7.3), the opposite corners c (of h's face) and d (of its twin's) differ and are
+    /// not joined already, and both new triangles are oriented like the old pair with every
+    /// altitude at least `min_height` (the quad is strictly convex at both ends of the edge).
+    pub fn can_flip_edge(&self, h: u32, min_height: f64) -> bool {
+        if h as usize >= self.vert.len() {
+            return false;
+        }
+        let g = self.twin(h);
+        if g == NONE || self.marked[h as usize] || self.joint(h).is_some() {
+            return false;
+        }
+        let (a, b, c, d) = (
+            self.vert(h),
+            self.head(h),
+            self.vert(prev(h)),
+            self.vert(prev(g)),
+        );
+        if c == d || self.find_halfedge(c, d).is_some() || self.find_halfedge(d, c).is_some() {
+            return false;
+        }
+        let p = |v: u32| self.pos[v as usize];
+        let (_, n1) = altitude_and_normal(&p(a), &p(b), &p(c));
+        let (_, n2) = altitude_and_normal(&p(b), &p(a), &p(d));
+        // Flat quads only: the flip then leaves the surface (and every area sum) as it was.
+        let side = norm(&sub(&p(b), &p(a)));
+        if dot(&normalize(&n1), &sub(&p(d), &p(a))).abs() > FLAT_TOLERANCE * side {
+            return false;
+        }
+        let reference = [n1[0] + n2[0], n1[1] + n2[1], n1[2] + n2[2]];
+        [(a, d, c), (b, c, d)].iter().all(|&(x, y, z)| {
+            let (alt, n) = altitude_and_normal(&p(x), &p(y), &p(z));
+            alt >= min_height && dot(&n, &reference) > 0.0
+        })
+    }
+
+    /// Replaces the interior edge a–b of half-edge h (face (a, b, c), its twin's face
+    /// (b, a, d)) by the edge d–c: h's face becomes (d, c, a) in the slots (h, next h, prev h)
+    /// and the twin's face (c, d, b) in the slots (twin, next twin, prev twin); h and its twin
+    /// become the new edge d→c / c→d. Positions never move, so this is the "local remeshing"
+    /// of Fig. 5.1 (right) that a crack event uses where splitting would leave a cap.
+    ///
+    /// Precondition: `can_flip_edge(h, _)`. Postconditions: no element added; the two faces
+    /// keep their indices and together cover what they covered (the quad is flat, so the surface
+    /// and the area sums are unchanged up to rounding); the four
+    /// outer edges keep their twins, mates, tags and joint marks (in new slots); every vertex
+    /// stays manifold and a boundary vertex's `out` stays its boundary half-edge.
+    ///
+    /// Observer: `edge_flipped(h, twin, …)` once, with the new corner positions.
+    pub fn flip_edge(&mut self, h: u32, obs: &mut dyn MeshObserver) {
+        debug_assert!(self.can_flip_edge(h, 0.0));
+        let g = self.twin(h);
+        let (hn, hp, gn, gp) = (next(h), prev(h), next(g), prev(g));
+        let (a, b, c, d) = (self.vert(h), self.vert(hn), self.vert(hp), self.vert(gp));
+        // The outer half-edges move slots: c→a hp→hn, a→d gn→hp, d→b gp→gn, b→c hn→gp.
+        let moves = [(hp, hn), (gn, hp), (gp, gn), (hn, gp)];
+        let saved: Vec<Links> = moves.iter().map(|&(from, _)| self.links(from)).collect();
+        for (&(_, to), l) in moves.iter().zip(saved) {
+            self.set_links(to, l);
+        }
+        for (slot, v) in [(h, d), (hn, c), (hp, a), (g, c), (gn, d), (gp, b)] {
+            self.vert[slot as usize] = v;
+        }
+        for x in [h, g] {
+            self.mate[x as usize] = NONE;
+            self.tag[x as usize] = CrackTag::NONE;
+            self.marked[x as usize] = false;
+            self.joint[x as usize] = JointMark::NONE;
+        }
+        self.link_twins(h, g);
+        let fix = |out: &mut u32, old: &[u32], new: u32| {
+            if old.contains(out) {
+                *out = new;
+            }
+        };
+        fix(&mut self.out[a as usize], &[h, gn], hp);
+        fix(&mut self.out[b as usize], &[g, hn], gp);
+        fix(&mut self.out[c as usize], &[hp], hn);
+        fix(&mut self.out[d as usize], &[gp], gn);
+        let (p1, p2) = (self.face_pos(face_of(h)), self.face_pos(face_of(g)));
+        obs.edge_flipped(h, g, &p1, &p2);
+    }
+
+    fn links(&self, h: u32) -> Links {
+        let i = h as usize;
+        (
+            self.twin[i],
+            self.mate[i],
+            self.tag[i],
+            self.marked[i],
+            self.joint[i],
+        )
+    }
+
+    /// Puts links `l` into slot h and points the partner (twin or mate) back at h.
+    fn set_links(&mut self, h: u32, l: Links) {
+        let i = h as usize;
+        (
+            self.twin[i],
+            self.mate[i],
+            self.tag[i],
+            self.marked[i],
+            self.joint[i],
+        ) = l;
+        if l.0 != NONE {
+            self.twin[l.0 as usize] = h;
+        }
+        if l.1 != NONE {
+            self.mate[l.1 as usize] = h;
+        }
     }
 
     fn new_vertex(&mut self, p: [f64; 3], origin: u32) -> u32 {

@@ -20,7 +20,35 @@ impl Mesh {
         let corners = self.check_halfedges()?;
         self.check_faces()?;
         self.check_vertices(&corners)?;
-        self.check_origins()
+        self.check_origins()?;
+        self.check_degenerate()
+    }
+
+    /// No degenerate face and no vanishing edge (`Mesh::degenerate`).
+    fn check_degenerate(&self) -> Result<(), String> {
+        let d = self.degenerate();
+        if let Some(f) = d.first_face {
+            return Err(format!(
+                "{} degenerate faces (area ≤ {:e} × the median {:.3e}), the first face {f} with \
+                 area {:.3e}",
+                d.faces,
+                super::DEGENERATE_AREA,
+                d.median_area,
+                self.face_area(f)
+            ));
+        }
+        if let Some(h) = d.first_edge {
+            return Err(format!(
+                "{} vanishing edges (length ≤ {:e} × the median {:.3e}), the first from vertex {} \
+                 to {}",
+                d.edges,
+                super::DEGENERATE_EDGE,
+                d.median_edge,
+                self.vert(h),
+                self.head(h)
+            ));
+        }
+        Ok(())
     }
 
     /// Twins, mates, tags, marks and joint marks of every half-edge; returns the number of

@@ -5,7 +5,7 @@
 //! vertex copy and a renumbering by `merge_cracks` each update every array here at the moment
 //! of the mutation, so no array is ever shorter than the mesh.
 
-use crate::math::{lerp, Sym2, Sym3};
+use crate::math::{bilinear, cross, dot, lerp, norm, normalize, sub, Sym2, Sym3};
 use crate::mesh::{next, prev, MeshObserver};
 use crate::physics::element::Element;
 
@@ -181,6 +181,80 @@ impl MeshObserver for Attrs {
         c.vplus = gather(&c.vplus, kept);
         c.dormant = gather(&c.dormant, kept);
         c.csr_stale = true;
+    }
+    /// The two faces of a flipped edge share the area-weighted mean of their old stresses
+    /// (taken to world space through the old frames); each keeps its frame, turned into its
+    /// new plane, and is rebuilt (dirty). Per-corner displacements follow their corners.
+    fn edge_flipped(&mut self, h: u32, g: u32, p1: &[[f64; 3]; 3], p2: &[[f64; 3]; 3]) {
+        let (f1, f2) = ((h / 3) as usize, (g / 3) as usize);
+        let world = |f: usize| {
+            let (e, s) = (&self.el[f], &self.sigma[f]);
+            let mut t = [0.0; 6];
+            let idx = [
+                (0, 0, 0),
+                (1, 0, 1),
+                (2, 0, 2),
+                (3, 1, 1),
+                (4, 1, 2),
+                (5, 2, 2),
+            ];
+            for (k, i, j) in idx {
+                t[k] = s[0] * e.u[i] * e.u[j]
+                    + s[1] * (e.u[i] * e.v[j] + e.v[i] * e.u[j])
+                    + s[2] * e.v[i] * e.v[j];
+            }
+            t
+        };
+        let (a1, a2) = (self.el[f1].area, self.el[f2].area);
+        let (t1, t2) = (world(f1), world(f2));
+        let w = if a1 + a2 > 0.0 { a1 / (a1 + a2) } else { 0.5 };
+        let mut t: Sym3 = [0.0; 6];
+        for k in 0..6 {
+            t[k] = w * t1[k] + (1.0 - w) * t2[k];
+        }
+        for (f, p) in [(f1, p1), (f2, p2)] {
+            let n = normalize(&cross(&sub(&p[1], &p[0]), &sub(&p[2], &p[0])));
+            let e = &mut self.el[f];
+            let mut u = sub(
+                &e.u,
+                &[
+                    n[0] * dot(&e.u, &n),
+                    n[1] * dot(&e.u, &n),
+                    n[2] * dot(&e.u, &n),
+                ],
+            );
+            if norm(&u) < 1e-6 {
+                u = sub(&p[1], &p[0]);
+            }
+            e.u = normalize(&u);
+            e.v = cross(&n, &e.u);
+            self.sigma[f] = [
+                bilinear(&t, &e.u, &e.u),
+                bilinear(&t, &e.u, &e.v),
+                bilinear(&t, &e.v, &e.v),
+            ];
+            self.dirty.push(f as u32);
+            self.cache.sigma_snap[f] = None;
+            self.cache.changed[f] = true;
+        }
+        self.cache.csr_stale = true;
+        if !self.corner_disp.is_empty() {
+            let cd = &mut self.corner_disp;
+            let (hn, hp, gn, gp) = (
+                next(h) as usize,
+                prev(h) as usize,
+                next(g) as usize,
+                prev(g) as usize,
+            );
+            let (h, g) = (h as usize, g as usize);
+            let (da, db, dc, dd) = (cd[h], cd[g], cd[hp], cd[gp]);
+            cd[h] = dd;
+            cd[hn] = dc;
+            cd[hp] = da;
+            cd[g] = dc;
+            cd[gn] = dd;
+            cd[gp] = db;
+        }
     }
     fn vertex_copied(&mut self, src: u32, copy: u32) {
         debug_assert_eq!(copy as usize, self.rho.len());

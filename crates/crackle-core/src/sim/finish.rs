@@ -61,7 +61,12 @@ impl Simulation {
                         self.crack_events += 1;
                         self.refresh_local();
                     }
-                    Event::NoOp => stuck[t as usize] = true,
+                    Event::NoOp => {
+                        stuck[t as usize] = true;
+                        if !self.at.dirty.is_empty() {
+                            self.refresh_local(); // an edge was flipped before giving up
+                        }
+                    }
                 }
             }
             if !progressed {

@@ -6,13 +6,22 @@
 //! the crossed edge when the crossing lies within `edge_snap` of it, and otherwise splits
 //! the crossed edge. The branch edges then become crack edges in one `crack_edges` call.
 //!
+//! A split never puts a vertex within a tolerance of another one (docs/thesis-notes.md,
+//! "Crack insertion (§5, Figs. 5.1–5.2)"): where the crossing lies within `cap_fraction` of
+//! the crossed edge's length of the node itself or of the vertex across the edge, or a new
+//! triangle would have an altitude under `min_height`, the crossed edge is flipped first (the
+//! local remeshing of Fig. 5.1, right) and the branches are planned again; where it cannot be
+//! flipped the branch is dropped. Without this, a tip running straight on (finishing, §6.4)
+//! towards a nearby tip splits ever closer to itself, a geometric regress that stacks vertex
+//! ids 1e-11 apart.
+//!
 //! `Simulation::crack_phase` pops the queue and cracks up to η failing nodes per iteration.
 
 use super::{Attrs, Simulation};
 use crate::math::{
     add3, cross, dot, lerp, max_eigenpair, max_eigenvalue, norm, normalize, outer, scale, sub,
 };
-use crate::mesh::{next, prev, vertex_normal, CrackTag, Mesh};
+use crate::mesh::{altitude_and_normal, next, prev, vertex_normal, CrackTag, Mesh, NONE};
 use crate::params::Params;
 use std::time::Instant;
 
@@ -25,7 +34,20 @@ pub struct CrackSettings {
     pub cos_snap: f64,
     pub cos_back: f64,
     pub edge_snap: f64,
+    /// A split point closer than this fraction of the crossed edge's length to the node or
+    /// to the vertex across the edge would leave a cap (an angle near 180°): flip instead.
+    pub cap_fraction: f64,
+    /// The smallest altitude a triangle made by a split may have (simulation units).
+    pub min_height: f64,
 }
+
+/// Default `CrackSettings::cap_fraction`: below every split of a run proper (the smallest
+/// measured on mud is 0.09 of the crossed edge), above the regress of finishing.
+pub const CAP_FRACTION: f64 = 0.05;
+/// Default `CrackSettings::min_height`, as a fraction of the simulation's mean edge.
+pub const MIN_HEIGHT_FRACTION: f64 = 1e-3;
+/// Flips one crack event may make before it drops a branch it cannot split cleanly.
+const MAX_FLIPS: usize = 2;
 
 impl From<&Params> for CrackSettings {
     /// The settings a run's parameters give (τ, α, boost, θ₁, θ₂, far-end snap).
@@ -37,6 +59,8 @@ impl From<&Params> for CrackSettings {
             cos_snap: p.snap_angle.to_radians().cos(),
             cos_back: p.backcrack_angle.to_radians().cos(),
             edge_snap: p.edge_snap,
+            cap_fraction: CAP_FRACTION,
+            min_height: MIN_HEIGHT_FRACTION * super::SIM_MEAN_EDGE,
         }
     }
 }
@@ -132,6 +156,57 @@ fn branches(mesh: &Mesh, n: u32, d: &[f64; 3], c: &[f64; 3], s: &CrackSettings) 
     out
 }
 
+/// True if splitting link half-edge `link` (opposite node n) at t leaves no vertex within
+/// `cap_fraction` × the edge's length of n or of the vertex across the edge (or across its
+/// crack mate), and no new triangle with an altitude under `min_height`.
+fn split_is_clean(mesh: &Mesh, n: u32, link: u32, t: f64, s: &CrackSettings) -> bool {
+    let pos = |v: u32| mesh.pos[v as usize];
+    let (x, y) = (mesh.vert(link), mesh.head(link));
+    let p = lerp(&pos(x), &pos(y), t);
+    let tol = s.cap_fraction * norm(&sub(&pos(y), &pos(x)));
+    let mut apexes = vec![n];
+    for other in [mesh.twin(link), mesh.mate(link)] {
+        if other != NONE {
+            apexes.push(mesh.vert(prev(other)));
+        }
+    }
+    apexes.iter().all(|&z| {
+        let pz = pos(z);
+        norm(&sub(&p, &pz)) >= tol
+            && altitude_and_normal(&pz, &pos(x), &p).0 >= s.min_height
+            && altitude_and_normal(&pz, &p, &pos(y)).0 >= s.min_height
+    })
+}
+
+/// The branches of a crack through n, with the crossed edges of unclean splits flipped
+/// first (at most `MAX_FLIPS`); splits that stay unclean are dropped.
+fn clean_branches(
+    mesh: &mut Mesh,
+    at: &mut Attrs,
+    n: u32,
+    d: &[f64; 3],
+    c: &[f64; 3],
+    s: &CrackSettings,
+) -> Vec<Branch> {
+    let mut flips = 0;
+    loop {
+        let plan = branches(mesh, n, d, c, s);
+        let unclean = |b: &Branch| match *b {
+            Branch::Split(link, t) => !split_is_clean(mesh, n, link, t, s),
+            Branch::Follow(_) => false,
+        };
+        let Some(&Branch::Split(link, _)) = plan.iter().find(|b| unclean(b)) else {
+            return plan;
+        };
+        if flips < MAX_FLIPS && mesh.can_flip_edge(link, s.min_height) {
+            mesh.flip_edge(link, at);
+            flips += 1;
+            continue;
+        }
+        return plan.into_iter().filter(|b| !unclean(b)).collect();
+    }
+}
+
 /// Cracks node n (Fig. 5.1) whose effective separation tensor has largest eigenvalue
 /// `vplus` with unit eigenvector `nplus`. Hands α·v*·n̂⁺n̂⁺ᵀ (eqs. 5.2–5.3, v* = v⁺ − τ +
 /// boost) to each new tip, clears the residual of every vertex the crack splits, and
@@ -152,7 +227,7 @@ pub fn crack_node(
     }
     let d = normalize(&d);
     let c = cross(&normal, &d);
-    let plan = branches(mesh, n, &d, &c, s);
+    let plan = clean_branches(mesh, at, n, &d, &c, s);
     if plan.is_empty() {
         return Event::NoOp;
     }
@@ -257,6 +332,9 @@ impl Simulation {
             }
             Event::NoOp => {
                 self.noops += 1;
+                if !self.at.dirty.is_empty() {
+                    self.refresh_local(); // the event flipped an edge before giving up
+                }
                 self.at.rho[v as usize] = [0.0; 6];
                 self.at.cache.dormant[v as usize] = vp;
                 let vp_now = max_eigenvalue(&self.effective_tensor(v));
