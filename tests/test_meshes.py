@@ -600,3 +600,49 @@ def test_fast_is_deterministic_and_cached_apart(tmp_path, monkeypatch):
     monkeypatch.setenv("CRACKLE_MESH_CACHE", "0")
     b = meshes.torus(triangles=FAST_N, seed=3)
     assert np.array_equal(a.vertices, b.vertices) and np.array_equal(a.faces, b.faces)
+
+
+def test_fast_flips_keep_the_half_edge_structure_exact():
+    # flips updated in place must leave the same twins a fresh sort finds, and end Delaunay
+    rng = np.random.default_rng(5)
+    P = rng.uniform(-1, 1, size=(3000, 2))
+    V = np.c_[P, np.zeros(len(P))]
+    F = meshes._delaunay_ccw(P)
+    # an ODT step moves the points (folding no triangle), so that edges are no longer Delaunay
+    movable = np.ones(len(V), dtype=bool)
+    movable[boundary_vertices(F)] = False
+    V2 = meshes._odt_fast(V, F, meshes._PlaneZ(), movable)
+    assert (face_normals(V2, F)[:, 2] > 0).all()
+    twin = meshes._twins(F)
+    F2, twin2 = meshes._fast_flips(V2, F, twin, meshes._PlaneZ().normal)
+    assert not np.array_equal(F2, F)
+    assert np.array_equal(twin2, meshes._twins(F2))
+    he = directed_edges(F2)
+    assert len(np.unique(he, axis=0)) == len(he)
+    # no flip left to do: the full pass finds nothing
+    F3, _ = meshes._fast_flips(V2, F2, twin2, meshes._PlaneZ().normal)
+    assert np.array_equal(F3, F2)
+
+
+def test_fast_delaunay_matches_qhull():
+    rng = np.random.default_rng(6)
+    P = rng.uniform(-1, 1, size=(5000, 2))
+    a = np.sort(meshes._fast_delaunay(P), axis=1)
+    b = np.sort(meshes._delaunay_ccw(P), axis=1)
+    key = lambda T: np.sort(T[:, 0] * len(P) ** 2 + T[:, 1] * len(P) + T[:, 2])
+    assert np.array_equal(key(a), key(b))
+
+
+def test_local_collapse_equals_the_full_one():
+    # the fast route's prefiltered collapse makes the same mesh as the full scan
+    rng = np.random.default_rng(7)
+    P = rng.uniform(-1, 1, size=(4000, 2))
+    V = np.c_[P, np.zeros(len(P))]
+    F = meshes._delaunay_ccw(P)
+    fixed = np.zeros(len(V), dtype=bool)
+    fixed[boundary_vertices(F)] = True
+    a = meshes._collapse_bad(V, F, fixed, meshes._PlaneZ(), 30.0)
+    b = meshes._collapse_bad(V, F, fixed, meshes._PlaneZ(), 30.0, mark=True, fast=True)
+    assert a[3] > 10 and a[3] == b[3]
+    assert np.array_equal(a[0], b[0]) and np.array_equal(a[1], b[1]) and np.array_equal(a[2], b[2])
+    assert 0 < b[4].sum() <= a[3]  # a vertex may be kept by several collapses
