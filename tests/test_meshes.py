@@ -646,3 +646,12 @@ def test_local_collapse_equals_the_full_one():
     assert a[3] > 10 and a[3] == b[3]
     assert np.array_equal(a[0], b[0]) and np.array_equal(a[1], b[1]) and np.array_equal(a[2], b[2])
     assert 0 < b[4].sum() <= a[3]  # a vertex may be kept by several collapses
+
+
+def test_sphere_delaunay_matches_the_convex_hull():
+    from scipy.spatial import ConvexHull
+
+    X = np.random.default_rng(8).normal(size=(4000, 3))
+    X /= np.linalg.norm(X, axis=1, keepdims=True)
+    key = lambda T: np.sort((lambda S: S[:, 0] * len(X) ** 2 + S[:, 1] * len(X) + S[:, 2])(np.sort(T, axis=1).astype(np.int64)))
+    assert np.array_equal(key(meshes._sphere_delaunay(X)), key(ConvexHull(X).simplices))

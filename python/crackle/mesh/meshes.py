@@ -1366,9 +1366,51 @@ def _odt_fast(V, F, surface: _Surface, movable: np.ndarray, faces: np.ndarray | 
     return Vn
 
 
-def _fast_sphere(target: int, seed: int):
+def _sphere_delaunay(X: np.ndarray) -> np.ndarray:
+    """Delaunay triangles of points on the unit sphere (= their convex hull, as Qhull's
+    ConvexHull gives them, but faster): the points below z = 0.25 projected stereographically
+    from the north pole and those above z = -0.25 from the south pole, each set triangulated
+    in the plane (CDT; stereographic projection keeps circles circles, so planar Delaunay
+    triangles are spherical ones); a triangle is kept from the half holding its centroid when
+    its circumcircle's cap stays inside that set's region (then no point outside the set can
+    lie in it). Qhull where anything does not add up."""
     from scipy.spatial import ConvexHull
 
+    n = len(X)
+    try:
+        import gpytoolbox as gpy
+
+        parts = []
+        for sign in (1.0, -1.0):  # pole (0, 0, sign); the region sign * z < 0.25
+            ids = np.nonzero(sign * X[:, 2] < 0.25)[0]
+            Y = X[ids]
+            den = 1.0 - sign * Y[:, 2]
+            P2 = np.c_[Y[:, 0] / den, sign * Y[:, 1] / den]
+            V2, T = gpy.triangulate_polygon(P2, None, 0.0, 0.0)
+            if V2.shape != P2.shape or not np.array_equal(V2, P2):
+                raise ValueError("CDT changed the points")
+            T = ids[np.asarray(T, dtype=np.int64)]
+            A, B, C = X[T[:, 0]], X[T[:, 1]], X[T[:, 2]]
+            nrm = _cross(B - A, C - A)
+            nrm /= np.linalg.norm(nrm, axis=1, keepdims=True)
+            d = _dot(nrm, A)
+            nrm[d < 0] *= -1.0  # toward the cap (the side away from the centre)
+            d = np.abs(d)
+            phi = np.arccos(np.clip(sign * nrm[:, 2], -1.0, 1.0))  # cap centre from the pole
+            theta = np.arccos(np.clip(d, -1.0, 1.0))  # cap radius
+            # the cap's point nearest the pole is at angle phi - theta from it
+            inside = (phi - theta) > math.acos(0.25) + 1e-9
+            own = sign * (A[:, 2] + B[:, 2] + C[:, 2]) <= 0.0 if sign > 0 else sign * (A[:, 2] + B[:, 2] + C[:, 2]) < 0.0
+            parts.append(T[inside & own])
+        F = np.vstack(parts)
+        if len(F) != 2 * n - 4:
+            raise ValueError("wrong count")
+        return F
+    except Exception:
+        return ConvexHull(X).simplices.astype(np.int64)
+
+
+def _fast_sphere(target: int, seed: int):
     rng = np.random.default_rng(seed)
     n = (target + 4) // 2  # closed genus 0: faces = 2V - 4
     r = _pd_radius(4 * math.pi, int(0.97 * n))
@@ -1379,7 +1421,7 @@ def _fast_sphere(target: int, seed: int):
         return X, X
 
     _, X = _poisson_disk(sample, r, np.zeros((0, 3)), n, rng)
-    F = ConvexHull(X).simplices.astype(np.int64)
+    F = _sphere_delaunay(X)
     fn = np.cross(X[F[:, 1]] - X[F[:, 0]], X[F[:, 2]] - X[F[:, 0]])
     flip = np.einsum("ij,ij->i", fn, X[F].mean(axis=1)) < 0
     F[flip] = F[flip][:, [0, 2, 1]]
