@@ -1333,7 +1333,11 @@ def _odt_fast(V, F, surface: _Surface, movable: np.ndarray, faces: np.ndarray | 
     nn = _dot(n, n)
     cc = P0 + (_cross(n, ab) * _dot(ac, ac)[:, None] + _cross(ac, n) * _dot(ab, ab)[:, None]) / (2.0 * nn[:, None])
     area = 0.5 * np.sqrt(nn)
-    before = _dot(n, surface.normal((P0 + P1 + P2) / 3.0))
+    # reference normal of each face for the fold check: the sum of its vertices' normals
+    # before the move (the exact normal at the centroid costs a projection for curved surfaces)
+    Nv = surface.normal(V)
+    Nf = Nv[F[:, 0]] + Nv[F[:, 1]] + Nv[F[:, 2]]
+    before = _dot(n, Nf)
     idx = F.T.ravel()
     w = np.tile(area, 3)
     wsum = np.bincount(idx, weights=w, minlength=len(V))
@@ -1341,16 +1345,16 @@ def _odt_fast(V, F, surface: _Surface, movable: np.ndarray, faces: np.ndarray | 
     target = np.stack([np.bincount(idx, weights=np.tile(cc[:, d] * area, 3), minlength=len(V))[mv] for d in range(3)], axis=1)
     target /= np.maximum(wsum[mv], 1e-300)[:, None]
     disp = target - V[mv]
-    N = surface.normal(V[mv])
+    N = Nv[mv]
     disp -= _dot(disp, N)[:, None] * N
     Vn = V.copy()
     Vn[mv] = surface.project(V[mv] + disp)
 
-    def signed_area(X, faces):
+    def signed_area(X, faces, ref):
         Q0, Q1, Q2 = X[faces[:, 0]], X[faces[:, 1]], X[faces[:, 2]]
-        return _dot(_cross(Q1 - Q0, Q2 - Q0), surface.normal((Q0 + Q1 + Q2) / 3.0))
+        return _dot(_cross(Q1 - Q0, Q2 - Q0), ref)
 
-    after = signed_area(Vn, F)
+    after = signed_area(Vn, F, Nf)
     bad = np.nonzero((after <= 0.0) | (after < 0.2 * before))[0]
     reverted = np.zeros(len(V), dtype=bool)
     for _ in range(10):
@@ -1361,7 +1365,7 @@ def _odt_fast(V, F, surface: _Surface, movable: np.ndarray, faces: np.ndarray | 
         Vn[vi] = V[vi]
         reverted[vi] = True
         near = np.nonzero(reverted[F].any(axis=1))[0]
-        a = signed_area(Vn, F[near])
+        a = signed_area(Vn, F[near], Nf[near])
         bad = near[(a <= 0.0) | (a < 0.2 * before[near])]
     return Vn
 
