@@ -40,7 +40,7 @@ from crackle.base.geometry import degenerate_counts
 from crackle.base.files import (atomic_path, atomic_write, fsync_dir, is_temporary,  # noqa: F401
                                 remove_stale_temporaries, swap_dirs, temporary_name)
 from crackle.base.version import __version__
-from crackle.outputs import animation, crackmap, export, post
+from crackle.outputs import crackmap, export, post  # animation: lazily, only a run with frames needs it (it imports render)
 from crackle.outputs.ply import read_ply, write_ply  # noqa: F401  (re-exported)
 from crackle.outputs.records import (cracks_dict, params_dict, params_toml, summary_dict,  # noqa: F401
                                      write_cracks_json, write_params_toml, write_summary_json)
@@ -299,6 +299,8 @@ def _write_all(stage: Path, result, config, seed, mesh, seconds, curl, obj, t0, 
     paths.update(export.write_post(stage, shaded, config, z_up=str(mesh).startswith("builtin:"), curl=curl, obj=obj))
     _step("post")
     if getattr(result, "frames", None):
+        from crackle.outputs import animation
+
         paths.update(animation.write(stage, result.frames, config))
         _step("animation")
     secs = dict(seconds or {})
