@@ -199,3 +199,18 @@ def test_the_thesis_units_run_the_given_mesh_with_the_given_counts():
     ref = core.result()
     assert sim.sizing.mode == "thesis"
     assert np.array_equal(res.vertices, ref["vertices"]) and np.array_equal(res.edges, ref["edges"])
+
+
+@needs_core
+def test_a_draft_preview_is_the_same_material_at_half_the_resolution():
+    """preview(draft=True): a quarter of the triangles, a shorter relaxation, the caller's own
+    settings kept (performance issue #16)."""
+    from crackle.api import simulation as api
+
+    full = api.preview("builtin:plane?triangles=5000", "mud", seed=1, iterations=20)
+    draft = api.preview("builtin:plane?triangles=5000", "mud", seed=1, iterations=20, draft=True)
+    assert draft["pattern"]["simulation_triangles"] < 0.4 * full["pattern"]["simulation_triangles"]
+    assert draft["counts"]["crack_events"] > 0
+    kept = api.preview("builtin:plane?triangles=5000", "mud", seed=1, iterations=20, draft=True,
+                       edges_per_spacing=5.03, relax_steps=3)
+    assert kept["pattern"]["simulation_triangles"] == full["pattern"]["simulation_triangles"]

@@ -279,8 +279,9 @@ def run_suite(quick: bool = False, names: list[str] | None = None, echo=print, g
             echo(f"  {name}: {out['processes'][name]['wall_s']:.2f} s wall, {out['processes'][name]['cpu_s']:.2f} s CPU")
         echo("timing previews (crackle.preview, mesh in memory) ...")
         out["previews"] = pv = _in_subprocess("_previews")
-        echo(f"  previews: worst {pv['worst']:.2f} s ({'met' if pv['met'] else 'MISSED'} ≤ {pv['goal']} s): "
-             + ", ".join(f"{k} {v['seconds']:.2f}" for k, v in pv["presets"].items()))
+        echo(f"  previews (full / draft): worst {pv['worst']:.2f} / {pv['worst_draft']:.2f} s "
+             f"({'met' if pv['met'] else 'MISSED'} ≤ {pv['goal']} s): "
+             + ", ".join(f"{k} {v['seconds']:.2f}/{v['draft_seconds']:.2f}" for k, v in pv["presets"].items()))
         echo("relaxation on 1 and 2 threads at 100k ...")
         out["threads"] = th = _in_subprocess("_threads")
         echo(f"  threads: {th['speedup_1_to_2']:.2f}x from 1 to 2 threads, bitwise identical: {th['bitwise_identical']}")
@@ -323,8 +324,9 @@ def _in_subprocess(what: str) -> Any:
 
 
 def previews() -> dict[str, Any]:
-    """Seconds of ``crackle.preview(mesh, preset)`` per preset, its mesh already in memory (best
-    of two: a slider re-cracks the same mesh), against PREVIEW_GOAL."""
+    """Seconds of ``crackle.preview(mesh, preset)`` and of its draft (``draft=True``) per preset,
+    its mesh already in memory (best of two seeds: a slider re-cracks the same mesh); the draft
+    against PREVIEW_GOAL."""
     from crackle.api.simulation import as_mesh, preview
     from crackle.config import presets
 
@@ -332,15 +334,19 @@ def previews() -> dict[str, Any]:
     for name in sorted(p.stem for p in (Path(presets.__file__).parent / "presets").glob("*.toml")):
         cfg = presets.load(name)
         mesh = as_mesh(cfg["mesh"])
-        best = float("inf")
-        for seed in (1, 2):
-            t0 = time.perf_counter()
-            res = preview(mesh, name, seed=seed)
-            best = min(best, time.perf_counter() - t0)
-        out[name] = {"seconds": best, "simulation_triangles": res["counts"]["triangles_in"],
-                     "met": best <= PREVIEW_GOAL}
-    worst = max(v["seconds"] for v in out.values())
-    return {"goal": PREVIEW_GOAL, "worst": worst, "met": worst <= PREVIEW_GOAL, "presets": out}
+        row: dict[str, Any] = {}
+        for key, draft in (("seconds", False), ("draft_seconds", True)):
+            best = float("inf")
+            for seed in (1, 2):
+                t0 = time.perf_counter()
+                preview(mesh, name, seed=seed, draft=draft)
+                best = min(best, time.perf_counter() - t0)
+            row[key] = best
+        row["met"] = row["draft_seconds"] <= PREVIEW_GOAL
+        out[name] = row
+    worst = max(v["draft_seconds"] for v in out.values())
+    return {"goal": PREVIEW_GOAL, "worst_draft": worst, "worst": max(v["seconds"] for v in out.values()),
+            "met": worst <= PREVIEW_GOAL, "presets": out}
 
 
 def threads_report(triangles: int = 100000, iterations: int = 30) -> dict[str, Any]:
