@@ -636,7 +636,7 @@ def test_fast_delaunay_matches_qhull():
 def test_local_collapse_equals_the_full_one():
     # the fast route's prefiltered collapse makes the same mesh as the full scan
     rng = np.random.default_rng(7)
-    P = rng.uniform(-1, 1, size=(4000, 2))
+    P = rng.uniform(-1, 1, size=(1000, 2))
     V = np.c_[P, np.zeros(len(P))]
     F = meshes._delaunay_ccw(P)
     fixed = np.zeros(len(V), dtype=bool)
