@@ -22,12 +22,15 @@ Random points, not a jittered grid: a jittered grid keeps its lattice directions
 thesis uses as its comparison case.
 
 Requests above ``_FAST_ABOVE`` (80,000) triangles take a faster route instead of steps 1-2 (remesh_botsch
-needs minutes there): a maximal Poisson-disk sampling of the surface (vectorised rounds of dart
-throwing, each a greedy independent set of the candidates' conflict graph), the boundary at the
-target spacing, one Delaunay triangulation (in the plane, the conformal or periodic parameter
-domain, or the sphere's convex hull), then a few Delaunay-flip + ODT passes and the collapse
-repair of step 4. The exact count comes from the sampling (the point count fixes the face
-count). Sizes up to the threshold keep their meshes bit for bit.
+needs minutes there): a Poisson-disk sampling of the surface (three or so vectorised rounds of
+dart throwing at 0.84 of the jamming radius, each a greedy independent set of the candidates'
+conflict graph), the boundary at the target spacing, one Delaunay triangulation (gpytoolbox's
+CDT in the plane, the conformal or periodic parameter domain, or two stereographic halves of
+the sphere), then a few Delaunay-flip + ODT passes (flips on a half-edge structure updated in
+place, each round only around the last one's flips) and the collapse repair of step 4, local
+to the bad triangles. The exact count comes from the sampling (the point count fixes the face
+count). 1M triangles take about 17 s of CPU. Sizes up to the threshold keep their meshes bit
+for bit.
 
 Built meshes are cached under ``~/.cache/crackle/meshes/`` keyed by their spec; set
 ``CRACKLE_MESH_CACHE`` to another folder, or to ``0`` to disable the cache. A cached mesh is the
