@@ -152,6 +152,106 @@ mod old {
     }
 }
 
+mod f32el {
+    use super::*;
+    #[derive(Clone, Copy, Default)]
+    pub struct El32 {
+        pub u: [f32; 3],
+        pub v: [f32; 3],
+        pub b: [[f32; 2]; 3],
+        pub area: f32,
+    }
+    pub fn build(el: &[Element]) -> Vec<El32> {
+        el.iter()
+            .map(|e| El32 {
+                u: e.u.map(|x| x as f32),
+                v: e.v.map(|x| x as f32),
+                b: e.b.map(|r| r.map(|x| x as f32)),
+                area: e.area as f32,
+            })
+            .collect()
+    }
+    const CHUNK: usize = 1024;
+    #[inline]
+    fn force(e: &El32, s: &Sym2, j: usize) -> [f64; 3] {
+        let b = e.b[j];
+        let a = -(e.area as f64);
+        let (b0, b1) = (b[0] as f64, b[1] as f64);
+        let x = a * (s[0] * b0 + s[1] * b1);
+        let y = a * (s[1] * b0 + s[2] * b1);
+        [
+            e.u[0] as f64 * x + e.v[0] as f64 * y,
+            e.u[1] as f64 * x + e.v[1] as f64 * y,
+            e.u[2] as f64 * x + e.v[2] as f64 * y,
+        ]
+    }
+    #[allow(clippy::too_many_arguments)]
+    pub fn run(
+        steps: u32,
+        csr: &Csr,
+        el: &[El32],
+        fv: &[u32],
+        fixed: &[bool],
+        dt: f64,
+        gamma: f64,
+        sigma: &mut [Sym2],
+        disp: &mut [[f64; 3]],
+        dp: &mut Vec<[f64; 3]>,
+    ) {
+        dp.resize(csr.n_vertices(), [0.0; 3]);
+        for _ in 0..steps {
+            dp.par_chunks_mut(CHUNK)
+                .zip(disp.par_chunks_mut(CHUNK))
+                .enumerate()
+                .for_each(|(ci, (dc, pc))| {
+                    for (k, (d, p)) in dc.iter_mut().zip(pc.iter_mut()).enumerate() {
+                        let v = ci * CHUNK + k;
+                        let mut f = [0.0; 3];
+                        if !fixed[v] {
+                            for &c in csr.of(v) {
+                                let face = (c / 3) as usize;
+                                let x = force(&el[face], &sigma[face], (c % 3) as usize);
+                                f[0] += x[0];
+                                f[1] += x[1];
+                                f[2] += x[2];
+                            }
+                        }
+                        for i in 0..3 {
+                            p[i] += gamma * f[i];
+                            d[i] = dt * f[i];
+                        }
+                    }
+                });
+            let dp = &*dp;
+            sigma
+                .par_chunks_mut(CHUNK)
+                .enumerate()
+                .for_each(|(ci, chunk)| {
+                    for (k, s) in chunk.iter_mut().enumerate() {
+                        let f = ci * CHUNK + k;
+                        let e = &el[f];
+                        let (mut lxx, mut lxy, mut lyx, mut lyy) = (0.0, 0.0, 0.0, 0.0);
+                        for j in 0..3 {
+                            let d = dp[fv[3 * f + j] as usize];
+                            let qx =
+                                e.u[0] as f64 * d[0] + e.u[1] as f64 * d[1] + e.u[2] as f64 * d[2];
+                            let qy =
+                                e.v[0] as f64 * d[0] + e.v[1] as f64 * d[1] + e.v[2] as f64 * d[2];
+                            let (b0, b1) = (e.b[j][0] as f64, e.b[j][1] as f64);
+                            lxx += qx * b0;
+                            lxy += qx * b1;
+                            lyx += qy * b0;
+                            lyy += qy * b1;
+                        }
+                        s[0] += lxx;
+                        s[1] += 0.5 * (lxy + lyx);
+                        s[2] += lyy;
+                    }
+                });
+        }
+    }
+}
+
 fn main() {
     let sides: Vec<usize> = std::env::args()
         .skip(1)
@@ -184,8 +284,21 @@ fn main() {
             let (mut da, mut db) = (s.at.disp.clone(), s.at.disp.clone());
             let mut r = Relaxer::default();
             let (mut cf, mut dp) = (Vec::new(), Vec::new());
-            let (mut ta, mut tb) = (f64::INFINITY, f64::INFINITY);
+            let (mut ta, mut tb, mut tc) = (f64::INFINITY, f64::INFINITY, f64::INFINITY);
+            let mut sc = s.at.sigma.clone();
+            let mut dc = s.at.disp.clone();
+            let mut dpc = Vec::new();
+            let t0 = Instant::now();
+            let el32 = f32el::build(&s.at.el);
+            let conv = t0.elapsed().as_secs_f64();
             for _ in 0..5 {
+                let t0 = Instant::now();
+                pool.install(|| {
+                    f32el::run(
+                        steps, &csr, &el32, &fv, &fixed, 0.05, 1.0, &mut sc, &mut dc, &mut dpc,
+                    )
+                });
+                tc = tc.min(t0.elapsed().as_secs_f64());
                 let t0 = Instant::now();
                 pool.install(|| {
                     r.run(
@@ -224,6 +337,18 @@ fn main() {
                 nf as f64 * steps as f64 / ta / 1e6,
                 nf as f64 * steps as f64 / tb / 1e6,
             );
+            let rc = nf as f64 * steps as f64 / tc / 1e6;
+            let dev = sa
+                .iter()
+                .zip(&sc)
+                .map(|(x, y)| (0..3).map(|i| (x[i] - y[i]).abs()).fold(0.0, f64::max))
+                .fold(0.0, f64::max);
+            let mag = sa
+                .iter()
+                .map(|x| x[0].abs().max(x[2].abs()))
+                .fold(0.0, f64::max);
+            println!("{nf:>8} tris, {threads} thr: f32-element gather {rc:7.1} ({:.2}/GB/s) = {:.2}x the f64 gather; max |Δσ| {dev:.2e} of max |σ| {mag:.2e} after {steps}x5 steps; conversion {:.1} ms ({:.2} steps)",
+                     rc / bw, rc / ra, conv * 1e3, conv / (ta / steps as f64));
             println!("{nf:>8} tris, {threads} thr: gather {ra:7.1} Mtri-steps/s ({:.2}/GB/s), stored forces {rb:7.1} ({:.2}/GB/s): {:.2}x, bitwise same: {same}",
                      ra / bw, rb / bw, ra / rb);
         }
