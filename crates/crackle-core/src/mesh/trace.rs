@@ -105,13 +105,6 @@ fn path_length(pos: &[[f64; 3]], path: &[u32]) -> f64 {
         .sum()
 }
 
-/// Distance from p to a polyline.
-fn polyline_dist(p: [f64; 3], line: &[[f64; 3]]) -> f64 {
-    line.windows(2)
-        .map(|w| seg_dist(p, w[0], w[1]))
-        .fold(f64::INFINITY, f64::min)
-}
-
 /// For each segment `[a, b]` (vertex ids) with its guide polyline (from a's to b's position;
 /// empty = the straight segment), the vertex path a → b along mesh edges that stays closest to
 /// the guide: A* over edges with cost length · (1 + lateral / h), lateral being the edge
@@ -174,7 +167,21 @@ pub fn trace_segments(
 struct Search {
     cost: HashMap<u32, f64>,
     prev: HashMap<u32, u32>,
+    /// the guide piece nearest each reached vertex: a neighbour's nearest piece is looked for
+    /// only a few pieces either side (the path advances along the guide), so a step costs O(1)
+    /// whatever the guide's length
+    piece: HashMap<u32, usize>,
     heap: BinaryHeap<Entry>,
+}
+
+/// Pieces either side of the current one that a step looks at.
+const WINDOW: usize = 3;
+
+/// (distance, piece) of p to the guide pieces [lo, hi].
+fn near_piece(p: [f64; 3], guide: &[[f64; 3]], lo: usize, hi: usize) -> (f64, usize) {
+    (lo..=hi)
+        .map(|j| (seg_dist(p, guide[j], guide[j + 1]), j))
+        .fold((f64::INFINITY, lo), |a, b| if b.0 < a.0 { b } else { a })
 }
 
 impl Search {
@@ -192,8 +199,11 @@ impl Search {
         let pb = pos[b as usize];
         self.cost.clear();
         self.prev.clear();
+        self.piece.clear();
         self.heap.clear();
         self.cost.insert(a, 0.0);
+        self.piece.insert(a, 0);
+        let last = guide.len().saturating_sub(2);
         self.heap.push(Entry(dist(pos[a as usize], pb), a));
         let blocked = |w: u32| {
             w != b && (g.outline_vertex[w as usize] || used.is_some_and(|u| u[w as usize]))
@@ -211,6 +221,8 @@ impl Search {
             if f > cu + dist(pos[u as usize], pb) + 1e-12 {
                 continue; // stale entry
             }
+            let ju = self.piece[&u];
+            let (lo, hi) = (ju.saturating_sub(WINDOW), (ju + WINDOW).min(last));
             for i in g.start[u as usize]..g.start[u as usize + 1] {
                 let w = g.nbr[i];
                 if g.outline_edge[i] || blocked(w) {
@@ -222,11 +234,14 @@ impl Search {
                     (pu[1] + pw[1]) / 2.0,
                     (pu[2] + pw[2]) / 2.0,
                 ];
-                let lat = (polyline_dist(mid, guide) + polyline_dist(pw, guide)) / h;
+                let (dm, _) = near_piece(mid, guide, lo, hi);
+                let (dw, jw) = near_piece(pw, guide, lo, hi);
+                let lat = (dm + dw) / h;
                 let c = cu + dist(pu, pw) * (1.0 + 4.0 * lat * lat);
                 if self.cost.get(&w).map_or(true, |&old| c < old) {
                     self.cost.insert(w, c);
                     self.prev.insert(w, u);
+                    self.piece.insert(w, jw);
                     self.heap.push(Entry(c + dist(pw, pb), w));
                 }
             }
@@ -238,6 +253,13 @@ impl Search {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Distance from p to a polyline.
+    fn polyline_dist(p: [f64; 3], line: &[[f64; 3]]) -> f64 {
+        line.windows(2)
+            .map(|w| seg_dist(p, w[0], w[1]))
+            .fold(f64::INFINITY, f64::min)
+    }
 
     /// A regular grid of (n+1)² vertices on [0, n]², two triangles per cell.
     fn grid(n: u32) -> (Vec<[f64; 3]>, Vec<[u32; 3]>) {
