@@ -3,7 +3,7 @@
 Planar meshes are drawn top-down (orthographic along their normal; a mesh in a plane z = const
 is drawn with x to the right and y up); other meshes are projected orthographically along
 their smallest principal axis. Crack edges black, the surface's boundary loops thin grey,
-white background, antialiased by drawing at twice the size and averaging 2 × 2 boxes.
+white background, antialiased by drawing at twice the size and downsampling.
 """
 
 from __future__ import annotations
@@ -32,8 +32,8 @@ def projection(points: np.ndarray) -> tuple[np.ndarray, bool]:
 
 
 def _gray(result: Mapping[str, Any], size: int = SIZE) -> np.ndarray:
-    """The crack map as an (h, w) uint8 array: drawn at SUPERSAMPLE× the size, then averaged
-    down in SUPERSAMPLE × SUPERSAMPLE boxes (antialiasing)."""
+    """The crack map as an (h, w) uint8 array: drawn at SUPERSAMPLE× the size, then downsampled
+    (Lanczos, antialiasing)."""
     from PIL import Image, ImageDraw
 
     nodes = np.asarray(result["nodes"], dtype=np.float64).reshape(-1, 3)
@@ -64,8 +64,9 @@ def _gray(result: Mapping[str, Any], size: int = SIZE) -> np.ndarray:
     line = d.line
     for x0, y0, x1, y1 in np.c_[px[edges[:, 0]], px[edges[:, 1]]].tolist():
         line([(x0, y0), (x1, y1)], fill=0, width=crack_w)
-    # box filter (Image.reduce): a tenth of a Lanczos resize's time, the same antialiasing
-    small = img.reduce(SUPERSAMPLE) if SUPERSAMPLE > 1 else img
+    # Lanczos (a box filter, Image.reduce, is 30x faster but greys the 1.5-pixel lines: the
+    # texture-mask test's dark pixels no longer cover the cracks)
+    small = img.resize((max(1, w // SUPERSAMPLE), max(1, h // SUPERSAMPLE)), Image.LANCZOS)
     return np.asarray(small, dtype=np.uint8)
 
 
