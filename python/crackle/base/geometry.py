@@ -197,7 +197,8 @@ def degenerate_counts(V: np.ndarray, F: np.ndarray) -> dict:
     e = np.sort(np.vstack([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]]), axis=1)
     # unique rows by one int64 key (the same sorted rows as np.unique(axis=0), 5-10x faster)
     nv = max(len(V), int(F.max()) + 1)
-    key = np.unique(e[:, 0] * nv + e[:, 1])
+    key = np.sort(e[:, 0] * nv + e[:, 1])
+    key = key[np.r_[True, key[1:] != key[:-1]]]  # np.unique's result, 5x faster than its hashing
     e = np.c_[key // nv, key % nv]
     ln = np.linalg.norm(V[e[:, 0]] - V[e[:, 1]], axis=1)
     ma, me = float(np.median(a)), float(np.median(ln))
