@@ -149,7 +149,7 @@ def test_sigkill_at_random_moments_never_mixes_results(two_results, tmp_path):
     rng = random.Random(7)
     kills = 0
     seen = set()
-    deadline = time.perf_counter() + 40
+    deadline = time.perf_counter() + 120  # a loaded machine needs longer per kill; it stops at 60 kills
     while kills < 60 and time.perf_counter() < deadline:
         pid = os.fork()
         if pid == 0:  # the writer: alternate the two results until killed
