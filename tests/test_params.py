@@ -23,6 +23,7 @@ SPECS = [
     {"name": "initial_shrinkage", "symbol": "c", "default": 0.1, "kind": "float", "equation": "4.8", "doc": "d"},
     {"name": "shrinkage_rate", "symbol": "c", "default": 0.0, "kind": "float", "equation": "4.13", "doc": "d"},
     {"name": "stress_noise", "symbol": "ψ", "default": 0.0, "kind": "float", "equation": "4.14", "doc": "d"},
+    {"name": "slide_outline", "symbol": "", "default": 0.0, "kind": "int", "equation": "§4.1", "doc": "d"},
 ]
 
 
@@ -219,7 +220,8 @@ def test_mud_preset_follows_fig_5_4(core):
     assert cfg["figure"] == "Fig. 5.4" and cfg["mesh"].startswith("builtin:plane")
     assert p["propagation"] == 0.85
     assert p["initial_shrinkage"] > p["toughness"] and p["shrinkage_rate"] == 0.0
-    assert cfg["fixed"] == [{"where": "boundary"}]
+    # a patch of a larger flat: its outline slides (issue 12), rather than held or free
+    assert cfg["fixed"] == [] and p["slide_outline"] == 1
 
 
 @needs_core

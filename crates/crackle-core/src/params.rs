@@ -78,6 +78,8 @@ params! {
     snap_angle: f64 = 15.0, "θ₁", "Fig. 5.2", "degrees: a crack branch this close to an edge follows it";
     backcrack_angle: f64 = 25.0, "θ₂", "Fig. 5.2", "degrees: a branch this close to a crack edge is dropped";
     edge_snap: f64 = 0.2, "", "§5.2", "fraction of an edge's length within which a split snaps to its end";
+    relief_radius: f64 = 2.5, "", "§5.1", "mean edges: a node this close to a crack made earlier in the same iteration waits for the next relaxation";
+    slide_outline: u32 = 0, "", "§4.1", "1: outline nodes move along the outline only (a patch cut from a larger flat: no fringe); 0: free, or held where fixed";
     beta_clamp: f64 = 8.0, "m", "5.4", "multiplier of the mean largest singular value of β (clamp ζ)";
     finish_angle: f64 = 75.0, "θ_f", "§6.4", "degrees: crack edges meeting below this angle make a tip to finish";
     displacement_gain: f64 = 1.0, "γ", "6.2", "gain of the accumulated relaxation displacement (widening)";
@@ -204,6 +206,12 @@ impl Params {
                 "snap_angle",
                 "and backcrack_angle must be in [0, 90) degrees",
             );
+        }
+        if self.slide_outline > 1 {
+            return bad("slide_outline", "must be 0 (free or held) or 1 (sliding)");
+        }
+        if !(self.relief_radius >= 0.0 && self.relief_radius <= 1e3) {
+            return bad("relief_radius", "must be in [0, 1000] mean edges");
         }
         if !(0.0..0.5).contains(&self.edge_snap) {
             return bad("edge_snap", "must be in [0, 0.5)");

@@ -458,3 +458,157 @@ fn a_split_next_to_the_node_on_a_curved_surface_is_dropped() {
     let edges = crack_edges_at(&sim, n);
     assert!(edges.iter().all(|&(l, _)| l > 0.5), "{edges:?}");
 }
+
+/// The ring-1 vertex of the two-ring fan at `deg` degrees.
+fn ring(sim: &Simulation, deg: f64) -> u32 {
+    let (x, y) = (deg.to_radians().cos(), deg.to_radians().sin());
+    (0..sim.mesh.n_vertices() as u32)
+        .find(|&v| {
+            let p = sim.mesh.pos[v as usize].map(|c| c / sim.scale);
+            (p[0] - x).abs() < 1e-9 && (p[1] - y).abs() < 1e-9
+        })
+        .unwrap()
+}
+
+/// Cracks the spokes from the centre to the ring vertices at these angles.
+fn crack_spokes(sim: &mut Simulation, degs: &[f64]) {
+    let c = centre(sim);
+    let edges: Vec<u32> = degs
+        .iter()
+        .map(|&d| sim.mesh.find_halfedge(c, ring(sim, d)).unwrap())
+        .collect();
+    let tag = CrackTag {
+        set: 0,
+        iteration: 0,
+    };
+    sim.mesh.crack_edges(&edges, tag, &mut sim.at);
+    sim.at.dirty.clear();
+    sim.at.touched.clear();
+    sim.mesh.validate().unwrap();
+}
+
+#[test]
+fn a_branch_never_snaps_onto_a_junction_it_ends_beside_it_at_a_t() {
+    let mut sim = two_ring_fan();
+    crack_spokes(&mut sim, &[0.0, 120.0, 240.0]); // the centre is a junction (Y)
+    let c = centre(&sim);
+    assert_eq!(sim.mesh.crack_degree(c), 3);
+    // From the ring vertex at 60°, a crack whose line runs exactly through the centre:
+    // snapping would make the centre a crossing (four crack edges).
+    let r = ring(&sim, 60.0);
+    let a = 60f64.to_radians();
+    let normal = [a.sin(), -a.cos(), 0.0]; // perpendicular to the line r → centre
+    let tag = CrackTag {
+        set: 0,
+        iteration: 1,
+    };
+    let ev = crack_node(&mut sim.mesh, &mut sim.at, r, 1.0, normal, &settings(), tag);
+    sim.mesh.validate().unwrap();
+    assert!(
+        matches!(ev, Event::Cracked { ref junctions, .. } if !junctions.is_empty()),
+        "{ev:?}"
+    );
+    assert_eq!(sim.mesh.crack_degree(c), 3, "the junction stays a Y, no X");
+    let max_degree = (0..sim.mesh.n_vertices() as u32)
+        .map(|v| sim.mesh.crack_degree(v))
+        .max();
+    assert_eq!(
+        max_degree,
+        Some(3),
+        "the branch ends on a crack edge beside it: a T"
+    );
+}
+
+#[test]
+fn crack_degrees_count_the_crack_edges_of_an_origin() {
+    let mut sim = two_ring_fan();
+    let c = centre(&sim);
+    assert_eq!(sim.mesh.crack_degree(c), 0);
+    crack_spokes(&mut sim, &[0.0, 180.0]);
+    assert_eq!(sim.mesh.crack_degree(c), 2);
+    assert_eq!(sim.mesh.copies(c).len(), 2);
+    assert_eq!(sim.mesh.crack_degree(ring(&sim, 0.0)), 1);
+    crack_spokes(&mut sim, &[60.0]);
+    let c = centre(&sim);
+    assert_eq!(sim.mesh.crack_degree(c), 3);
+    assert_eq!(sim.mesh.copies(c).len(), 3);
+}
+
+#[test]
+fn an_acute_pair_of_crack_edges_is_an_intersection_tip_on_its_open_side() {
+    let mut sim = two_ring_fan();
+    crack_spokes(&mut sim, &[0.0, 60.0]); // two crack edges meeting at 60° < θ_f = 75°
+    let c = centre(&sim);
+    let copies = sim.mesh.copies(c);
+    let open: Vec<u32> = copies
+        .iter()
+        .copied()
+        .filter(|&v| sim.is_intersection_tip(v))
+        .collect();
+    assert_eq!(
+        open.len(),
+        1,
+        "one copy, the one on the 300° side: {copies:?}"
+    );
+    let mut straight = two_ring_fan();
+    crack_spokes(&mut straight, &[0.0, 180.0]); // one crack going on
+    let c = centre(&straight);
+    assert!(straight
+        .mesh
+        .copies(c)
+        .iter()
+        .all(|&v| !straight.is_intersection_tip(v)));
+    // Finishing continues the intersection: the centre becomes a junction of three.
+    sim.params.finish_angle = 75.0;
+    sim.finish(50).unwrap();
+    sim.mesh.validate().unwrap();
+    assert_eq!(sim.mesh.crack_degree(centre(&sim)), 3);
+}
+
+#[test]
+fn a_large_relief_radius_keeps_one_crack_per_iteration() {
+    let (v, f) = testing::grid_plane(24, 0.4, 3);
+    let run = |relief: f64| {
+        let mut p = Params::default();
+        p.toughness = 0.05;
+        p.initial_shrinkage = 0.5;
+        p.iterations = 1;
+        p.cracks_per_iteration = 12;
+        p.propagation = 0.0;
+        p.relief_radius = relief;
+        let mut sim = Simulation::new(&v, &f, p, 2, None, 1).unwrap();
+        sim.step().unwrap();
+        sim.mesh.validate().unwrap();
+        // cracks of iteration 0, as connected groups of origins
+        let r = sim.result();
+        let mut parent: Vec<usize> = (0..r.nodes.len()).collect();
+        fn find(p: &mut Vec<usize>, x: usize) -> usize {
+            if p[x] != x {
+                let y = find(p, p[x]);
+                p[x] = y;
+            }
+            p[x]
+        }
+        let mut used = std::collections::BTreeSet::new();
+        for e in &r.edges {
+            let (a, b) = (e[0] as usize, e[1] as usize);
+            used.insert(a);
+            used.insert(b);
+            let (ra, rb) = (find(&mut parent, a), find(&mut parent, b));
+            parent[ra] = rb;
+        }
+        let groups: std::collections::BTreeSet<usize> =
+            used.iter().map(|&x| find(&mut parent, x)).collect();
+        (r.edges.len(), groups.len())
+    };
+    let (edges, groups) = run(0.0);
+    assert!(
+        edges >= 12 && groups > 3,
+        "without relief the batch starts many cracks: {groups}"
+    );
+    let (_, groups) = run(1000.0);
+    assert_eq!(
+        groups, 1,
+        "within the relief radius of the first, no other crack starts"
+    );
+}

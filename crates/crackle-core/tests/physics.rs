@@ -307,3 +307,56 @@ fn explicit_steps_diverge_above_the_stability_bound_only() {
     let sim = Simulation::new(&v, &f, p, 1, None, 1).unwrap();
     assert!(sim.warnings.iter().any(|w| w.contains("stability limit")));
 }
+
+/// Outline nodes' accumulated displacement after relaxing a shrunk plane without cracks.
+fn relaxed_outline(slide: u32) -> Vec<([f64; 3], [[f64; 3]; 2])> {
+    let (v, f) = testing::grid_plane(16, 0.3, 5);
+    let mut p = Params::default();
+    p.toughness = 1e6; // no cracks
+    p.initial_shrinkage = 0.5;
+    p.iterations = 3;
+    p.relax_steps = 10;
+    p.relax_rate = 0.05;
+    p.slide_outline = slide;
+    let mut sim = Simulation::new(&v, &f, p, 1, None, 1).unwrap();
+    sim.run(|_, _| {}).unwrap();
+    (0..sim.mesh.n_vertices() as u32)
+        .filter(|&v| sim.mesh.is_boundary_vertex(v))
+        .map(|v| {
+            (
+                sim.at.disp[v as usize],
+                crackle_core::mesh::outline_constraint(&sim.mesh, v),
+            )
+        })
+        .collect()
+}
+
+#[test]
+fn a_sliding_outline_moves_along_itself_only_and_holds_its_corners() {
+    let dot = |a: &[f64; 3], b: &[f64; 3]| a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
+    let slid = relaxed_outline(1);
+    let scale = slid
+        .iter()
+        .map(|(d, _)| dot(d, d).sqrt())
+        .fold(0.0, f64::max);
+    assert!(scale > 0.0, "the outline slides");
+    let (mut sides, mut corners) = (0, 0);
+    for (d, [m1, m2]) in &slid {
+        assert!(dot(d, m1).abs() <= 1e-12 * scale && dot(d, m2).abs() <= 1e-12 * scale);
+        if dot(m2, m2) > 0.5 {
+            corners += 1;
+            assert!(dot(d, d).sqrt() <= 1e-12 * scale, "a corner is held");
+        } else {
+            sides += 1;
+        }
+    }
+    assert_eq!(corners, 4);
+    assert!(sides > 40);
+    // A free outline moves across itself (the shrinking plane pulls it in).
+    let free = relaxed_outline(0);
+    let across = free
+        .iter()
+        .map(|(d, [m1, _])| dot(d, m1).abs())
+        .fold(0.0, f64::max);
+    assert!(across > 0.1 * scale, "{across} vs {scale}");
+}

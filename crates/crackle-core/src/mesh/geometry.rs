@@ -144,6 +144,114 @@ impl Mesh {
     }
 }
 
+impl Mesh {
+    /// The vertex copies of v's origin (v first), found through the crack mates around them.
+    pub fn copies(&self, v: u32) -> Vec<u32> {
+        let mut out = vec![v];
+        let mut i = 0;
+        while i < out.len() {
+            let c = out[i];
+            i += 1;
+            let first = self.out[c as usize];
+            if !self.is_boundary(first) {
+                continue;
+            }
+            let last = self
+                .outgoing(c)
+                .last()
+                .map(|h| super::prev(h))
+                .unwrap_or(NONE);
+            for (h, other_end) in [(first, true), (last, false)] {
+                if h == NONE || !self.is_crack(h) {
+                    continue;
+                }
+                let m = self.mate(h);
+                let w = if other_end {
+                    self.head(m)
+                } else {
+                    self.vert(m)
+                };
+                if !out.contains(&w) {
+                    out.push(w);
+                }
+            }
+        }
+        out
+    }
+
+    /// Crack edges at v's origin (over all its copies): 1 at a tip, 2 inside a crack, 3 or
+    /// more at a junction, 0 off the cracks.
+    pub fn crack_degree(&self, v: u32) -> usize {
+        let sides: usize = self
+            .copies(v)
+            .iter()
+            .map(|&c| {
+                let first = self.out[c as usize];
+                if !self.is_boundary(first) {
+                    return 0;
+                }
+                let last = self.outgoing(c).last().map(super::prev).unwrap();
+                usize::from(self.is_crack(first)) + usize::from(self.is_crack(last))
+            })
+            .sum();
+        sides / 2
+    }
+}
+
+/// Outline turns sharper than this (degrees) are corners: a sliding corner node is held.
+pub const CORNER_DEG: f64 = 30.0;
+
+/// The directions an outline node may not move in when the outline slides (a roller, §4.1):
+/// the in-plane normal of the outline at v (across it, in v's tangent plane), and at a corner
+/// (the outline turning by more than `CORNER_DEG`) the other side's normal too, made
+/// orthogonal to the first. Zero vectors where v's fan does not touch the outline (a crack
+/// side does not count: a crack that reached the outline leaves each copy one outline edge).
+pub fn outline_constraint(mesh: &Mesh, v: u32) -> [[f64; 3]; 2] {
+    let none = [[0.0; 3]; 2];
+    let first = mesh.out_halfedge(v);
+    if !mesh.is_boundary(first) {
+        return none;
+    }
+    let last = match mesh.outgoing(v).last() {
+        Some(h) => super::prev(h),
+        None => return none,
+    };
+    let p = |x: u32| mesh.pos[x as usize];
+    let pv = p(v);
+    let mut sides = Vec::with_capacity(2);
+    if !mesh.is_crack(first) {
+        sides.push(normalize(&sub(&p(mesh.head(first)), &pv)));
+    }
+    if !mesh.is_crack(last) {
+        sides.push(normalize(&sub(&pv, &p(mesh.vert(last)))));
+    }
+    let n = vertex_normal(mesh, v);
+    let across = |t: &[f64; 3]| normalize(&cross(t, &n));
+    match sides.as_slice() {
+        [t] => [across(t), [0.0; 3]],
+        [a, b] if dot3(a, b) >= CORNER_DEG.to_radians().cos() => [
+            across(&normalize(&[a[0] + b[0], a[1] + b[1], a[2] + b[2]])),
+            [0.0; 3],
+        ],
+        [a, b] => {
+            let m1 = across(a);
+            let m2 = across(b);
+            let d = dot3(&m1, &m2);
+            let r = [m2[0] - d * m1[0], m2[1] - d * m1[1], m2[2] - d * m1[2]];
+            if norm(&r) < 1e-9 {
+                [m1, [0.0; 3]]
+            } else {
+                [m1, normalize(&r)]
+            }
+        }
+        _ => none,
+    }
+}
+
+fn dot3(a: &[f64; 3], b: &[f64; 3]) -> f64 {
+    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+}
+
 /// Area-weighted normal of v's fan.
 pub fn vertex_normal(mesh: &Mesh, v: u32) -> [f64; 3] {
     let mut n = [0.0; 3];

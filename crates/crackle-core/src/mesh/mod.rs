@@ -27,7 +27,7 @@ mod validate;
 
 pub use crate::error::MeshError;
 pub use build::LoadReport;
-pub use geometry::{mean_edge_length, vertex_normal, Degenerate};
+pub use geometry::{mean_edge_length, outline_constraint, vertex_normal, Degenerate};
 pub use surgery::altitude_and_normal;
 
 /// Absent index (no twin, no mate, no tag).

@@ -63,6 +63,24 @@ pub fn gather(
     dp: &mut [[f64; 3]],
     disp: Option<&mut [[f64; 3]]>,
 ) {
+    gather_constrained(csr, el, sigma, fixed, &[], dt, gamma, dp, disp);
+}
+
+/// `gather` with sliding nodes: node v's force loses its components along the unit
+/// normals `slide[v]` (zero vectors: none), so it moves along the outline only (§4.1, a
+/// roller); nodes past the end of `slide` are unconstrained.
+#[allow(clippy::too_many_arguments)]
+pub fn gather_constrained(
+    csr: &Csr,
+    el: &[Element],
+    sigma: &[Sym2],
+    fixed: &[bool],
+    slide: &[[[f64; 3]; 2]],
+    dt: f64,
+    gamma: f64,
+    dp: &mut [[f64; 3]],
+    disp: Option<&mut [[f64; 3]]>,
+) {
     let node_force = |v: usize| {
         let mut f = [0.0; 3];
         if !fixed[v] {
@@ -72,6 +90,14 @@ pub fn gather(
                 f[0] += x[0];
                 f[1] += x[1];
                 f[2] += x[2];
+            }
+            if let Some(normals) = slide.get(v) {
+                for m in normals {
+                    let d = f[0] * m[0] + f[1] * m[1] + f[2] * m[2];
+                    f[0] -= d * m[0];
+                    f[1] -= d * m[1];
+                    f[2] -= d * m[2];
+                }
             }
         }
         f
@@ -164,10 +190,13 @@ pub fn max_abs(sigma: &[Sym2]) -> f64 {
         )
 }
 
-/// Scratch buffers for relaxation.
+/// Scratch buffers for relaxation, and the sliding nodes' constraints.
 #[derive(Default)]
 pub struct Relaxer {
     pub dp: Vec<[f64; 3]>,
+    /// Per node, up to two unit normals its displacement must not have a component along
+    /// (`gather_constrained`); empty: no node slides.
+    pub slide: Vec<[[f64; 3]; 2]>,
 }
 
 impl Relaxer {
@@ -221,11 +250,12 @@ impl Relaxer {
         let check = bound.is_finite();
         self.dp.resize(csr.n_vertices(), [0.0; 3]);
         for k in 0..steps {
-            gather(
+            gather_constrained(
                 csr,
                 el,
                 sigma,
                 fixed,
+                &self.slide,
                 dt,
                 gamma,
                 &mut self.dp,

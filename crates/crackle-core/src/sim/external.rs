@@ -70,6 +70,9 @@ impl Simulation {
     /// residuals): a stage may change α, τ, relaxation... (Fig. 4.16's second stage).
     pub fn set_params(&mut self, params: Params) -> Result<(), Error> {
         params.validate()?;
+        if params.slide_outline != self.params.slide_outline {
+            self.at.cache.csr_stale = true; // the sliding constraints are rebuilt with it
+        }
         self.params = params;
         if self.params.relax_rate > self.relax_dt() {
             self.warnings.push(format!(

@@ -83,7 +83,15 @@ enum Branch {
 }
 
 /// The branches of a crack through node n whose crack plane has (tangent) normal d.
-fn branches(mesh: &Mesh, n: u32, d: &[f64; 3], c: &[f64; 3], s: &CrackSettings) -> Vec<Branch> {
+/// With `only`, just the branch on that side of n (a crack going one way).
+fn branches(
+    mesh: &Mesh,
+    n: u32,
+    d: &[f64; 3],
+    c: &[f64; 3],
+    s: &CrackSettings,
+    only: Option<&[f64; 3]>,
+) -> Vec<Branch> {
     let pn = mesh.pos[n as usize];
     let ring: Vec<u32> = mesh.outgoing(n).collect();
     // Spokes: (ring vertex, edge is boundary).
@@ -113,6 +121,9 @@ fn branches(mesh: &Mesh, n: u32, d: &[f64; 3], c: &[f64; 3], s: &CrackSettings) 
         let t = sx / (sx - sy);
         let w = normalize(&sub(&lerp(&px, &py, t), &pn));
         let a = dot(c, &w);
+        if only.is_some_and(|o| dot(o, &w) <= 0.0) {
+            continue;
+        }
         let side = usize::from(a < 0.0);
         if best[side].map_or(true, |b| a.abs() > b.0) {
             best[side] = Some((a.abs(), link, t, w));
@@ -138,14 +149,18 @@ fn branches(mesh: &Mesh, n: u32, d: &[f64; 3], c: &[f64; 3], s: &CrackSettings) 
             .enumerate()
             .map(|(i, sd)| (i, dot(&w, sd)))
             .fold((0, f64::NEG_INFINITY), |a, b| if b.1 > a.1 { b } else { a });
-        let b = if bc > s.cos_snap {
+        // A junction (three crack edges or more) is never snapped to: a fourth would make a
+        // crossing; the branch splits the crossed edge next to it instead, a T on its crack.
+        let open = |v: u32| mesh.crack_degree(v) < 3;
+        let (x, y) = (mesh.vert(link), mesh.head(link));
+        let b = if bc > s.cos_snap && open(spokes[bi].0) {
             follow(spokes[bi].0)
-        } else if t < s.edge_snap {
-            follow(mesh.vert(link))
-        } else if t > 1.0 - s.edge_snap {
-            follow(mesh.head(link))
+        } else if t < s.edge_snap && open(x) {
+            follow(x)
+        } else if t > 1.0 - s.edge_snap && open(y) {
+            follow(y)
         } else {
-            Some(Branch::Split(link, t))
+            Some(Branch::Split(link, t.clamp(s.edge_snap, 1.0 - s.edge_snap)))
         };
         if let Some(b) = b {
             if !out.contains(&b) {
@@ -187,10 +202,11 @@ fn clean_branches(
     d: &[f64; 3],
     c: &[f64; 3],
     s: &CrackSettings,
+    only: Option<&[f64; 3]>,
 ) -> Vec<Branch> {
     let mut flips = 0;
     loop {
-        let plan = branches(mesh, n, d, c, s);
+        let plan = branches(mesh, n, d, c, s, only);
         let unclean = |b: &Branch| match *b {
             Branch::Split(link, t) => !split_is_clean(mesh, n, link, t, s),
             Branch::Follow(_) => false,
@@ -220,6 +236,22 @@ pub fn crack_node(
     s: &CrackSettings,
     tag: CrackTag,
 ) -> Event {
+    crack_node_towards(mesh, at, n, vplus, nplus, None, s, tag)
+}
+
+/// `crack_node` with, given `forward`, only the branch on its side of n: a crack going on
+/// one way (finishing turns a tip towards a crack beside it, §6.4).
+#[allow(clippy::too_many_arguments)]
+pub fn crack_node_towards(
+    mesh: &mut Mesh,
+    at: &mut Attrs,
+    n: u32,
+    vplus: f64,
+    nplus: [f64; 3],
+    forward: Option<[f64; 3]>,
+    s: &CrackSettings,
+    tag: CrackTag,
+) -> Event {
     let normal = vertex_normal(mesh, n);
     let d = sub(&nplus, &scale(&normal, dot(&nplus, &normal)));
     if norm(&d) < 1e-6 {
@@ -227,7 +259,7 @@ pub fn crack_node(
     }
     let d = normalize(&d);
     let c = cross(&normal, &d);
-    let plan = clean_branches(mesh, at, n, &d, &c, s);
+    let plan = clean_branches(mesh, at, n, &d, &c, s, forward.as_ref());
     if plan.is_empty() {
         return Event::NoOp;
     }
@@ -281,7 +313,11 @@ impl Simulation {
         4 * self.params.cracks_per_iteration + 16
     }
 
-    /// Cracks up to η failing nodes, most stressed first (Chapter 5).
+    /// Cracks up to η failing nodes, most stressed first (Chapter 5). A crack relieves the
+    /// stress beside it, but only relaxation carries that relief to its neighbours: a node
+    /// within `relief_radius` mean edges of a node cracked earlier in the same iteration
+    /// waits for the next one (unless it is a tip that iteration made, which continues its
+    /// own crack), so a batch of η never holds twin cracks side by side.
     pub(super) fn crack_phase(&mut self) -> u32 {
         let t0 = Instant::now();
         let eta = self.params.cracks_per_iteration;
@@ -291,8 +327,13 @@ impl Simulation {
             set: self.set,
             iteration: self.iteration,
         };
+        let r2 = (self.params.relief_radius * super::SIM_MEAN_EDGE).powi(2);
+        // Nodes cracked in this batch, and the tips the batch made.
+        let mut cracked: Vec<[f64; 3]> = Vec::new();
+        let mut own: Vec<u32> = Vec::new();
+        let mut waited = 0;
         let (mut events, mut attempts) = (0, 0);
-        while events < eta && attempts < cap {
+        while events < eta && attempts < cap && waited <= 4 * cap {
             if crate::error::stop_requested() {
                 break; // the caller reports the interruption
             }
@@ -308,10 +349,19 @@ impl Simulation {
             if val <= settings.tau {
                 break;
             }
+            let p = self.mesh.pos[v as usize];
+            let near = |q: &[f64; 3]| {
+                (p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2) + (p[2] - q[2]).powi(2) < r2
+            };
+            if !own.contains(&v) && cracked.iter().any(near) {
+                waited += 1;
+                continue; // relief has not reached it yet
+            }
             attempts += 1;
-            match self.crack_vertex(v, tag) {
-                Event::Cracked { .. } => events += 1,
-                Event::NoOp => {}
+            if let Event::Cracked { tips, .. } = self.crack_vertex(v, tag) {
+                events += 1;
+                cracked.push(p);
+                own.extend(tips);
             }
         }
         self.timings.crack += t0.elapsed().as_secs_f64();

@@ -21,7 +21,7 @@ mod result;
 mod separation;
 
 pub use attrs::Attrs;
-pub use fracture::{crack_node, CrackSettings, Event};
+pub use fracture::{crack_node, crack_node_towards, CrackSettings, Event};
 pub use joints::{MergeReport, ReopenReport, MAX_SETS};
 pub use result::SimResult;
 
@@ -261,11 +261,19 @@ impl Simulation {
         }
     }
 
-    /// Rebuilds the vertex → corner index if a mutation made it stale.
+    /// Rebuilds the vertex → corner index if a mutation made it stale, and with it the
+    /// sliding outline's constraints (`slide_outline`, §4.1).
     fn ensure_csr(&mut self) {
         if self.at.cache.csr_stale {
             self.csr = Csr::build(self.mesh.face_vertices(), self.mesh.n_vertices());
             self.at.cache.csr_stale = false;
+            self.relaxer.slide = if self.params.slide_outline == 1 {
+                (0..self.mesh.n_vertices() as u32)
+                    .map(|v| crate::mesh::outline_constraint(&self.mesh, v))
+                    .collect()
+            } else {
+                Vec::new()
+            };
         }
     }
 
