@@ -69,3 +69,20 @@ def test_the_output_folder_records_the_mesh_check(tmp_path):
     q = s["mesh_quality"]
     assert {"cracked.ply", "widened.ply"} <= set(q)
     assert all(v == {"degenerate_faces": 0, "vanishing_edges": 0} for v in q.values()), q
+
+
+def test_mud_meets_the_clean_network_targets():
+    """Issue 12's targets on mud (default size, seed 5): doubled cracks <= 3% of the length, X
+    <= 3% of the junctions, the outline band 0.7-1.3x the inside's density, T >= 0.85 and
+    3.6-4.8 corners per cell."""
+    from crackle.analysis import clean, network
+    from crackle.outputs.records import cracks_dict
+
+    res, _ = finished("mud", seed=5)
+    net = cracks_dict(res)
+    s = network.analyze_network(net)
+    c = clean.network_measures(net)
+    assert c["doubled"]["share"] <= 0.03, c["doubled"]
+    assert s["fractions"]["X"] <= 0.03 and s["fractions"]["T"] >= 0.85, s["fractions"]
+    assert 0.7 <= c["outline_band"]["ratio"] <= 1.3, c["outline_band"]
+    assert 3.6 <= s["cells"]["corners_mean"] <= 4.8, s["cells"]
