@@ -134,8 +134,10 @@ class Simulation:
     def vertex_positions(self) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.uint32]]:
         """(positions in input units, origin) of the current vertices."""
     def finish(self, max_rounds: int = 1000) -> int:
-        """Finishing (§6.4): every crack tip continues in its last direction (τ bypassed,
-        relaxation on) until it ends on a crack or the boundary; returns the rounds taken."""
+        """Finishing (§6.4): every crack tip, and every intersection whose two crack edges meet
+        below finish_angle (θ_f), continues (τ bypassed, relaxation on) in its last direction, or
+        towards a crack or the outline within relief_radius ahead, until it ends on a crack or
+        the boundary; returns the rounds taken."""
     # joint sets (thesis §7; crackle.joints drives them)
     @property
     def set(self) -> int: ...  # the joint set now running (0 for single-set runs)
