@@ -101,28 +101,40 @@ impl Simulation {
                 {
                     continue;
                 }
-                let (dir, forward) = self.finish_direction(t);
-                // v⁺ = τ + 1 hands each new tip a unit residual along the same direction.
-                match crack_node_towards(
-                    &mut self.mesh,
-                    &mut self.at,
-                    t,
-                    settings.tau + 1.0,
-                    dir,
-                    Some(forward),
-                    &settings,
-                    tag,
-                ) {
-                    Event::Cracked { .. } => {
-                        progressed = true;
-                        self.crack_events += 1;
-                        self.refresh_local();
+                // Towards a crack beside it if there is one, else (or if that way is blocked)
+                // straight on.
+                let (straight, ahead) = self.straight_on(t);
+                let turned = self.finish_direction(t);
+                let mut ways = vec![turned];
+                if turned != (straight, ahead) {
+                    ways.push((straight, ahead));
+                }
+                let mut cracked = false;
+                for (dir, forward) in ways {
+                    // v⁺ = τ + 1 hands each new tip a unit residual along the same direction.
+                    let ev = crack_node_towards(
+                        &mut self.mesh,
+                        &mut self.at,
+                        t,
+                        settings.tau + 1.0,
+                        dir,
+                        Some(forward),
+                        &settings,
+                        tag,
+                    );
+                    if let Event::Cracked { .. } = ev {
+                        cracked = true;
+                        break;
                     }
-                    Event::NoOp => {
-                        stuck[t as usize] = true;
-                        if !self.at.dirty.is_empty() {
-                            self.refresh_local(); // an edge was flipped before giving up
-                        }
+                }
+                if cracked {
+                    progressed = true;
+                    self.crack_events += 1;
+                    self.refresh_local();
+                } else {
+                    stuck[t as usize] = true;
+                    if !self.at.dirty.is_empty() {
+                        self.refresh_local(); // an edge was flipped before giving up
                     }
                 }
             }
