@@ -332,6 +332,7 @@ def bench(
     quick: Annotated[bool, typer.Option("--quick", help="Skip the 1M-triangle scene.")] = False,
     json_out: Annotated[Optional[Path], typer.Option("--json", help="Write the report as JSON.")] = None,
     scene: Annotated[Optional[list[str]], typer.Option("--scene", help="Run only these scenes.")] = None,
+    scale: Annotated[bool, typer.Option("--scale", help="The scale suite: presets as materials at 5k-1M triangles (docs/scale.md).")] = False,
 ):
     """The benchmark suite: seconds per phase, relaxation throughput and bandwidth ratio,
     crack events per second, peak memory per triangle, and the work each scene did."""
@@ -341,8 +342,11 @@ def bench(
 
     from crackle.cli import bench as _bench
 
-    report = _bench.run_suite(quick=quick, names=scene, echo=lambda m: typer.echo(m, err=True))
+    report = _bench.run_suite(quick=quick, names=scene, echo=lambda m: typer.echo(m, err=True),
+                              group="scale" if scale else "performance")
     Console().print(_bench.table(report))
+    for key, g in report.get("scale_goals", {}).items():
+        typer.echo(f"{'met   ' if g['met'] else 'MISSED'} {key}: {g['value']}")
     if json_out is not None:
         atomic_write(json_out, json.dumps(report, indent=2))
 
