@@ -52,6 +52,11 @@ pub enum MeshError {
     NonManifoldVertex {
         vertex: usize,
     },
+    /// A periodic mesh whose two faces at an edge place it with different translations.
+    PeriodMismatch {
+        a: usize,
+        b: usize,
+    },
 }
 
 impl fmt::Display for MeshError {
@@ -90,6 +95,11 @@ impl fmt::Display for MeshError {
                 f,
                 "vertex {vertex} is non-manifold (its faces form more than one fan); split it \
                  or remesh (--remesh)"
+            ),
+            MeshError::PeriodMismatch { a, b } => write!(
+                f,
+                "edge ({a}, {b}) of the periodic mesh is placed by its two faces with different \
+                 period offsets; give each face corner the translation that keeps the face whole"
             ),
         }
     }

@@ -38,6 +38,48 @@ pub fn grid_plane(n: usize, jitter: f64, seed: u64) -> Soup {
     (v, f)
 }
 
+/// A periodic soup: positions, faces, per face corner its translation in periods, periods.
+pub type PeriodicSoup = (Vec<[f64; 3]>, Vec<[i64; 3]>, Vec<[[i32; 2]; 3]>, [f64; 2]);
+
+/// A flat torus: the square [−1, 1)² of period 2 in x and y as n×n quads, each split along a
+/// random diagonal, every point jittered by `jitter` × spacing; quads across the seams take
+/// the first row's and column's vertices with a translation of one period.
+pub fn periodic_grid(n: usize, jitter: f64, seed: u64) -> PeriodicSoup {
+    let mut rng = rand_pcg::Pcg64::seed_from_u64(seed);
+    let h = 2.0 / n as f64;
+    let mut v = Vec::new();
+    for j in 0..n {
+        for i in 0..n {
+            let x = -1.0 + i as f64 * h + jitter * h * (rng.gen::<f64>() - 0.5);
+            let y = -1.0 + j as f64 * h + jitter * h * (rng.gen::<f64>() - 0.5);
+            v.push([x, y, 0.0]);
+        }
+    }
+    let corner =
+        |i: usize, j: usize| ((j % n * n + i % n) as i64, [(i / n) as i32, (j / n) as i32]);
+    let (mut f, mut off) = (Vec::new(), Vec::new());
+    for j in 0..n {
+        for i in 0..n {
+            let (a, b, c, d) = (
+                corner(i, j),
+                corner(i + 1, j),
+                corner(i + 1, j + 1),
+                corner(i, j + 1),
+            );
+            let tris = if rng.gen::<bool>() {
+                [[a, b, c], [a, c, d]]
+            } else {
+                [[a, b, d], [b, c, d]]
+            };
+            for t in tris {
+                f.push(t.map(|x| x.0));
+                off.push(t.map(|x| x.1));
+            }
+        }
+    }
+    (v, f, off, [2.0, 2.0])
+}
+
 /// Icosahedron subdivided `levels` times, projected to the unit sphere.
 pub fn icosphere(levels: usize) -> Soup {
     let t = (1.0 + 5f64.sqrt()) / 2.0;

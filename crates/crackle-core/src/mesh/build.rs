@@ -21,12 +21,30 @@ impl Mesh {
         positions: &[[f64; 3]],
         faces: &[[i64; 3]],
     ) -> Result<(Mesh, LoadReport), MeshError> {
+        Self::from_periodic_triangles(positions, faces, &[], [0.0, 0.0])
+    }
+
+    /// As `from_triangles`, for a periodic domain of periods `period` (x, y): each face corner
+    /// lies at its vertex's position plus `offsets[face][corner]` periods, so a face across a
+    /// seam stays whole. `offsets` empty means all zero. Twin corners must agree on the
+    /// translation between their faces (`MeshError::PeriodMismatch`).
+    pub fn from_periodic_triangles(
+        positions: &[[f64; 3]],
+        faces: &[[i64; 3]],
+        offsets: &[[[i32; 2]; 3]],
+        period: [f64; 2],
+    ) -> Result<(Mesh, LoadReport), MeshError> {
         check_soup(positions, faces)?;
         let nv = positions.len();
         let mut report = LoadReport::default();
         let canon = merge_duplicates(positions, &mut report);
         let (new_id, pos, input_id) = compact(positions, faces, &canon, &mut report);
-        let vert = corner_table(faces, &canon, &new_id, &pos)?;
+        let off: Vec<[i32; 2]> = if offsets.len() == faces.len() {
+            offsets.iter().flatten().copied().collect()
+        } else {
+            vec![[0, 0]; faces.len() * 3]
+        };
+        let vert = corner_table(faces, &canon, &new_id, &pos, &off, period)?;
         report.input_to_mesh = (0..nv).map(|i| new_id[canon[i]]).collect();
         let twin = link_opposite_corners(&vert, &input_id)?;
         let n = pos.len();
@@ -42,7 +60,10 @@ impl Mesh {
             marked: vec![false; nh],
             joint: vec![JointMark::NONE; nh],
             out: vec![NONE; n],
+            off,
+            period,
         };
+        mesh.check_period_offsets(&input_id)?;
         mesh.choose_outgoing();
         mesh.check_manifold_vertices(&input_id)?;
         Ok((mesh, report))
@@ -56,6 +77,20 @@ impl Mesh {
                 self.out[v] = h;
             }
         }
+    }
+
+    /// Twins place their edge with one translation between their faces.
+    fn check_period_offsets(&self, input_id: &[usize]) -> Result<(), MeshError> {
+        for h in 0..self.vert.len() as u32 {
+            let t = self.twin[h as usize];
+            if t != NONE && !self.twin_offsets_agree(h, t) {
+                return Err(MeshError::PeriodMismatch {
+                    a: input_id[self.vert(h) as usize],
+                    b: input_id[self.head(h) as usize],
+                });
+            }
+        }
+        Ok(())
     }
 
     /// Manifold vertices: the walk from `out` must see every corner.
@@ -155,6 +190,8 @@ fn corner_table(
     canon: &[usize],
     new_id: &[u32],
     pos: &[[f64; 3]],
+    off: &[[i32; 2]],
+    period: [f64; 2],
 ) -> Result<Vec<u32>, MeshError> {
     let mut vert = Vec::with_capacity(faces.len() * 3);
     for (fi, f) in faces.iter().enumerate() {
@@ -162,7 +199,15 @@ fn corner_table(
         if v[0] == v[1] || v[1] == v[2] || v[2] == v[0] {
             return Err(MeshError::DegenerateFace { face: fi });
         }
-        let [p0, p1, p2] = v.map(|i| pos[i as usize]);
+        let at = |k: usize| {
+            let (p, o) = (pos[v[k] as usize], off[3 * fi + k]);
+            [
+                p[0] + o[0] as f64 * period[0],
+                p[1] + o[1] as f64 * period[1],
+                p[2],
+            ]
+        };
+        let [p0, p1, p2] = [at(0), at(1), at(2)];
         let longest = norm2(&sub(&p1, &p0))
             .max(norm2(&sub(&p2, &p1)))
             .max(norm2(&sub(&p0, &p2)));

@@ -9,7 +9,32 @@ impl Mesh {
     /// Position of the tail of half-edge (corner) h: geometry is read per corner.
     #[inline]
     pub fn corner_pos(&self, h: u32) -> [f64; 3] {
-        self.pos[self.vert[h as usize] as usize]
+        let p = self.pos[self.vert[h as usize] as usize];
+        let k = self.off[h as usize];
+        if k == [0, 0] {
+            return p;
+        }
+        [
+            p[0] + k[0] as f64 * self.period[0],
+            p[1] + k[1] as f64 * self.period[1],
+            p[2],
+        ]
+    }
+    /// The offset (in periods) that carries position `p` nearest to `q`: `q − p` rounded to
+    /// whole periods (zero if not periodic).
+    pub fn offset_between(&self, p: &[f64; 3], q: &[f64; 3]) -> [i32; 2] {
+        let r = |i: usize| {
+            if self.period[i] > 0.0 {
+                ((q[i] - p[i]) / self.period[i]).round() as i32
+            } else {
+                0
+            }
+        };
+        [r(0), r(1)]
+    }
+    /// The edge vector of half-edge h, tail to head, in its own face.
+    pub fn edge_vector(&self, h: u32) -> [f64; 3] {
+        sub(&self.corner_pos(super::next(h)), &self.corner_pos(h))
     }
     pub fn face_pos(&self, f: u32) -> [[f64; 3]; 3] {
         let h = 3 * f;
@@ -94,10 +119,7 @@ pub fn mean_edge_length(mesh: &Mesh) -> f64 {
     for h in 0..mesh.n_halfedges() as u32 {
         let t = mesh.twin(h);
         if t == NONE || h < t {
-            sum += norm(&sub(
-                &mesh.pos[mesh.head(h) as usize],
-                &mesh.pos[mesh.vert(h) as usize],
-            ));
+            sum += norm(&mesh.edge_vector(h));
             n += 1;
         }
     }

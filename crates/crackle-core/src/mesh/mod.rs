@@ -169,6 +169,11 @@ pub struct Mesh {
     /// Per vertex: one outgoing half-edge; for boundary vertices the outgoing boundary one,
     /// so that a CCW walk from it visits the whole fan.
     out: Vec<u32>,
+    /// Per half-edge (= corner): the translation, in periods, of its corner from the vertex
+    /// position: the corner lies at `pos[vert] + off · period` (all zero unless periodic).
+    off: Vec<[i32; 2]>,
+    /// The periods in x and y of a periodic (flat torus) domain; `[0, 0]` if not periodic.
+    period: [f64; 2],
 }
 
 impl Mesh {
@@ -181,9 +186,31 @@ impl Mesh {
         self.tag.reserve(3 * faces);
         self.marked.reserve(3 * faces);
         self.joint.reserve(3 * faces);
+        self.off.reserve(3 * faces);
         self.pos.reserve(vertices);
         self.origin.reserve(vertices);
         self.out.reserve(vertices);
+    }
+
+    /// True for a periodic domain (opposite sides of a rectangle identified).
+    pub fn is_periodic(&self) -> bool {
+        self.period != [0.0, 0.0]
+    }
+    /// The periods `[Px, Py]` (`[0, 0]` if not periodic).
+    pub fn period(&self) -> [f64; 2] {
+        self.period
+    }
+    /// Corner h's translation from its vertex, in periods.
+    #[inline]
+    pub fn corner_offset(&self, h: u32) -> [i32; 2] {
+        self.off[h as usize]
+    }
+    /// Scales positions and periods by `s` (simulation units).
+    pub fn scale_by(&mut self, s: f64) {
+        for p in self.pos.iter_mut() {
+            *p = p.map(|x| x * s);
+        }
+        self.period = self.period.map(|x| x * s);
     }
 
     pub fn n_vertices(&self) -> usize {

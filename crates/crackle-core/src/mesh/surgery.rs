@@ -32,9 +32,8 @@ impl Mesh {
         debug_assert!(self.can_split_edge(h, t));
         let a = self.vert(h);
         let b = self.head(h);
-        let pa = self.pos[a as usize];
-        let pb = self.pos[b as usize];
-        let p = lerp(&pa, &pb, t);
+        // In h's face (corner positions: a periodic edge may cross a seam).
+        let p = lerp(&self.corner_pos(h), &self.corner_pos(next(h)), t);
         let origin = self.n_origins;
         self.n_origins += 1;
         let nv = self.new_vertex(p, origin);
@@ -69,6 +68,10 @@ impl Mesh {
         let hp = prev(h);
         let b = self.vert(hn);
         let c = self.vert(hp);
+        // v's translation in this face: where the split point lies here, against pos[v].
+        let q = lerp(&self.corner_pos(h), &self.corner_pos(hn), t);
+        let ov = self.offset_between(&self.pos[v as usize], &q);
+        let (ob, oc) = (self.off[hn as usize], self.off[hp as usize]);
         let f = face_of(h);
         let g = self.n_faces() as u32;
         let g0 = 3 * g;
@@ -78,6 +81,7 @@ impl Mesh {
         self.mate.extend_from_slice(&[NONE, NONE, NONE]);
         self.tag.extend_from_slice(&[CrackTag::NONE; 3]);
         self.marked.extend_from_slice(&[false; 3]);
+        self.off.extend_from_slice(&[ov, ob, oc]);
         let jh = self.joint[h as usize];
         self.joint
             .extend_from_slice(&[jh, self.joint[hn as usize], JointMark::NONE]);
@@ -100,6 +104,7 @@ impl Mesh {
         }
         // hn becomes v→c, interior, twin of g2 = c→v.
         self.vert[hn as usize] = v;
+        self.off[hn as usize] = ov;
         self.mate[hn as usize] = NONE;
         self.tag[hn as usize] = CrackTag::NONE;
         self.marked[hn as usize] = false;

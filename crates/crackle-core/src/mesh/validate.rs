@@ -14,6 +14,12 @@ impl Mesh {
         if self.joint.len() != self.vert.len() {
             return Err("per-half-edge arrays out of step".into());
         }
+        if self.off.len() != self.vert.len() {
+            return Err("per-corner offsets out of step".into());
+        }
+        if !self.is_periodic() && self.off.iter().any(|&k| k != [0, 0]) {
+            return Err("a corner offset on a mesh that is not periodic".into());
+        }
         if self.origin.len() != nv || self.out.len() != nv {
             return Err("per-vertex arrays out of step".into());
         }
@@ -53,6 +59,9 @@ impl Mesh {
                 if m != NONE || self.tag(h).is_some() {
                     return Err(format!("interior half-edge {h} carries crack data"));
                 }
+                if !self.twin_offsets_agree(h, t) {
+                    return Err(format!("twins {h}/{t} disagree on their period offsets"));
+                }
             }
             if m != NONE {
                 if t != NONE {
@@ -74,6 +83,11 @@ impl Mesh {
                 if face_of(m) == face_of(h) {
                     return Err(format!("crack sides {h}/{m} in one face"));
                 }
+                if !self.twin_offsets_agree(h, m) {
+                    return Err(format!(
+                        "crack sides {h}/{m} disagree on their period offsets"
+                    ));
+                }
             } else if self.tag(h).is_some() {
                 return Err(format!("half-edge {h} is tagged but not mated"));
             } else if t == NONE && self.joint(h).is_some() {
@@ -81,6 +95,15 @@ impl Mesh {
             }
         }
         Ok(corners)
+    }
+
+    /// Half-edge h and its opposite g (twin or mate, running the other way) place their edge
+    /// with one translation T between the faces: corner g = corner next(h) + T and corner
+    /// next(g) = corner h + T, i.e. off[g] − off[next h] = off[next g] − off[h].
+    pub(crate) fn twin_offsets_agree(&self, h: u32, g: u32) -> bool {
+        let (a, b) = (self.off[g as usize], self.off[super::next(h) as usize]);
+        let (c, d) = (self.off[super::next(g) as usize], self.off[h as usize]);
+        a[0] - b[0] == c[0] - d[0] && a[1] - b[1] == c[1] - d[1]
     }
 
     /// Every face has three distinct vertices and a positive area.

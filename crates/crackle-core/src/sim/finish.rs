@@ -4,7 +4,7 @@
 use super::Simulation;
 use super::{crack_node, Event};
 use crate::error::Error;
-use crate::math::{cross, max_eigenpair, normalize, sub};
+use crate::math::{cross, max_eigenpair, normalize};
 use crate::mesh::{vertex_normal, CrackTag, NONE};
 use std::time::Instant;
 
@@ -85,8 +85,7 @@ impl Simulation {
             return max_eigenpair(&rho).1;
         }
         let h = self.mesh.out_halfedge(t);
-        let other = self.mesh.pos[self.mesh.head(h) as usize];
-        let c = normalize(&sub(&self.mesh.pos[t as usize], &other));
+        let c = normalize(&self.mesh.edge_vector(h).map(|x| -x));
         let n = vertex_normal(&self.mesh, t);
         normalize(&cross(&n, &c))
     }

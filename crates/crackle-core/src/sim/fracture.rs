@@ -60,34 +60,33 @@ enum Branch {
 
 /// The branches of a crack through node n whose crack plane has (tangent) normal d.
 fn branches(mesh: &Mesh, n: u32, d: &[f64; 3], c: &[f64; 3], s: &CrackSettings) -> Vec<Branch> {
-    let pn = mesh.pos[n as usize];
     let ring: Vec<u32> = mesh.outgoing(n).collect();
+    // Positions relative to the node are read in each face's own corners (a periodic mesh
+    // places a vertex differently across a seam).
+    let rel = |h: u32, corner: u32| sub(&mesh.corner_pos(corner), &mesh.corner_pos(h));
     // Spokes: (ring vertex, edge is boundary).
     let mut spokes: Vec<(u32, bool)> = ring
         .iter()
         .map(|&h| (mesh.head(h), mesh.is_boundary(h)))
         .collect();
+    let mut spoke_dirs: Vec<[f64; 3]> = ring.iter().map(|&h| normalize(&rel(h, next(h)))).collect();
     if mesh.is_boundary(ring[0]) {
         let last = *ring.last().unwrap();
         spokes.push((mesh.vert(prev(last)), true));
+        spoke_dirs.push(normalize(&rel(last, prev(last))));
     }
-    let dir = |v: u32| normalize(&sub(&mesh.pos[v as usize], &pn));
-    let spoke_dirs: Vec<[f64; 3]> = spokes.iter().map(|&(r, _)| dir(r)).collect();
     // Best crossing per side of the node along c.
     let mut best: [Option<(f64, u32, f64, [f64; 3])>; 2] = [None, None];
     for &h in &ring {
         let link = next(h);
-        let x = mesh.vert(link);
-        let y = mesh.head(link);
-        let px = mesh.pos[x as usize];
-        let py = mesh.pos[y as usize];
-        let sx = dot(d, &sub(&px, &pn));
-        let sy = dot(d, &sub(&py, &pn));
+        let (px, py) = (rel(h, link), rel(h, prev(h)));
+        let sx = dot(d, &px);
+        let sy = dot(d, &py);
         if sx == sy || (sx > 0.0 && sy > 0.0) || (sx < 0.0 && sy < 0.0) {
             continue;
         }
         let t = sx / (sx - sy);
-        let w = normalize(&sub(&lerp(&px, &py, t), &pn));
+        let w = normalize(&lerp(&px, &py, t));
         let a = dot(c, &w);
         let side = usize::from(a < 0.0);
         if best[side].map_or(true, |b| a.abs() > b.0) {

@@ -4,8 +4,8 @@
 
 use super::Simulation;
 use crate::math::{cross, normalize, Sym3};
-use crate::mesh::vertex_normal;
-use std::collections::{BTreeMap, HashSet};
+use crate::mesh::{next, vertex_normal};
+use std::collections::{BTreeMap, HashMap, HashSet};
 
 #[derive(Clone, Debug, Default)]
 pub struct SimResult {
@@ -26,6 +26,12 @@ pub struct SimResult {
     /// Per network edge: the joint sets that cracked it, as a bitmask (§7).
     pub edge_sets: Vec<u32>,
     pub tips: Vec<u32>,
+    /// Periodic domain: the periods (input units), and per network edge the translation in
+    /// periods of its second node: edge (i, j) runs from `nodes[i]` to
+    /// `nodes[j] + edge_offsets · period` (nodes lie in the base cell centred on the origin,
+    /// `[−Px/2, Px/2) × [−Py/2, Py/2)`). Empty when not periodic.
+    pub period: Option<[f64; 2]>,
+    pub edge_offsets: Vec<[i32; 2]>,
     pub outline: Vec<Vec<u32>>,
     pub displacement: Vec<[f64; 3]>,
     pub area: f64,
@@ -55,18 +61,46 @@ impl Simulation {
             relax_dt: self.relax_dt(),
             ..Default::default()
         };
+        // A periodic mesh comes out unwrapped: one vertex per (vertex, translation) its
+        // corners use, so every face is whole and every reader sees plain triangles.
+        if m.is_periodic() {
+            self.unwrap_images(&mut r);
+        }
+        let corner = |h: u32| -> u32 {
+            if m.is_periodic() {
+                r.faces[(h / 3) as usize][(h % 3) as usize]
+            } else {
+                m.vert(h)
+            }
+        };
         let no = m.n_origins as usize;
         r.nodes = vec![[0.0; 3]; no];
         let mut nsum = vec![[0.0; 3]; no];
         for v in 0..nv {
             let o = m.origin[v] as usize;
-            r.nodes[o] = r.vertices[v];
+            r.nodes[o] = m.pos[v].map(|x| x * inv);
             let n = vertex_normal(m, v as u32);
             for i in 0..3 {
                 nsum[o][i] += n[i];
             }
         }
         r.normals = nsum.iter().map(normalize).collect();
+        let period = m.period().map(|x| x * inv);
+        if m.is_periodic() {
+            r.period = Some(period);
+            for p in r.nodes.iter_mut() {
+                for i in 0..2 {
+                    p[i] -= period[i] * (p[i] / period[i] + 0.5).floor();
+                }
+            }
+        }
+        // Translation of edge h's head node: nodes[b] + k P = nodes[a] + (h's edge vector).
+        let edge_offset = |h: u32, a: u32, b: u32| -> [i32; 2] {
+            let e = m.edge_vector(h).map(|x| x * inv);
+            let (na, nb) = (r.nodes[a as usize], r.nodes[b as usize]);
+            [0, 1].map(|i| ((na[i] + e[i] - nb[i]) / period[i]).round() as i32)
+        };
+        let mut offsets = Vec::new();
         let mut degree = vec![0u32; no];
         for h in 0..m.n_halfedges() as u32 {
             if !m.is_crack(h) {
@@ -75,10 +109,13 @@ impl Simulation {
             let t = m.tag(h);
             let mask = m.joint(h).with(t).mask;
             r.crack_sides
-                .push([m.vert(h), m.head(h), t.set, t.iteration]);
+                .push([corner(h), corner(next(h)), t.set, t.iteration]);
             r.side_sets.push(mask);
             if h < m.mate(h) {
                 let (a, b) = (m.origin[m.vert(h) as usize], m.origin[m.head(h) as usize]);
+                if m.is_periodic() {
+                    offsets.push(edge_offset(h, a, b));
+                }
                 r.edges.push([a, b, t.set, t.iteration]);
                 r.edge_sets.push(mask);
                 degree[a as usize] += 1;
@@ -89,11 +126,15 @@ impl Simulation {
         for h in m.joint_edges() {
             let (j, t) = (m.joint(h), m.joint(h).tag());
             let (a, b) = (m.origin[m.vert(h) as usize], m.origin[m.head(h) as usize]);
+            if m.is_periodic() {
+                offsets.push(edge_offset(h, a, b));
+            }
             r.edges.push([a, b, t.set, t.iteration]);
             r.edge_sets.push(j.mask);
             degree[a as usize] += 1;
             degree[b as usize] += 1;
         }
+        r.edge_offsets = offsets;
         r.outline = m.outline_loops();
         let on_outline: HashSet<u32> = r.outline.iter().flatten().copied().collect();
         r.tips = (0..no as u32)
@@ -102,7 +143,7 @@ impl Simulation {
         let c = &mut r.counts;
         c.insert("triangles_in", self.triangles_in as u64);
         c.insert("triangles_out", nf as u64);
-        c.insert("vertices_out", nv as u64);
+        c.insert("vertices_out", r.vertices.len() as u64);
         c.insert("crack_edges", r.edges.len() as u64);
         c.insert("crack_events", self.crack_events);
         c.insert("noops", self.noops);
@@ -119,6 +160,39 @@ impl Simulation {
         s.insert("crack", t.crack);
         s.insert("total", t.setup + t.relax + t.separation + t.crack);
         r
+    }
+
+    /// Replaces `r`'s vertices, faces, origins and displacements by the unwrapped images of a
+    /// periodic mesh (one per vertex and translation its corners use); returns per image its
+    /// mesh vertex.
+    fn unwrap_images(&self, r: &mut SimResult) -> Vec<u32> {
+        let m = &self.mesh;
+        let inv = 1.0 / self.scale;
+        let mut id: HashMap<(u32, [i32; 2]), u32> = HashMap::with_capacity(m.n_vertices() * 5 / 4);
+        let mut src = Vec::with_capacity(m.n_vertices() * 5 / 4);
+        let mut vertices = Vec::with_capacity(src.capacity());
+        let mut faces = Vec::with_capacity(m.n_faces());
+        for f in 0..m.n_faces() as u32 {
+            let mut face = [0u32; 3];
+            for k in 0..3 {
+                let h = 3 * f + k;
+                let key = (m.vert(h), m.corner_offset(h));
+                face[k as usize] = *id.entry(key).or_insert_with(|| {
+                    src.push(key.0);
+                    vertices.push(m.corner_pos(h).map(|x| x * inv));
+                    (src.len() - 1) as u32
+                });
+            }
+            faces.push(face);
+        }
+        r.vertices = vertices;
+        r.faces = faces;
+        r.origin = src.iter().map(|&v| m.origin[v as usize]).collect();
+        r.displacement = src
+            .iter()
+            .map(|&v| self.at.disp[v as usize].map(|x| x * inv))
+            .collect();
+        src
     }
 
     /// Current face centroids and unit normals, in input units.
