@@ -92,11 +92,16 @@ class Simulation:
         fixed: Optional[npt.NDArray[np.bool_]] = None,
         threads: int = 0,
         sep_scale: Optional[npt.NDArray[np.float64]] = None,
+        period: Optional[tuple[float, float]] = None,
     ) -> None:
         """Validates the mesh and params (ValueError otherwise), scales the mesh so its mean
         edge is 0.75 (simulation units), initialises the stress field. threads=0: all cores.
         fixed: per-vertex fixed nodes (§4.1); sep_scale: per-vertex separation-tensor scale
-        s_n ≥ 0 (§4.2.4; 1 by default)."""
+        s_n ≥ 0 (§4.2.4; 1 by default). period (Px, Py): a periodic domain (flat torus, base
+        cell centred on the origin) given as an unwrapped soup (every face whole; vertices
+        equal modulo the periods are one node, like duplicates). Its result() is
+        unwrapped (one vertex per vertex and translation), has an empty outline, "period" and
+        "edge_offsets" (per edge, the translation in periods of its second node)."""
     @property
     def iteration(self) -> int: ...
     @property

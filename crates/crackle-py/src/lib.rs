@@ -197,7 +197,8 @@ struct Simulation {
 #[pymethods]
 impl Simulation {
     #[new]
-    #[pyo3(signature = (vertices, faces, params=None, seed=0, fixed=None, threads=0, sep_scale=None))]
+    #[pyo3(signature = (vertices, faces, params=None, seed=0, fixed=None, threads=0, sep_scale=None, period=None))]
+    #[allow(clippy::too_many_arguments)]
     fn new(
         py: Python<'_>,
         vertices: PyReadonlyArray2<'_, f64>,
@@ -207,8 +208,10 @@ impl Simulation {
         fixed: Option<PyReadonlyArray1<'_, bool>>,
         threads: usize,
         sep_scale: Option<PyReadonlyArray1<'_, f64>>,
+        period: Option<(f64, f64)>,
     ) -> PyResult<Self> {
         let (pos, tri) = read_mesh(&vertices, faces)?;
+        let periodic = period.map(|(px, py)| [px, py]);
         let p = read_params(params)?;
         let fixed: Option<Vec<bool>> = fixed.map(|f| f.as_array().to_vec());
         let sep_scale: Option<Vec<f64>> = sep_scale.map(|s| s.as_array().to_vec());
@@ -217,7 +220,7 @@ impl Simulation {
             sep_scale: sep_scale.as_deref(),
         };
         let inner = interruptible(py, || {
-            CoreSim::with_inputs(&pos, &tri, p, seed, inputs, threads)
+            CoreSim::periodic(&pos, &tri, periodic, p, seed, inputs, threads)
         })?
         .map_err(to_py)?;
         Ok(Simulation { inner })
@@ -440,6 +443,18 @@ impl Simulation {
             outline.append(lp.clone().into_pyarray_bound(py))?;
         }
         d.set_item("outline", outline)?;
+        match r.period {
+            Some(p) => {
+                d.set_item("period", (p[0], p[1]))?;
+                let k = if r.edge_offsets.is_empty() {
+                    rows::<2, i32>(py, &[])
+                } else {
+                    rows(py, &r.edge_offsets)
+                };
+                d.set_item("edge_offsets", k)?;
+            }
+            None => d.set_item("period", py.None())?,
+        }
         d.set_item("displacement", rows(py, &r.displacement))?;
         d.set_item("area", r.area)?;
         d.set_item("scale", r.scale)?;

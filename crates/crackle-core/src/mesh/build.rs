@@ -24,6 +24,41 @@ impl Mesh {
         Self::from_periodic_triangles(positions, faces, &[], [0.0, 0.0])
     }
 
+    /// A periodic mesh from an *unwrapped* soup: faces are whole in the plane, and vertices
+    /// that are images of one another (equal modulo the periods) are one vertex. Each vertex
+    /// is wrapped into the base cell centred on the origin, `[−Px/2, Px/2) × [−Py/2, Py/2)`, and
+    /// each face corner keeps its image's translation. The report maps input vertices to mesh
+    /// vertices (images merged, like duplicates).
+    pub fn from_unwrapped_triangles(
+        positions: &[[f64; 3]],
+        faces: &[[i64; 3]],
+        period: [f64; 2],
+    ) -> Result<(Mesh, LoadReport), MeshError> {
+        check_soup(positions, faces)?;
+        const STEPS: f64 = 1e9; // images closer than 1e-9 periods are one point
+        let mut first: HashMap<(i64, i64, u64), usize> = HashMap::with_capacity(positions.len());
+        let mut wrapped = Vec::with_capacity(positions.len());
+        for (i, p) in positions.iter().enumerate() {
+            let k = [0, 1].map(|a| (p[a] / period[a] + 0.5).floor());
+            let w = [p[0] - k[0] * period[0], p[1] - k[1] * period[1], p[2]];
+            let q = |a: usize| ((w[a] / period[a] + 0.5) * STEPS).round().rem_euclid(STEPS) as i64;
+            let z = if p[2] == 0.0 { 0 } else { p[2].to_bits() };
+            let c = *first.entry((q(0), q(1), z)).or_insert(i);
+            wrapped.push(if c == i { w } else { wrapped[c] });
+        }
+        // The corner's translation: its input point against the shared wrapped position.
+        let offsets: Vec<[[i32; 2]; 3]> = faces
+            .iter()
+            .map(|f| {
+                f.map(|i| {
+                    let (p, w) = (positions[i as usize], wrapped[i as usize]);
+                    [0, 1].map(|a| ((p[a] - w[a]) / period[a]).round() as i32)
+                })
+            })
+            .collect();
+        Self::from_periodic_triangles(&wrapped, faces, &offsets, period)
+    }
+
     /// As `from_triangles`, for a periodic domain of periods `period` (x, y): each face corner
     /// lies at its vertex's position plus `offsets[face][corner]` periods, so a face across a
     /// seam stays whole. `offsets` empty means all zero. Twin corners must agree on the

@@ -150,12 +150,14 @@ impl Simulation {
         Self::periodic(positions, faces, None, params, seed, inputs, threads)
     }
 
-    /// As `with_inputs`, on a periodic domain when `periodic` is given: the periods (x, y)
-    /// and per face corner its translation in periods (`Mesh::from_periodic_triangles`).
+    /// As `with_inputs`, on a periodic domain of periods (x, y) when `period` is given: the
+    /// soup is unwrapped (every face whole; images of one point equal modulo the periods
+    /// become one vertex, `Mesh::from_unwrapped_triangles`), and per-vertex inputs are indexed
+    /// like its positions (images merged like duplicates).
     pub fn periodic(
         positions: &[[f64; 3]],
         faces: &[[i64; 3]],
-        periodic: Option<([f64; 2], &[[[i32; 2]; 3]])>,
+        period: Option<[f64; 2]>,
         params: Params,
         seed: u64,
         inputs: Inputs<'_>,
@@ -164,21 +166,14 @@ impl Simulation {
         let t0 = Instant::now();
         params.validate()?;
         check_inputs(positions.len(), &inputs)?;
-        if let Some((period, offsets)) = periodic {
+        if let Some(period) = period {
             if !period.iter().all(|p| p.is_finite() && *p > 0.0) {
                 return Err(Error::Input(format!(
                     "the periods must be positive and finite, got {period:?}"
                 )));
             }
-            if offsets.len() != faces.len() {
-                return Err(Error::Input(format!(
-                    "{} corner offsets for {} faces (one row of three per face)",
-                    offsets.len(),
-                    faces.len()
-                )));
-            }
         }
-        let (mut mesh, order, report, scale) = load_scaled(positions, faces, periodic)?;
+        let (mut mesh, order, report, scale) = load_scaled(positions, faces, period)?;
         let pool = rayon::ThreadPoolBuilder::new()
             .num_threads(threads)
             .build()
@@ -463,18 +458,15 @@ fn check_inputs(n_positions: usize, inputs: &Inputs<'_>) -> Result<(), Error> {
 fn load_scaled(
     positions: &[[f64; 3]],
     faces: &[[i64; 3]],
-    periodic: Option<([f64; 2], &[[[i32; 2]; 3]])>,
+    period: Option<[f64; 2]>,
 ) -> Result<(Mesh, Vec<u32>, LoadReport, f64), Error> {
     // Vertices and faces in Morton order: neighbours sit close in memory, which the
     // gathers of relaxation and separation need (results do not depend on the order
     // beyond it being fixed).
-    let (order, spos, sfaces, forder) = order::spatial_order(positions, faces);
-    let (mut mesh, report) = match periodic {
+    let (order, spos, sfaces) = order::spatial_order(positions, faces);
+    let (mut mesh, report) = match period {
         None => Mesh::from_triangles(&spos, &sfaces)?,
-        Some((period, offsets)) => {
-            let soff: Vec<[[i32; 2]; 3]> = forder.iter().map(|&f| offsets[f]).collect();
-            Mesh::from_periodic_triangles(&spos, &sfaces, &soff, period)?
-        }
+        Some(period) => Mesh::from_unwrapped_triangles(&spos, &sfaces, period)?,
     };
     let mean_edge = mean_edge_length(&mesh);
     let scale = SIM_MEAN_EDGE / mean_edge;

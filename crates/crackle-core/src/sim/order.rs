@@ -16,25 +16,19 @@ fn morton(p: &[f64; 3], lo: &[f64; 3], inv: &[f64; 3]) -> u64 {
 }
 
 /// Vertices and faces sorted along a Morton curve. Returns, per input vertex, its index in
-/// the sorted soup, the sorted soup (faces refer to sorted vertices) and, per sorted face,
-/// its input index. Inputs that are not finite or out of range are passed through for
-/// `Mesh::from_triangles` to refuse.
+/// the sorted soup, and the sorted soup (faces refer to sorted vertices). Inputs that are
+/// not finite or out of range are passed through for `Mesh::from_triangles` to refuse.
 pub(super) fn spatial_order(
     positions: &[[f64; 3]],
     faces: &[[i64; 3]],
-) -> (Vec<u32>, Vec<[f64; 3]>, Vec<[i64; 3]>, Vec<usize>) {
+) -> (Vec<u32>, Vec<[f64; 3]>, Vec<[i64; 3]>) {
     let n = positions.len();
     let ok = positions.iter().all(|p| p.iter().all(|x| x.is_finite()))
         && faces
             .iter()
             .all(|f| f.iter().all(|&i| i >= 0 && (i as usize) < n));
     if !ok {
-        return (
-            (0..n as u32).collect(),
-            positions.to_vec(),
-            faces.to_vec(),
-            (0..faces.len()).collect(),
-        );
+        return ((0..n as u32).collect(), positions.to_vec(), faces.to_vec());
     }
     let mut lo = [f64::INFINITY; 3];
     let mut hi = [f64::NEG_INFINITY; 3];
@@ -76,6 +70,5 @@ pub(super) fn spatial_order(
         .iter()
         .map(|&(_, fi)| faces[fi].map(|i| order[i as usize] as i64))
         .collect();
-    let forder = fs.iter().map(|&(_, fi)| fi).collect();
-    (order, spos, sfaces, forder)
+    (order, spos, sfaces)
 }
