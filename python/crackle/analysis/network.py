@@ -592,9 +592,57 @@ def _cell_stats(net: _Net, paths, junction, on_outline, seg_of, t_of, L, tol, co
     return cells, geom_cells, domain_area
 
 
+def _unroll(cracks: dict) -> dict:
+    """A periodic network (``"period"``, ``"edge_offsets"``: ``builtin:tile``) as the plane network
+    of its 3 × 3 repeat, the repeat's rectangle as the outline (edges leaving it end on it), so
+    that every statistic sees each crack with its true length and every junction with all its
+    branches; totals are divided by 9 afterwards."""
+    px, py = (float(x) for x in cracks["period"])
+    nodes = np.asarray(cracks["nodes"], dtype=np.float64).reshape(-1, 3)
+    edges = np.asarray(cracks["edges"], dtype=np.int64).reshape(-1, 4)
+    k = np.asarray(cracks.get("edge_offsets") or np.zeros((len(edges), 2)), dtype=np.int64).reshape(-1, 2)
+    n = len(nodes)
+    per = np.array([px, py, 0.0])
+    shifts = [(sx, sy) for sx in (-1, 0, 1) for sy in (-1, 0, 1)]
+    pos = [nodes + np.array([sx, sy, 0.0]) * per for sx, sy in shifts]
+    index = {s: i for i, s in enumerate(shifts)}
+    out_edges, extra = [], []
+    lo, hi = np.array([-1.5 * px, -1.5 * py]), np.array([1.5 * px, 1.5 * py])
+    for (i, j, st, it), (kx, ky) in zip(edges.tolist(), k.tolist()):
+        for sx, sy in shifts:
+            a = index[(sx, sy)] * n + i
+            t = (sx + kx, sy + ky)
+            if t in index:
+                out_edges.append([a, index[t] * n + j, st, it])
+                continue
+            # leaves the repeat: end it on the rectangle
+            pa = pos[index[(sx, sy)]][i]
+            pb = nodes[j] + np.array([t[0], t[1], 0.0]) * per
+            d = pb[:2] - pa[:2]
+            with np.errstate(divide="ignore", invalid="ignore"):
+                f = np.where(d > 0, (hi - pa[:2]) / d, np.where(d < 0, (lo - pa[:2]) / d, np.inf))
+            u = float(np.clip(np.min(f), 0.0, 1.0))
+            extra.append(pa + u * (pb - pa))
+            out_edges.append([a, 9 * n + len(extra) - 1, st, it])
+    allpos = np.vstack(pos + ([np.asarray(extra)] if extra else []))
+    box = [[-1.5 * px, -1.5 * py, 0.0], [1.5 * px, -1.5 * py, 0.0], [1.5 * px, 1.5 * py, 0.0], [-1.5 * px, 1.5 * py, 0.0]]
+    area = cracks.get("area")
+    return {"nodes": allpos.tolist(), "edges": out_edges, "outline": [box],
+            "area": 9.0 * float(area) if area else 9.0 * px * py, "tips": list(cracks.get("tips") or []) * 9}
+
+
 def _analyze_network(cracks: dict, axis=None, center=None, dir_len=None, t_angle=T_ANGLE_DEG,
                      corner_turn=CORNER_TURN_DEG, border_tol=None, units="input"):
-    """(stats, geometry for plotting) of a network; see the module docstring for the definitions."""
+    """(stats, geometry for plotting) of a network; see the module docstring for the definitions.
+    A periodic network is measured on its 3 × 3 repeat (:func:`_unroll`)."""
+    if cracks.get("period") is not None and not cracks.get("_unrolled"):
+        stats, geom = _analyze_network({**_unroll(cracks), "_unrolled": True}, axis, center, dir_len, t_angle,
+                                       corner_turn, border_tol, units)
+        stats["crack_length"] = stats["crack_length"] / 9.0 if stats["crack_length"] else stats["crack_length"]
+        stats["area"] = stats["area"] / 9.0 if stats["area"] else stats["area"]
+        stats["network"]["periodic"] = [float(x) for x in cracks["period"]]
+        stats["params"]["periodic"] = "measured on the 3 x 3 repeat; totals divided by 9"
+        return stats, geom
     net = _Net(cracks)
     axis = parse_vector(axis, "axis")
     center = parse_vector(center, "center")

@@ -142,11 +142,16 @@ class Simulation:
         self.config = _params.simulation_params(params)
         self.seed = int(seed)
         self.mesh = as_mesh(mesh)
+        periodic = getattr(self.mesh, "period", None) is not None
+        if periodic:  # builtin:tile: flat, no outline (crackle.sim.periodic)
+            from crackle.sim import periodic as _periodic
+
+            self.config = _periodic.check(self.config)
         core = _params.core()
         if not self.mesh.source.startswith("builtin:"):  # the core's checks before any sizing
             core.check_mesh(self.mesh.vertices, self.mesh.faces)
         # the pattern's size and the mesh it is simulated on (crackle.sim.scale, docs/scale.md)
-        self.sizing = _scale.sizing(self.mesh, self.config, preview=preview)
+        self.sizing = _scale.sizing(self.mesh, self.config, preview=preview or periodic)  # a tile is never carried
         self.sim_mesh = _scale.simulation_mesh(self.mesh, self.sizing)
         run_config = _scale.scaled_config(self.config, self.sizing)
         t_mesh = time.perf_counter()
@@ -167,7 +172,8 @@ class Simulation:
         driver = None if plan.empty else _driver.Driver(plan, self.sim_mesh, run_config)
         sep_scale = None if driver is None else driver.initial_sep_scale()
         self._sim = core.Simulation(vertices, faces, _params.as_core_params(run_config),
-                                    seed=self.seed, fixed=fixed, threads=threads, sep_scale=sep_scale)
+                                    seed=self.seed, fixed=fixed, threads=threads, sep_scale=sep_scale,
+                                    **({"period": tuple(self.sim_mesh.period)} if periodic else {}))
         #: what steps: the core itself, or the core plus the heuristics between iterations
         self._stepper = self._sim
         if driver is not None:

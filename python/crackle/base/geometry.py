@@ -173,3 +173,20 @@ def side_orientation(f: np.ndarray, sides: np.ndarray, nv: int) -> np.ndarray:
     s = sides[:, :2]
     fwd = hkey[np.minimum(np.searchsorted(hkey, s[:, 0] * nv + s[:, 1]), len(hkey) - 1)] == s[:, 0] * nv + s[:, 1]
     return np.where(fwd[:, None], s, s[:, ::-1])
+
+
+def network_segments(result) -> np.ndarray:
+    """(k, 2, 3) end points of a crack network's edges (``nodes``, ``edges``), each with its true
+    length: on a periodic result (``period``, ``edge_offsets``; ``builtin:tile``) an edge's second
+    end is its node translated by the edge's offset, so it may lie one edge outside the cell."""
+    nodes = np.asarray(result["nodes"], dtype=np.float64).reshape(-1, 3)
+    e = np.asarray(result["edges"], dtype=np.int64).reshape(-1, 4)
+    if not len(e):
+        return np.zeros((0, 2, 3))
+    a, b = nodes[e[:, 0]], nodes[e[:, 1]].copy()
+    period = result.get("period") if hasattr(result, "get") else None
+    if period is not None:
+        k = np.asarray(result.get("edge_offsets", []), dtype=np.float64).reshape(-1, 2)
+        if len(k) == len(e):
+            b[:, :2] += k * np.asarray(period, dtype=np.float64)[None, :2]
+    return np.stack([a, b], axis=1)

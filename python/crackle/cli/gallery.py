@@ -181,9 +181,9 @@ def _ramp(n: np.ndarray) -> np.ndarray:
 
 def segments_of(result: Mapping[str, Any]) -> np.ndarray:
     """(k, 2, 3) crack segments of a result (input units)."""
-    nodes = np.asarray(result["nodes"], dtype=np.float64).reshape(-1, 3)
-    e = np.asarray(result["edges"], dtype=np.int64).reshape(-1, 4)
-    return np.stack([nodes[e[:, 0]], nodes[e[:, 1]]], axis=1) if len(e) else np.zeros((0, 2, 3))
+    from crackle.base.geometry import network_segments
+
+    return network_segments(result)
 
 
 def tile(result: Mapping[str, Any], mesh_source: str = "", size: int = 480, preset: str = "",

@@ -270,8 +270,13 @@ def textures(
     size: Annotated[int, typer.Option("--size", help="Texture size in pixels (square).")] = 1024,
     bits: Annotated[int, typer.Option("--bits", help="8 or 16 bits per channel.")] = 8,
     out: Annotated[Optional[Path], typer.Option("--out", "-o", help="Folder for the maps (default: FOLDER).")] = None,
+    normal_convention: Annotated[str, typer.Option("--normal-convention",
+                                                   help="gl (+v green: Blender, Unity, glTF) or dx (-v green: Unreal).")] = "gl",
+    material: Annotated[bool, typer.Option("--material", help="Also write material.json, material.gltf and the "
+                                                              "base colour and roughness maps.")] = False,
 ):
-    """Bake crack mask, height and normal maps (PNG) through the mesh's UVs, or top-down for planar meshes."""
+    """Bake crack mask, height and normal maps (PNG) through the mesh's UVs, or top-down for planar meshes;
+    a builtin:tile result gets a seamless set (plus crack_distance, crack_cells and tile.png)."""
     from crackle.outputs import textures as _textures
     from crackle.outputs.folder import add_to_manifest
 
@@ -280,7 +285,10 @@ def textures(
     if bits not in (8, 16):
         raise InputError(f"--bits must be 8 or 16, got {bits}")
     _result_folder(folder)
-    paths = _textures.bake(folder, size=size, bits=bits, out_dir=out)
+    if normal_convention not in ("gl", "dx"):
+        raise InputError(f"--normal-convention must be gl or dx, got {normal_convention!r}")
+    paths = _textures.bake(folder, size=size, bits=bits, out_dir=out, normal_convention=normal_convention,
+                           material=material)
     add_to_manifest(out if out is not None else folder, paths.values())
     typer.echo(f"{size}x{size}, {bits}-bit: " + " ".join(str(p) for p in paths.values()))
 

@@ -96,6 +96,9 @@ class Mesh:
     corner_uv: np.ndarray | None = None
     #: what loading changed (repairs, remeshing), one line each, for the user to read
     notes: tuple[str, ...] = ()
+    #: a periodic domain (``builtin:tile``): the periods (Px, Py); the mesh is unwrapped (every
+    #: face whole) and vertices equal modulo the periods are images of one point
+    period: tuple[float, float] | None = None
 
     def __post_init__(self) -> None:
         self.vertices = np.ascontiguousarray(self.vertices, dtype=np.float64)
@@ -1585,7 +1588,7 @@ def from_spec(spec: str) -> Mesh:
             )
         if not eq or not value.strip():
             raise MeshError(f"option {key!r} of builtin:{name} needs a value ({key}=...)")
-        kwargs[key] = _parse_number(value.strip(), key, name, valid[key])
+        kwargs[key] = value.strip() if isinstance(valid[key], str) else _parse_number(value.strip(), key, name, valid[key])
     return fn(**kwargs)
 
 

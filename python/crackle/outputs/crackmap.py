@@ -60,8 +60,16 @@ def draw(result: Mapping[str, Any], size: int = SIZE):
             pts = [tuple(q) for q in px[np.r_[ids, ids[:1]]].tolist()]
             d.line(pts, fill=150, width=outline_w)
     crack_w = max(1, int(round(1.5 * SUPERSAMPLE)))
-    for i, j in edges[:, :2].tolist():
-        d.line([tuple(px[i]), tuple(px[j])], fill=0, width=crack_w)
+    if result.get("period") is not None and len(edges):  # a tile: each edge at its true length
+        from crackle.base.geometry import network_segments
+
+        seg = network_segments(result)
+        step = px[edges[:, 1]] + (seg[:, 1, :2] - nodes[edges[:, 1], :2]) * np.array([k, -k])
+        for i, q in zip(edges[:, 0].tolist(), step.tolist()):
+            d.line([tuple(px[i]), tuple(q)], fill=0, width=crack_w)
+    else:
+        for i, j in edges[:, :2].tolist():
+            d.line([tuple(px[i]), tuple(px[j])], fill=0, width=crack_w)
     small = img.resize((max(1, w // SUPERSAMPLE), max(1, h // SUPERSAMPLE)), Image.LANCZOS)
     return small.convert("RGB")
 

@@ -41,7 +41,19 @@ def cracks_dict(result: Mapping[str, Any]) -> dict[str, Any]:
         "outline": [_round(nodes[np.asarray(loop, dtype=np.int64)]) for loop in result["outline"]],
         "area": _round(float(result["area"])),
         "scale": _round(float(result["scale"])),
+        **_periodic(result),
     }
+
+
+def _periodic(result: Mapping[str, Any]) -> dict[str, Any]:
+    """A periodic result's (``builtin:tile``) extra keys: ``period`` [Px, Py] and, per edge, the
+    translation in periods of its second node (``edge_offsets``): edge [i, j, ...] runs from
+    nodes[i] to nodes[j] + edge_offsets · period, so every edge has its true length."""
+    period = result.get("period")
+    if period is None:
+        return {}
+    k = np.asarray(result.get("edge_offsets", []), dtype=np.int64).reshape(-1, 2)
+    return {"period": _round(np.asarray(period, dtype=np.float64)), "edge_offsets": k.tolist()}
 
 
 def _json(obj: Any) -> str:

@@ -210,15 +210,26 @@ def bake_arrays(vertices: np.ndarray, faces: np.ndarray, origin: np.ndarray, sid
     return {"mask": mask, "height": height, "normal": 0.5 * (nrm + 1.0), "texel": texel}
 
 
-def bake(folder: str | os.PathLike, size: int = 1024, bits: int = 8, out_dir: str | os.PathLike | None = None) -> dict[str, Path]:
-    """Bakes the maps of an output folder (module doc); returns {file name: path}."""
+def bake(folder: str | os.PathLike, size: int = 1024, bits: int = 8, out_dir: str | os.PathLike | None = None,
+         normal_convention: str = "gl", material: bool = False) -> dict[str, Path]:
+    """Bakes the maps of an output folder (module doc); returns {file name: path}. A tile's
+    folder (``builtin:tile``: cracks.json has a period) gets the seamless set of
+    :mod:`crackle.outputs.seamless`. ``normal_convention``: gl (+v green) or dx (−v green);
+    ``material``: also the material files (:mod:`crackle.outputs.material`)."""
     import tomllib
 
     folder = Path(folder)
     if bits not in (8, 16):
         raise CrackleError(f"--bits must be 8 or 16, got {bits}")
+    if normal_convention not in ("gl", "dx"):
+        raise CrackleError(f"--normal-convention must be gl or dx, got {normal_convention!r}")
     if not (folder / "cracked.ply").is_file():
         raise CrackleError(f"{folder} is not a crackle output folder (no cracked.ply)")
+    period = None
+    if (folder / "cracks.json").is_file():
+        period = json.loads((folder / "cracks.json").read_text()).get("period")
+    if period is not None:
+        return _bake_tile(folder, period, size, bits, out_dir, normal_convention, material)
     config = tomllib.loads((folder / "params.toml").read_text()) if (folder / "params.toml").is_file() else {}
     ply = read_ply(folder / "cracked.ply")
     vx = ply["vertex"]
@@ -253,10 +264,71 @@ def bake(folder: str | os.PathLike, size: int = 1024, bits: int = 8, out_dir: st
         "crack_height.png": atomic_write(out / "crack_height.png", png_bytes(maps["height"], bits)),
         "crack_normal.png": atomic_write(out / "crack_normal.png", png_bytes(maps["normal"], bits)),
     }
+    if normal_convention == "dx":
+        paths["crack_normal.png"] = atomic_write(out / "crack_normal.png", png_bytes(
+            maps["normal"] * np.array([1.0, -1.0, 1.0]) + np.array([0.0, 1.0, 0.0]), bits))
     meta = {"size": int(size), "bits": int(bits), "uv": uv_source, "texel": maps["texel"], "depth": depth,
-            "normal_convention": "OpenGL (+v green), tangent space = (u, v, surface normal)",
+            "normal_convention": _CONVENTIONS[normal_convention],
             "height": "1 = surface, 0 = crack_depth below it"}
     paths["textures.json"] = atomic_write(out / "textures.json", json.dumps(meta, indent=2) + "\n")
+    if material:
+        from crackle.outputs import material as _material
+
+        paths.update(_material.write(out, maps["mask"], bits))
+    return paths
+
+
+_CONVENTIONS = {"gl": "OpenGL (+v green), tangent space = (u, v, surface normal)",
+                "dx": "DirectX (-v green), tangent space = (u, v, surface normal)"}
+
+
+def _bake_tile(folder: Path, period, size: int, bits: int, out_dir, normal_convention: str,
+               material: bool) -> dict[str, Path]:
+    """The seamless set of a tile's folder (crackle.outputs.seamless)."""
+    import tomllib
+
+    from crackle.outputs import seamless
+
+    config = tomllib.loads((folder / "params.toml").read_text()) if (folder / "params.toml").is_file() else {}
+    ply = read_ply(folder / "cracked.ply")
+    vx = ply["vertex"]
+    v = np.c_[vx["x"], vx["y"], vx["z"]].astype(np.float64)
+    e = ply["crack_edge"]
+    sides = np.c_[e["vertex1"], e["vertex2"], e["set"], e["iteration"]].astype(np.int64)
+    origin = np.asarray(vx["origin"], dtype=np.int64)
+    if (folder / "widened.ply").is_file():
+        w = read_ply(folder / "widened.ply")["vertex"]
+        top = np.c_[w["x"], w["y"], w["z"]][: len(v)].astype(np.float64)
+    else:
+        top = v
+    f = np.asarray(ply["face"]["vertex_indices"], dtype=np.int64)
+    scale = float(config.get("scale", 0.0) or 0.0)
+    me = post.mean_edge({"vertices": v, "faces": f, "scale": scale})
+    depth = float(config.get("params", {}).get("crack_depth", 0.5)) * me
+    seed = int(config.get("seed", 0) or 0)
+    maps = seamless.bake_periodic(v, origin, sides, top, tuple(period), depth, size, normal_convention, seed=seed)
+    out = Path(out_dir) if out_dir is not None else folder
+    out.mkdir(parents=True, exist_ok=True)
+    paths = {}
+    for name in ("mask", "height", "normal", "distance", "cells"):
+        paths[f"crack_{name}.png"] = atomic_write(out / f"crack_{name}.png", png_bytes(maps[name], bits))
+    paths["tile.png"] = atomic_write(out / "tile.png", png_bytes(maps["tile"], 8))
+    H, W = maps["shape"]
+    meta = {"size": int(size), "width": int(W), "height_px": int(H), "bits": int(bits),
+            "uv": "periodic: u along x, v along y over one period", "period": [float(x) for x in period],
+            "seamless": True, "texel": maps["texel"], "depth": depth,
+            "normal_convention": _CONVENTIONS[normal_convention],
+            "height": "1 = surface, 0 = crack_depth below it",
+            "distance_range": maps["distance_range"],
+            "distance": "distance to the nearest crack edge / distance_range (input units), 1 beyond",
+            "cells": f"{maps.get('plates', 0)} plates, one random colour each",
+            "seams": {name: seamless.seam_figures(maps[name]) for name in ("mask", "height", "normal", "distance",
+                                                                         "cells")}}
+    paths["textures.json"] = atomic_write(out / "textures.json", json.dumps(meta, indent=2) + "\n")
+    if material:
+        from crackle.outputs import material as _material
+
+        paths.update(_material.write(out, maps["mask"], bits))
     return paths
 
 

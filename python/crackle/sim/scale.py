@@ -29,7 +29,7 @@ from typing import Any, Mapping
 import numpy as np
 
 from crackle.base.errors import ParamError
-from crackle.base.geometry import face_areas
+from crackle.base.geometry import face_areas, network_segments
 from crackle.mesh import meshes
 from crackle.mesh.repair import remesh
 
@@ -164,7 +164,6 @@ def scaled_config(config: Mapping[str, Any], sz: Sizing) -> dict[str, Any]:
 
 def achieved_spacing(result: Mapping[str, Any]) -> float:
     """The finished pattern's mean crack spacing, 2 · area / total crack length (0: no cracks)."""
-    nodes = np.asarray(result["nodes"], dtype=np.float64).reshape(-1, 3)
-    edges = np.asarray(result["edges"], dtype=np.int64).reshape(-1, 4)
-    length = float(np.linalg.norm(nodes[edges[:, 0]] - nodes[edges[:, 1]], axis=1).sum())
+    seg = network_segments(result)  # true lengths on a periodic result too
+    length = float(np.linalg.norm(seg[:, 1] - seg[:, 0], axis=1).sum())
     return 2.0 * float(result["area"]) / length if length > 0 else 0.0

@@ -1,0 +1,159 @@
+"""``builtin:tile``: a flat periodic domain (a flat torus) for seamless, tileable textures.
+
+A rectangle of area 4 (``aspect=1:1``: the square [-1, 1)², like ``builtin:plane``) whose opposite
+edges are identified: there is no outline, and a crack that leaves on the right enters on the
+left. The mesh is a periodic Delaunay triangulation of points spread by periodic Lloyd-like
+(ODT) relaxation, so it is as isotropic as the other built-ins and has no seam of its own.
+
+The :class:`~crackle.mesh.meshes.Mesh` it returns is *unwrapped*: every face is whole in the
+plane (a face across a seam uses a vertex's image one period away), and ``mesh.period`` says
+which vertices are images of one another (equal modulo ``(Px, Py)``). Everything that reads
+positions (areas, edge lengths, heuristics) sees true geometry; the core merges the images into
+one node and keeps each corner's translation (``_core.Simulation(..., period=...)``).
+
+A periodic triangulation of V points has exactly 2V triangles (Euler characteristic 0), so the
+count is exact for even requests and one less for odd ones.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from crackle.base.errors import MeshError
+from crackle.mesh import meshes
+
+#: the most elongated rectangle accepted (a longer strip holds too few cells across)
+MAX_ASPECT = 16.0
+#: the largest triangle count accepted (the simulation's own limit is far below it)
+MAX_TRIANGLES = 4_000_000
+#: relaxation rounds (periodic ODT steps) of the random start
+_ROUNDS = 10
+
+
+def parse_aspect(text: str | float) -> tuple[float, float]:
+    """``"W:H"`` (or a number W/H) as positive (W, H); a one-line MeshError otherwise."""
+    raw = str(text).strip()
+    parts = raw.split(":") if ":" in raw else [raw, "1"]
+    try:
+        w, h = (float(p) for p in parts)
+    except ValueError:
+        raise MeshError(f"builtin:tile: aspect must be W:H with positive numbers (e.g. aspect=2:1), got {raw!r}") from None
+    if not (math.isfinite(w) and math.isfinite(h)) or w <= 0 or h <= 0:
+        raise MeshError(f"builtin:tile: aspect must be W:H with both sides positive (e.g. aspect=2:1), got {raw!r}")
+    if max(w / h, h / w) > MAX_ASPECT:
+        raise MeshError(f"builtin:tile: aspect {raw} is more elongated than {MAX_ASPECT:g}:1; use a squarer tile "
+                        f"and repeat it")
+    return w, h
+
+
+def periods(aspect: str | float = "1:1") -> tuple[float, float]:
+    """(Px, Py) of a tile of area 4 with this aspect."""
+    w, h = parse_aspect(aspect)
+    return 2.0 * math.sqrt(w / h), 2.0 * math.sqrt(h / w)
+
+
+def _periodic_triangles(P: np.ndarray, px: float, py: float, band: float):
+    """Periodic Delaunay of points in the base cell [-px/2, px/2) × [-py/2, py/2): per kept
+    triangle its point ids and per corner the shift (in periods) of the copy it came from."""
+    n = len(P)
+    tiles, ids, shifts = [P], [np.arange(n)], [np.zeros((n, 2), np.int64)]
+    for sx in (-1, 0, 1):
+        for sy in (-1, 0, 1):
+            if sx == 0 and sy == 0:
+                continue
+            Q = P + np.array([sx * px, sy * py])
+            ok = (np.abs(Q[:, 0]) < 0.5 * px + band) & (np.abs(Q[:, 1]) < 0.5 * py + band)
+            tiles.append(Q[ok])
+            ids.append(np.nonzero(ok)[0])
+            shifts.append(np.tile([sx, sy], (int(ok.sum()), 1)))
+    Q = np.concatenate(tiles)
+    ids = np.concatenate(ids)
+    shifts = np.concatenate(shifts)
+    T = meshes._delaunay_ccw(Q)
+    cen = Q[T].mean(axis=1)
+    keep = (cen[:, 0] >= -0.5 * px) & (cen[:, 0] < 0.5 * px) & (cen[:, 1] >= -0.5 * py) & (cen[:, 1] < 0.5 * py)
+    T = T[keep]
+    return ids[T], shifts[T], Q[T]
+
+
+def _odt(P: np.ndarray, px: float, py: float, band: float) -> np.ndarray:
+    """One periodic ODT step: each point to the area-weighted mean of its triangles'
+    circumcentres (in its own image), wrapped back into the base cell."""
+    I, S, X = _periodic_triangles(P, px, py, band)
+    a, b, c = X[:, 0], X[:, 1], X[:, 2]
+    d = 2.0 * ((b[:, 0] - a[:, 0]) * (c[:, 1] - a[:, 1]) - (b[:, 1] - a[:, 1]) * (c[:, 0] - a[:, 0]))
+    bb, cc = b - a, c - a
+    b2, c2 = (bb**2).sum(1), (cc**2).sum(1)
+    ux = (cc[:, 1] * b2 - bb[:, 1] * c2) / d
+    uy = (bb[:, 0] * c2 - cc[:, 0] * b2) / d
+    centre = a + np.c_[ux, uy]
+    area = 0.5 * np.abs(d) / 2.0
+    acc = np.zeros_like(P)
+    w = np.zeros(len(P))
+    per = np.array([px, py])
+    for k in range(3):  # the circumcentre seen from the corner's own image
+        local = centre - S[:, k] * per
+        np.add.at(acc, I[:, k], local * area[:, None])
+        np.add.at(w, I[:, k], area)
+    Pn = acc / np.maximum(w, 1e-300)[:, None]
+    return (Pn + 0.5 * per) % per - 0.5 * per
+
+
+def build(triangles: int, aspect: str, seed: int) -> tuple[np.ndarray, np.ndarray, tuple[float, float]]:
+    """Unwrapped vertices, faces and periods of the tile (module doc)."""
+    px, py = periods(aspect)
+    n = max(3, int(triangles) // 2)
+    rng = np.random.default_rng(seed)
+    P = rng.uniform([-0.5 * px, -0.5 * py], [0.5 * px, 0.5 * py], size=(n, 2))
+    h = math.sqrt(4.0 * px * py / (math.sqrt(3.0) * 2 * n))
+    band = 4.0 * h
+    for _ in range(_ROUNDS):
+        P = _odt(P, px, py, band)
+    I, S, _ = _periodic_triangles(P, px, py, band)
+    # unwrapped: one vertex per (point, shift) the kept triangles use
+    key = I * 9 + (S[..., 0] + 1) * 3 + (S[..., 1] + 1)
+    uniq, inv = np.unique(key.ravel(), return_inverse=True)
+    pid, code = uniq // 9, uniq % 9
+    shift = np.c_[code // 3 - 1, code % 3 - 1]
+    V2 = P[pid] + shift * np.array([px, py])
+    V = np.c_[V2, np.zeros(len(V2))]
+    F = inv.reshape(-1, 3).astype(np.int64)
+    return V, F, (px, py)
+
+
+def tile(triangles: int = 19602, aspect: str = "1:1", seed: int = 0) -> meshes.Mesh:
+    """A periodic rectangle of area 4 (module doc): ``aspect=W:H`` sets its shape (1:1 is the
+    square [-1, 1)² of ``builtin:plane``); opposite edges are identified, so there is no outline.
+    ``mesh.period`` holds (Px, Py)."""
+    triangles = meshes._check_count("tile", triangles)
+    if triangles > MAX_TRIANGLES:
+        raise MeshError(f"builtin:tile: triangles must be at most {MAX_TRIANGLES:,}, got {triangles:,}; "
+                        f"use a coarser tile (the texture size, not the mesh, sets the map resolution)")
+    w, h = parse_aspect(aspect)
+    aspect_text = f"{w:g}:{h:g}"
+    seed = int(seed)
+    spec = f"builtin:tile?triangles={triangles}" + ("" if w == h else f"&aspect={aspect_text}") + \
+        ("" if seed == 0 else f"&seed={seed}")
+    cached = meshes._cache_load(spec)
+    if cached is None:
+        V, F, _ = build(triangles, aspect_text, seed)
+        cached = meshes.Mesh(V, F, spec)
+        meshes._cache_store(cached)
+    mesh = meshes.Mesh(cached.vertices, cached.faces, spec, period=periods(aspect_text))
+    _check(mesh, triangles)
+    return mesh
+
+
+def _check(mesh: meshes.Mesh, requested: int) -> None:
+    """Refuse a tile that is not what it claims: every face counter-clockwise and whole, the
+    faces covering the cell's area exactly, the count as requested."""
+    V, F = mesh.vertices, mesh.faces
+    a, b, c = V[F[:, 0]], V[F[:, 1]], V[F[:, 2]]
+    area2 = (b[:, 0] - a[:, 0]) * (c[:, 1] - a[:, 1]) - (b[:, 1] - a[:, 1]) * (c[:, 0] - a[:, 0])
+    px, py = mesh.period
+    if (area2 <= 0).any() or abs(0.5 * area2.sum() - px * py) > 1e-6 * px * py:
+        raise RuntimeError("builtin:tile: the periodic triangulation does not cover the cell once")
+    if abs(len(F) - requested) > 1:
+        raise RuntimeError(f"builtin:tile: {len(F)} triangles for {requested} requested")
