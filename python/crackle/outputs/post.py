@@ -321,6 +321,11 @@ def widen(result: Mapping[str, Any], params: Mapping[str, Any] | None = None,
     # one bottom vertex per crack node with two or more copies; tips taper to their own copy
     cverts = np.flatnonzero(mask)
     corig = origin[cverts]
+    period = result.get("period") if hasattr(result, "get") else None
+    if period is not None:  # a tile: the images of a node across a seam each get their own bottom
+        per = np.r_[np.asarray(period, dtype=np.float64)[:2], 1.0]
+        k = np.round((v[cverts] - nodes[corig]) / per)[:, :2].astype(np.int64)
+        corig = corig * 9 + (k[:, 0] + 1) * 3 + (k[:, 1] + 1)
     uorig, first, copies = np.unique(corig, return_index=True, return_counts=True)
     bottom = np.arange(nv)  # identity: a tip's bottom is itself
     deep = copies >= 2
@@ -330,7 +335,13 @@ def widen(result: Mapping[str, Any], params: Mapping[str, Any] | None = None,
     sel = deep[where]
     bottom[cverts[sel]] = bid[where[sel]]
     bot_orig = uorig[deep]
-    bot_pos = nodes[bot_orig] - depth * normals[bot_orig]
+    if period is not None:
+        code = bot_orig % 9
+        bot_orig = bot_orig // 9
+        shift = np.c_[code // 3 - 1, code % 3 - 1, np.zeros(len(code))] * per
+        bot_pos = nodes[bot_orig] + shift - depth * normals[bot_orig]
+    else:
+        bot_pos = nodes[bot_orig] - depth * normals[bot_orig]
     walls = _walls(f, sides, nv, bottom)
     out = {
         "vertices": np.concatenate([top, bot_pos]),

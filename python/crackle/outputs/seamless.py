@@ -100,14 +100,18 @@ def bake_periodic(vertices: np.ndarray, origin: np.ndarray, sides: np.ndarray, t
                 "distance": np.ones((H, W)), "cells": np.tile([0.5, 0.5, 0.5], (H, W, 1))}
         flat["tile"] = np.tile(flat["mask"][::2, ::2], (2, 2))
         return {**flat, "texel": texel, "distance_range": drange, "shape": (H, W)}
-    # the crack width at each node: the widest spread of its copies' widened positions
+    # the crack width at each node: the widest spread of its copies' widened positions, each
+    # copy brought to its node's first image (images across a seam are a period apart)
     cv = np.unique(sides[:, :2])
     o = origin[cv]
     order = np.argsort(o, kind="stable")
     cv, o = cv[order], o[order]
     uo, start = np.unique(o, return_index=True)
-    gap = np.linalg.norm(np.maximum.reduceat(top[cv], start, axis=0) - np.minimum.reduceat(top[cv], start, axis=0),
-                         axis=1)
+    ref = v[cv[np.repeat(start, np.diff(np.r_[start, len(cv)]))]]
+    per = np.array([px, py, 0.0])
+    shift = np.round((v[cv] - ref) / np.where(per > 0, per, 1.0)) * per
+    tw = top[cv] - shift
+    gap = np.linalg.norm(np.maximum.reduceat(tw, start, axis=0) - np.minimum.reduceat(tw, start, axis=0), axis=1)
     gap_of = lambda vv: gap[np.searchsorted(uo, origin[vv])]  # noqa: E731
     width = 0.5 * (gap_of(sides[:, 0]) + gap_of(sides[:, 1]))
     half = np.maximum(0.5 * width / texel, 0.5 * MIN_WIDTH_TEXELS)  # texels
