@@ -85,6 +85,9 @@ def scenes() -> list[Scene]:
                "relax_steps": 3, "relax_rate": 0.05, "propagation": 0.85, "stress_noise": 0.03},
               True, direction=((1.0, 0.0, 0.0), 0.6), notes="stress across the grain (x), cracks along y (Fig. 4.5), η 15"),
         _mud("mud-1m", 1_000_000, False),
+        Scene("mud-tile-40k", "builtin:tile?triangles=40000", "mud", {}, True, units="spacing",
+              notes="mud on the periodic tile (default spacing) plus a seamless 2048² texture set",
+              extra={"textures": 2048}),
     ] + scale_scenes()
 
 
@@ -141,8 +144,15 @@ def run_scene(scene: Scene) -> dict[str, Any]:
     t_sim = time.perf_counter() - t1
     peak_sim = _peak_rss()
     t2 = time.perf_counter()
+    t_tex = None
     with tempfile.TemporaryDirectory() as tmp:
         res.save(tmp)
+        if scene.extra.get("textures"):  # the texture set is part of the scene (mud-tile-40k)
+            from crackle.outputs import textures as _textures
+
+            t3 = time.perf_counter()
+            _textures.bake(tmp, size=int(scene.extra["textures"]))
+            t_tex = time.perf_counter() - t3
     t_out = time.perf_counter() - t2
     peak = _peak_rss()
     core = res["seconds"]
@@ -163,6 +173,7 @@ def run_scene(scene: Scene) -> dict[str, Any]:
             "separation": core["separation"],
             "cracking": core["crack"],
             "output": t_out,
+            **({"textures": t_tex} if t_tex is not None else {}),
             "total": t_sim + t_out,
         },
         "relax_tri_steps": tri_steps,

@@ -160,7 +160,7 @@ def shade_split(result: Mapping[str, Any]) -> dict[str, Any]:
         faces=faces.astype(np.uint32),
         origin=np.concatenate([origin, new_origin]).astype(np.uint32),
         face_stress=np.asarray(result["face_stress"], dtype=np.float64).reshape(-1, 6)[parent],
-        nodes=np.concatenate([nodes, vertices[nv:]]),
+        nodes=np.concatenate([nodes, _wrapped(vertices[nv:], result.get("period"))]),
         normals=np.concatenate([normals, node_normals]),
         displacement=interp(result["displacement"]),
         face_parent=parent.astype(np.uint32),
@@ -249,6 +249,16 @@ def widening_scale(result: Mapping[str, Any], params: Mapping[str, Any] | None =
     if not np.isfinite(mag) or mag <= 0:
         return 0.0
     return _param(params, "crack_width") * WIDTH_FRACTION * mean_edge(result) * abs(gamma) / mag
+
+
+def _wrapped(p: np.ndarray, period) -> np.ndarray:
+    """Points wrapped into a tile's base cell [-Px/2, Px/2) x [-Py/2, Py/2) (unchanged without a period)."""
+    if period is None:
+        return p
+    q = np.array(p, dtype=np.float64)
+    per = np.asarray(period, dtype=np.float64)[:2]
+    q[:, :2] -= per * np.floor(q[:, :2] / per + 0.5)
+    return q
 
 
 def widening_offset(result: Mapping[str, Any], params: Mapping[str, Any] | None = None,
