@@ -88,8 +88,10 @@ def test_tile_textures_wrap_seamlessly(tile_folder, tmp_path):
         f = seamless.seam_figures(a)
         assert f["ratio"] <= 1.5, (name, f)
     mask = textures.read_png(tmp_path / "crack_mask.png")
-    for first, last in ((mask[:, 0], mask[:, -1]), (mask[0], mask[-1])):
-        hits, other = np.flatnonzero(first > 0.5), np.flatnonzero(last > 0.5)
+    for first, last in ((mask[:, 0], mask[:, -1]), (mask[0], mask[-1]), (mask[:, -1], mask[:, 0]), (mask[-1], mask[0])):
+        # a crack texel (over half covered) at one edge has a covered texel (a quarter or more)
+        # within 2 texels at the other: a shallow crossing spreads its coverage along the seam
+        hits, other = np.flatnonzero(first > 0.5), np.flatnonzero(last > 0.25)
         assert len(hits)
         assert all(np.abs(other - i).min() <= 2 for i in hits)
     tile = textures.read_png(tmp_path / "tile.png")
