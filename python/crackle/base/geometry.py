@@ -31,8 +31,12 @@ def vertex_normals(V: np.ndarray, F: np.ndarray) -> np.ndarray:
     """Area-weighted unit vertex normals (zero for vertices no face uses)."""
     fn = face_normals(V, F, unit=False)
     n = np.zeros_like(V)
-    for k in range(3):
-        np.add.at(n, F[:, k], fn)
+    if len(F):
+        # np.bincount adds in input order, as np.add.at over the corners 0, 1, 2 did: the same
+        # sums, bit for bit, several times faster
+        idx = np.asarray(F, dtype=np.intp).T.ravel()
+        for c in range(3):
+            n[:, c] = np.bincount(idx, weights=np.tile(fn[:, c], 3), minlength=len(V))[:len(V)]
     return n / np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-300)
 
 
@@ -190,3 +194,26 @@ def network_segments(result) -> np.ndarray:
         if len(k) == len(e):
             b[:, :2] += k * np.asarray(period, dtype=np.float64)[None, :2]
     return np.stack([a, b], axis=1)
+
+
+#: a face is degenerate at area <= DEGENERATE_AREA x the median face area, an edge at length <=
+#: DEGENERATE_EDGE x the median edge (the core's Mesh::validate rule; renderers, remeshers and
+#: FEM tools fail on them)
+DEGENERATE_AREA = 1e-10
+DEGENERATE_EDGE = 1e-6
+
+
+def degenerate_counts(V: np.ndarray, F: np.ndarray) -> dict:
+    """{faces, edges, median_area, median_edge}: the degenerate faces and vanishing edges of a
+    triangle mesh (edges by vertex ids, each once)."""
+    V = np.asarray(V, dtype=np.float64).reshape(-1, 3)
+    F = np.asarray(F, dtype=np.int64).reshape(-1, 3)
+    if not len(F):
+        return {"faces": 0, "edges": 0, "median_area": 0.0, "median_edge": 0.0}
+    a = face_areas(V, F)
+    e = np.sort(np.vstack([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]]), axis=1)
+    e = np.unique(e, axis=0)
+    ln = np.linalg.norm(V[e[:, 0]] - V[e[:, 1]], axis=1)
+    ma, me = float(np.median(a)), float(np.median(ln))
+    return {"faces": int(np.sum(a <= DEGENERATE_AREA * ma)), "edges": int(np.sum(ln <= DEGENERATE_EDGE * me)),
+            "median_area": ma, "median_edge": me}
