@@ -442,7 +442,7 @@ def test_unwritable_cache_is_skipped(tmp_path, monkeypatch):
 
 def test_names_and_builtins():
     # the built-in meshes (crackle.mesh.meshes)
-    assert set(meshes.names()) == {"plane", "disk", "sphere", "cylinder", "torus", "grid48", "vase", "teacup"}
+    assert set(meshes.names()) == {"plane", "disk", "sphere", "cylinder", "torus", "grid48", "vase", "teacup", "tile"}
     assert set(meshes.BUILTINS) == set(meshes.names())
 
 

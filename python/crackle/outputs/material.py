@@ -33,12 +33,6 @@ CRACK_DARKEN = 0.55
 ROUGHNESS = (0.55, 0.95)  # surface, crack
 
 
-def _png(a: np.ndarray, bits: int) -> bytes:
-    from crackle.outputs.textures import png_bytes
-
-    return png_bytes(a, bits)
-
-
 def _quad() -> tuple[str, int]:
     """A 1 × 1 quad (positions, normals, uvs, indices) as a base64 buffer."""
     pos = [(-0.5, -0.5, 0), (0.5, -0.5, 0), (0.5, 0.5, 0), (-0.5, 0.5, 0)]
@@ -50,16 +44,17 @@ def _quad() -> tuple[str, int]:
     return "data:application/octet-stream;base64," + base64.b64encode(data).decode(), len(data)
 
 
-def write(out: str | os.PathLike, mask: np.ndarray, bits: int = 8, name: str = "crackle") -> dict[str, Path]:
-    """The material files for the maps in ``out`` (module doc); ``mask`` is crack_mask.png's array."""
+def write(out: str | os.PathLike, mask: np.ndarray, encode, bits: int = 8, name: str = "crackle") -> dict[str, Path]:
+    """The material files for the maps in ``out`` (module doc); ``mask`` is crack_mask.png's array,
+    ``encode(array, bits)`` the PNG encoder of the maps (crackle.outputs.textures.png_bytes)."""
     out = Path(out)
     m = np.clip(np.asarray(mask, dtype=np.float64), 0.0, 1.0)[..., None]
     tint = np.asarray(TINT)
     base = tint * (1.0 - CRACK_DARKEN * m)
     rough = ROUGHNESS[0] + (ROUGHNESS[1] - ROUGHNESS[0]) * m[..., 0]
     mr = np.stack([np.ones_like(rough), rough, np.zeros_like(rough)], axis=-1)
-    paths = {"crack_basecolor.png": atomic_write(out / "crack_basecolor.png", _png(base, bits)),
-             "crack_roughness.png": atomic_write(out / "crack_roughness.png", _png(mr, bits))}
+    paths = {"crack_basecolor.png": atomic_write(out / "crack_basecolor.png", encode(base, bits)),
+             "crack_roughness.png": atomic_write(out / "crack_roughness.png", encode(mr, bits))}
     maps = {"base_color": "crack_basecolor.png", "metallic_roughness": "crack_roughness.png",
             "normal": "crack_normal.png", "height": "crack_height.png", "mask": "crack_mask.png"}
     for extra in ("crack_distance.png", "crack_cells.png"):

@@ -274,7 +274,7 @@ def bake(folder: str | os.PathLike, size: int = 1024, bits: int = 8, out_dir: st
     if material:
         from crackle.outputs import material as _material
 
-        paths.update(_material.write(out, maps["mask"], bits))
+        paths.update(_material.write(out, maps["mask"], png_bytes, bits))
     return paths
 
 
@@ -328,7 +328,7 @@ def _bake_tile(folder: Path, period, size: int, bits: int, out_dir, normal_conve
     if material:
         from crackle.outputs import material as _material
 
-        paths.update(_material.write(out, maps["mask"], bits))
+        paths.update(_material.write(out, maps["mask"], png_bytes, bits))
     return paths
 
 
