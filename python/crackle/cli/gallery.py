@@ -221,10 +221,32 @@ def contact_sheet(tiles: Sequence[tuple[str, np.ndarray]], path: str | Path, col
     return path
 
 
+#: the presets of the gallery's tiled row (issue 13): each on builtin:tile, its mask repeated 2 × 2
+TILE_PRESETS = ("mud", "mud-jagged", "glaze", "crackle-glass", "wood-grain", "rock-crosscut")
+TILE_MESH = "builtin:tile?triangles=20000"
+
+
+def tiled_preview(folder: str | Path, size: int = 480) -> np.ndarray:
+    """A tile result's seamless mask (crackle.outputs.textures) repeated 2 × 2, as RGB in [0, 1]
+    (cracks dark on a light ground)."""
+    import tempfile
+
+    from crackle.outputs import textures
+
+    with tempfile.TemporaryDirectory() as tmp:
+        textures.bake(folder, size=max(16, size), out_dir=tmp)
+        m = textures.read_png(Path(tmp) / "tile.png")
+    g = 0.92 - 0.8 * m
+    return np.repeat(g[..., None], 3, axis=2)
+
+
 def run_gallery(out_dir: str | Path, names: Sequence[str] | None = None, seed: int = 0, size: int = 480,
-                sets: Sequence[str] = (), log: Callable[[str], None] | None = None, up: str | None = None) -> Path:
+                sets: Sequence[str] = (), log: Callable[[str], None] | None = None, up: str | None = None,
+                tiled: Sequence[str] | None = None) -> Path:
     """Runs every preset (or ``names``) on its own mesh, saves each run's folder under
-    ``out_dir/<preset>/`` and the contact sheet ``out_dir/gallery.png``; returns the sheet."""
+    ``out_dir/<preset>/`` and the contact sheet ``out_dir/gallery.png``; returns the sheet. The
+    sheet ends with a row of tiled previews: ``tiled`` (default :data:`TILE_PRESETS` when no
+    ``names`` are given) on ``builtin:tile``, saved under ``out_dir/tile-<preset>/``."""
     from crackle.api.simulation import Simulation  # lazy: the core loads only for a run
     from crackle.config import params as _params
     from crackle.config import presets as _presets
@@ -248,4 +270,22 @@ def run_gallery(out_dir: str | Path, names: Sequence[str] | None = None, seed: i
         tiles.append((cap, img))
         if log:
             log(f"{name}: {c['crack_edges']} crack edges, {dt:.1f} s")
-    return contact_sheet(tiles, out / "gallery.png")
+    columns = 4
+    row = list(TILE_PRESETS if tiled is None and not names else (tiled or ()))
+    if row:
+        tiles += [("", np.ones((8, 8, 3)))] * (-len(tiles) % columns)  # the tiled row starts a row
+    for name in row:
+        t0 = time.perf_counter()
+        config = _params.resolve(preset=name, sets=list(sets))
+        sim = Simulation(TILE_MESH, config, seed=seed)
+        sim.run(progress=False)
+        if config.get("finish"):
+            sim.finish()
+        res = sim.result()
+        res.save(out / f"tile-{name}")
+        img = tiled_preview(out / f"tile-{name}", size)
+        dt = time.perf_counter() - t0
+        tiles.append((f"{name} on builtin:tile, 2 x 2\n{res.counts['crack_edges']} crack edges, {dt:.0f} s", img))
+        if log:
+            log(f"tile {name}: {res.counts['crack_edges']} crack edges, {dt:.1f} s")
+    return contact_sheet(tiles, out / "gallery.png", columns=columns)
