@@ -116,7 +116,7 @@ def bake_periodic(vertices: np.ndarray, origin: np.ndarray, sides: np.ndarray, t
     width = 0.5 * (gap_of(sides[:, 0]) + gap_of(sides[:, 1]))
     half = np.maximum(0.5 * width / texel, 0.5 * MIN_WIDTH_TEXELS)  # texels
     P = v[sides[:, :2], :2]  # (S, 2, 2) unwrapped model coordinates
-    M = max(32, n // 8)
+    M = max(16, n // 16)  # widened below when a texel's nearest crack lies farther
     while True:
         seg, src = _canvas_segments(P, (px, py), W, H, M)
         label = Image.new("I", (W + 2 * M, H + 2 * M), 0)
@@ -131,12 +131,15 @@ def bake_periodic(vertices: np.ndarray, origin: np.ndarray, sides: np.ndarray, t
         if reach < M - 2 or M >= 4 * n:
             break
         M *= 2  # a texel's nearest crack may lie beyond the margin: widen it
-    yy, xx = np.mgrid[M:M + H, M:M + W]
-    p = np.stack([xx + 0.5, yy + 0.5], axis=-1).astype(np.float64)
-    a, b = seg[near, 0], seg[near, 1]
-    ab = b - a
-    t = np.clip(np.einsum("...i,...i", p - a, ab) / np.maximum(np.einsum("...i,...i", ab, ab), 1e-300), 0, 1)
-    dist = np.linalg.norm(p - (a + t[..., None] * ab), axis=-1)  # texels
+    # exact distance to the nearest segment (float32 components: a texel is far coarser)
+    seg32 = seg.astype(np.float32)
+    px_ = (np.arange(M, M + W, dtype=np.float32) + 0.5)[None, :]
+    py_ = (np.arange(M, M + H, dtype=np.float32) + 0.5)[:, None]
+    ax, ay = seg32[near, 0, 0], seg32[near, 0, 1]
+    bx, by = seg32[near, 1, 0] - ax, seg32[near, 1, 1] - ay
+    qx, qy = px_ - ax, py_ - ay
+    t = np.clip((qx * bx + qy * by) / np.maximum(bx * bx + by * by, np.float32(1e-30)), 0, 1)
+    dist = np.hypot(qx - t * bx, qy - t * by).astype(np.float64)  # texels
     hw = half[src[near]]
     mask = np.clip(hw - dist + 0.5, 0.0, 1.0)
     height = np.sin(0.5 * np.pi * np.clip(dist / hw, 0.0, 1.0)) ** 2
