@@ -22,12 +22,15 @@ Random points, not a jittered grid: a jittered grid keeps its lattice directions
 thesis uses as its comparison case.
 
 Requests above ``_FAST_ABOVE`` (80,000) triangles take a faster route instead of steps 1-2 (remesh_botsch
-needs minutes there): a maximal Poisson-disk sampling of the surface (vectorised rounds of dart
-throwing, each a greedy independent set of the candidates' conflict graph), the boundary at the
-target spacing, one Delaunay triangulation (in the plane, the conformal or periodic parameter
-domain, or the sphere's convex hull), then a few Delaunay-flip + ODT passes and the collapse
-repair of step 4. The exact count comes from the sampling (the point count fixes the face
-count). Sizes up to the threshold keep their meshes bit for bit.
+needs minutes there): a Poisson-disk sampling of the surface (three or so vectorised rounds of
+dart throwing at 0.84 of the jamming radius, each a greedy independent set of the candidates'
+conflict graph), the boundary at the target spacing, one Delaunay triangulation (gpytoolbox's
+CDT in the plane, the conformal or periodic parameter domain, or two stereographic halves of
+the sphere), then a few Delaunay-flip + ODT passes (flips on a half-edge structure updated in
+place, each round only around the last one's flips) and the collapse repair of step 4, local
+to the bad triangles. The exact count comes from the sampling (the point count fixes the face
+count). 1M triangles take about 17 s of CPU. Sizes up to the threshold keep their meshes bit
+for bit.
 
 Built meshes are cached under ``~/.cache/crackle/meshes/`` keyed by their spec; set
 ``CRACKLE_MESH_CACHE`` to another folder, or to ``0`` to disable the cache. A cached mesh is the
@@ -1336,7 +1339,11 @@ def _odt_fast(V, F, surface: _Surface, movable: np.ndarray, faces: np.ndarray | 
     nn = _dot(n, n)
     cc = P0 + (_cross(n, ab) * _dot(ac, ac)[:, None] + _cross(ac, n) * _dot(ab, ab)[:, None]) / (2.0 * nn[:, None])
     area = 0.5 * np.sqrt(nn)
-    before = _dot(n, surface.normal((P0 + P1 + P2) / 3.0))
+    # reference normal of each face for the fold check: the sum of its vertices' normals
+    # before the move (the exact normal at the centroid costs a projection for curved surfaces)
+    Nv = surface.normal(V)
+    Nf = Nv[F[:, 0]] + Nv[F[:, 1]] + Nv[F[:, 2]]
+    before = _dot(n, Nf)
     idx = F.T.ravel()
     w = np.tile(area, 3)
     wsum = np.bincount(idx, weights=w, minlength=len(V))
@@ -1344,16 +1351,16 @@ def _odt_fast(V, F, surface: _Surface, movable: np.ndarray, faces: np.ndarray | 
     target = np.stack([np.bincount(idx, weights=np.tile(cc[:, d] * area, 3), minlength=len(V))[mv] for d in range(3)], axis=1)
     target /= np.maximum(wsum[mv], 1e-300)[:, None]
     disp = target - V[mv]
-    N = surface.normal(V[mv])
+    N = Nv[mv]
     disp -= _dot(disp, N)[:, None] * N
     Vn = V.copy()
     Vn[mv] = surface.project(V[mv] + disp)
 
-    def signed_area(X, faces):
+    def signed_area(X, faces, ref):
         Q0, Q1, Q2 = X[faces[:, 0]], X[faces[:, 1]], X[faces[:, 2]]
-        return _dot(_cross(Q1 - Q0, Q2 - Q0), surface.normal((Q0 + Q1 + Q2) / 3.0))
+        return _dot(_cross(Q1 - Q0, Q2 - Q0), ref)
 
-    after = signed_area(Vn, F)
+    after = signed_area(Vn, F, Nf)
     bad = np.nonzero((after <= 0.0) | (after < 0.2 * before))[0]
     reverted = np.zeros(len(V), dtype=bool)
     for _ in range(10):
@@ -1364,14 +1371,56 @@ def _odt_fast(V, F, surface: _Surface, movable: np.ndarray, faces: np.ndarray | 
         Vn[vi] = V[vi]
         reverted[vi] = True
         near = np.nonzero(reverted[F].any(axis=1))[0]
-        a = signed_area(Vn, F[near])
+        a = signed_area(Vn, F[near], Nf[near])
         bad = near[(a <= 0.0) | (a < 0.2 * before[near])]
     return Vn
 
 
-def _fast_sphere(target: int, seed: int):
+def _sphere_delaunay(X: np.ndarray) -> np.ndarray:
+    """Delaunay triangles of points on the unit sphere (= their convex hull, as Qhull's
+    ConvexHull gives them, but faster): the points below z = 0.25 projected stereographically
+    from the north pole and those above z = -0.25 from the south pole, each set triangulated
+    in the plane (CDT; stereographic projection keeps circles circles, so planar Delaunay
+    triangles are spherical ones); a triangle is kept from the half holding its centroid when
+    its circumcircle's cap stays inside that set's region (then no point outside the set can
+    lie in it). Qhull where anything does not add up."""
     from scipy.spatial import ConvexHull
 
+    n = len(X)
+    try:
+        import gpytoolbox as gpy
+
+        parts = []
+        for sign in (1.0, -1.0):  # pole (0, 0, sign); the region sign * z < 0.25
+            ids = np.nonzero(sign * X[:, 2] < 0.25)[0]
+            Y = X[ids]
+            den = 1.0 - sign * Y[:, 2]
+            P2 = np.c_[Y[:, 0] / den, sign * Y[:, 1] / den]
+            V2, T = gpy.triangulate_polygon(P2, None, 0.0, 0.0)
+            if V2.shape != P2.shape or not np.array_equal(V2, P2):
+                raise ValueError("CDT changed the points")
+            T = ids[np.asarray(T, dtype=np.int64)]
+            A, B, C = X[T[:, 0]], X[T[:, 1]], X[T[:, 2]]
+            nrm = _cross(B - A, C - A)
+            nrm /= np.linalg.norm(nrm, axis=1, keepdims=True)
+            d = _dot(nrm, A)
+            nrm[d < 0] *= -1.0  # toward the cap (the side away from the centre)
+            d = np.abs(d)
+            phi = np.arccos(np.clip(sign * nrm[:, 2], -1.0, 1.0))  # cap centre from the pole
+            theta = np.arccos(np.clip(d, -1.0, 1.0))  # cap radius
+            # the cap's point nearest the pole is at angle phi - theta from it
+            inside = (phi - theta) > math.acos(0.25) + 1e-9
+            own = sign * (A[:, 2] + B[:, 2] + C[:, 2]) <= 0.0 if sign > 0 else sign * (A[:, 2] + B[:, 2] + C[:, 2]) < 0.0
+            parts.append(T[inside & own])
+        F = np.vstack(parts)
+        if len(F) != 2 * n - 4:
+            raise ValueError("wrong count")
+        return F
+    except Exception:
+        return ConvexHull(X).simplices.astype(np.int64)
+
+
+def _fast_sphere(target: int, seed: int):
     rng = np.random.default_rng(seed)
     n = (target + 4) // 2  # closed genus 0: faces = 2V - 4
     r = _pd_radius(4 * math.pi, int(0.97 * n))
@@ -1382,7 +1431,7 @@ def _fast_sphere(target: int, seed: int):
         return X, X
 
     _, X = _poisson_disk(sample, r, np.zeros((0, 3)), n, rng)
-    F = ConvexHull(X).simplices.astype(np.int64)
+    F = _sphere_delaunay(X)
     fn = np.cross(X[F[:, 1]] - X[F[:, 0]], X[F[:, 2]] - X[F[:, 0]])
     flip = np.einsum("ij,ij->i", fn, X[F].mean(axis=1)) < 0
     F[flip] = F[flip][:, [0, 2, 1]]
