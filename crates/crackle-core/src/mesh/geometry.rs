@@ -137,12 +137,7 @@ impl Mesh {
         let edges: Vec<u32> = (0..self.n_halfedges() as u32)
             .filter(|&h| self.twin(h) == NONE || h < self.twin(h))
             .collect();
-        let len = |h: u32| {
-            norm(&sub(
-                &self.pos[self.head(h) as usize],
-                &self.pos[self.vert(h) as usize],
-            ))
-        };
+        let len = |h: u32| norm(&self.edge_vector(h));
         let lengths: Vec<f64> = edges.iter().map(|&h| len(h)).collect();
         let mut d = Degenerate {
             median_area: median(areas.clone()),

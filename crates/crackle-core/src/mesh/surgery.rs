@@ -7,7 +7,7 @@
 //! observer hears. `Mesh::validate` checks the invariants that hold after each of them.
 
 use super::{face_of, next, prev, CrackTag, JointMark, Mesh, MeshObserver, NONE};
-use crate::math::{cross, dot, lerp, norm, normalize, sub};
+use crate::math::{add, cross, dot, lerp, norm, normalize, sub};
 
 /// The links of one half-edge slot (twin, mate, tag, mark, joint mark), moved as a unit by
 /// `flip_edge`.
@@ -164,7 +164,17 @@ impl Mesh {
         if c == d || self.find_halfedge(c, d).is_some() || self.find_halfedge(d, c).is_some() {
             return false;
         }
-        let p = |v: u32| self.pos[v as usize];
+        // Positions in h's face (d brought over from the twin's: a periodic quad may cross a seam).
+        let d_here = add(
+            &sub(&self.corner_pos(prev(g)), &self.corner_pos(g)),
+            &self.corner_pos(next(h)),
+        );
+        let p = |v: u32| {
+            [(a, h), (b, next(h)), (c, prev(h))]
+                .iter()
+                .find(|x| x.0 == v)
+                .map_or(d_here, |x| self.corner_pos(x.1))
+        };
         let (_, n1) = altitude_and_normal(&p(a), &p(b), &p(c));
         let (_, n2) = altitude_and_normal(&p(b), &p(a), &p(d));
         // Flat quads only: the flip then leaves the surface (and every area sum) as it was.
@@ -202,6 +212,21 @@ impl Mesh {
         let saved: Vec<Links> = moves.iter().map(|&(from, _)| self.links(from)).collect();
         for (&(_, to), l) in moves.iter().zip(saved) {
             self.set_links(to, l);
+        }
+        // Corner translations: each face keeps its own frame, T carries g's into h's.
+        let o = |x: u32| self.off[x as usize];
+        let (oa, oc, ob2, od2) = (o(h), o(hp), o(g), o(gp));
+        let tr = [o(hn)[0] - ob2[0], o(hn)[1] - ob2[1]];
+        let offs = [
+            (h, [od2[0] + tr[0], od2[1] + tr[1]]),
+            (hn, oc),
+            (hp, oa),
+            (g, [oc[0] - tr[0], oc[1] - tr[1]]),
+            (gn, od2),
+            (gp, ob2),
+        ];
+        for (slot, k) in offs {
+            self.off[slot as usize] = k;
         }
         for (slot, v) in [(h, d), (hn, c), (hp, a), (g, c), (gn, d), (gp, b)] {
             self.vert[slot as usize] = v;

@@ -159,18 +159,22 @@ fn branches(mesh: &Mesh, n: u32, d: &[f64; 3], c: &[f64; 3], s: &CrackSettings) 
 /// `cap_fraction` × the edge's length of n or of the vertex across the edge (or across its
 /// crack mate), and no new triangle with an altitude under `min_height`.
 fn split_is_clean(mesh: &Mesh, n: u32, link: u32, t: f64, s: &CrackSettings) -> bool {
-    let pos = |v: u32| mesh.pos[v as usize];
+    // Positions in link's face; apexes across the edge brought over from their faces
+    // (a periodic mesh places a vertex differently across a seam).
+    let _ = n;
+    let (px, py) = (mesh.corner_pos(link), mesh.corner_pos(next(link)));
+    let pos = |v: u32| if v == mesh.vert(link) { px } else { py };
     let (x, y) = (mesh.vert(link), mesh.head(link));
     let p = lerp(&pos(x), &pos(y), t);
     let tol = s.cap_fraction * norm(&sub(&pos(y), &pos(x)));
-    let mut apexes = vec![n];
+    let mut apexes = vec![mesh.corner_pos(prev(link))];
     for other in [mesh.twin(link), mesh.mate(link)] {
         if other != NONE {
-            apexes.push(mesh.vert(prev(other)));
+            let rel = sub(&mesh.corner_pos(prev(other)), &mesh.corner_pos(other));
+            apexes.push([py[0] + rel[0], py[1] + rel[1], py[2] + rel[2]]);
         }
     }
-    apexes.iter().all(|&z| {
-        let pz = pos(z);
+    apexes.iter().all(|&pz| {
         norm(&sub(&p, &pz)) >= tol
             && altitude_and_normal(&pz, &pos(x), &p).0 >= s.min_height
             && altitude_and_normal(&pz, &p, &pos(y)).0 >= s.min_height
