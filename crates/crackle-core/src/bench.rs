@@ -42,8 +42,7 @@ pub fn triad_bandwidth(n: usize, reps: usize, threads: usize) -> f64 {
 /// before it moved 368 B: its corner forces written and read back, 144 B, instead of the second
 /// element and stress read, 128 B.) Compare kernels by triangle-steps per GB/s of triad, which
 /// does not depend on this model.
-pub const RELAX_BYTES_PER_TRI_STEP: f64 =
-    104.0 + 24.0 + 104.0 + 48.0 + 12.0 + 0.5 * (24.0 + 48.0 + 48.0);
+pub const RELAX_BYTES_PER_TRI_STEP: f64 = 104.0 + 24.0 + 104.0 + 48.0 + 12.0 + 0.5 * (24.0 + 48.0 + 48.0);
 
 #[cfg(test)]
 mod tests {
