@@ -196,6 +196,43 @@ fn a_periodic_run_relaxes_cracks_and_finishes_with_no_tip_and_no_outline() {
     );
 }
 
+#[test]
+fn the_clean_network_reads_see_across_the_seams() {
+    let (v, f, off, period) = testing::periodic_grid(12, 0.3, 4);
+    let (m, _) = Mesh::from_periodic_triangles(&v, &f, &off, period).unwrap();
+    // The relief radius measures by the nearest image: two points by opposite seams are close.
+    let d = m.delta_between(&[0.95, -0.95, 0.0], &[-0.95, 0.95, 0.0]);
+    assert!(norm(&d) < 0.15, "{d:?}");
+    assert!(
+        (d[0] - 0.1).abs() < 1e-12 && (d[1] + 0.1).abs() < 1e-12,
+        "{d:?}"
+    );
+    // A torus has no outline: nothing slides.
+    for v in 0..m.n_vertices() as u32 {
+        assert_eq!(crackle_core::mesh::outline_constraint(&m, v), [[0.0; 3]; 2]);
+    }
+    // A run with the relief radius, finishing that turns tips to cracks ahead (walking across
+    // the seams) and a sliding outline ends valid with no tip.
+    let soup = testing::periodic_grid(30, 0.4, 5);
+    let mut p = Params::default();
+    p.toughness = 0.1;
+    p.initial_shrinkage = 0.5;
+    p.iterations = 25;
+    p.cracks_per_iteration = 8;
+    p.relax_rate = 0.05;
+    p.propagation = 0.85;
+    p.relief_radius = 4.0;
+    p.slide_outline = 1;
+    let mut sim = sim_with(&soup, 3, p);
+    sim.run(|_, _| {}).unwrap();
+    sim.finish(1000).unwrap();
+    sim.mesh.validate().unwrap();
+    let r = sim.result();
+    assert!(r.edges.len() > 50, "{} crack edges", r.edges.len());
+    assert!(r.tips.is_empty(), "finishing left tips on the torus");
+    assert!(r.edge_offsets.iter().any(|k| *k != [0, 0]));
+}
+
 proptest! {
     #![proptest_config(ProptestConfig { cases: 8, .. ProptestConfig::default() })]
     #[test]
