@@ -48,8 +48,10 @@ def tile_folder(tmp_path_factory):
     import crackle
 
     cfg = crackle.presets.load("mud")
-    cfg["spacing"] = 0.3
-    sim = crackle.Simulation(SMALL, cfg, seed=1)
+    # enough cells (about 200) that the seam statistic measures seams, not where one crack runs:
+    # with a dozen cells a single crack running along a seam moved the mask's ratio to 1.57
+    cfg["spacing"] = 0.2
+    sim = crackle.Simulation("builtin:tile?triangles=6000", cfg, seed=1)
     sim.run(progress=False)
     sim.finish()
     sim.validate()
