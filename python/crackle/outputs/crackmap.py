@@ -62,7 +62,13 @@ def _gray(result: Mapping[str, Any], size: int = SIZE) -> np.ndarray:
             d.line(pts, fill=150, width=outline_w)
     crack_w = max(1, int(round(1.5 * SUPERSAMPLE)))
     line = d.line
-    for x0, y0, x1, y1 in np.c_[px[edges[:, 0]], px[edges[:, 1]]].tolist():
+    ends = px[edges[:, 1]]
+    if result.get("period") is not None and len(edges):  # a tile: each edge at its true length
+        from crackle.base.geometry import network_segments
+
+        seg = network_segments(result)
+        ends = ends + (seg[:, 1, :2] - nodes[edges[:, 1], :2]) * np.array([k, -k])
+    for x0, y0, x1, y1 in np.c_[px[edges[:, 0]], ends].tolist():
         line([(x0, y0), (x1, y1)], fill=0, width=crack_w)
     # Lanczos (a box filter, Image.reduce, is 30x faster but greys the 1.5-pixel lines: the
     # texture-mask test's dark pixels no longer cover the cracks)

@@ -160,7 +160,7 @@ def shade_split(result: Mapping[str, Any]) -> dict[str, Any]:
         faces=faces.astype(np.uint32),
         origin=np.concatenate([origin, new_origin]).astype(np.uint32),
         face_stress=np.asarray(result["face_stress"], dtype=np.float64).reshape(-1, 6)[parent],
-        nodes=np.concatenate([nodes, vertices[nv:]]),
+        nodes=np.concatenate([nodes, _wrapped(vertices[nv:], result.get("period"))]),
         normals=np.concatenate([normals, node_normals]),
         displacement=interp(result["displacement"]),
         face_parent=parent.astype(np.uint32),
@@ -232,6 +232,16 @@ def widening_scale(result: Mapping[str, Any], params: Mapping[str, Any] | None =
     if not np.isfinite(mag) or mag <= 0:
         return 0.0
     return _param(params, "crack_width") * WIDTH_FRACTION * mean_edge(result) * abs(gamma) / mag
+
+
+def _wrapped(p: np.ndarray, period) -> np.ndarray:
+    """Points wrapped into a tile's base cell [-Px/2, Px/2) x [-Py/2, Py/2) (unchanged without a period)."""
+    if period is None:
+        return p
+    q = np.array(p, dtype=np.float64)
+    per = np.asarray(period, dtype=np.float64)[:2]
+    q[:, :2] -= per * np.floor(q[:, :2] / per + 0.5)
+    return q
 
 
 def widening_offset(result: Mapping[str, Any], params: Mapping[str, Any] | None = None,
@@ -326,6 +336,11 @@ def widen(result: Mapping[str, Any], params: Mapping[str, Any] | None = None,
     # one bottom vertex per crack node with two or more copies; tips taper to their own copy
     cverts = np.flatnonzero(mask)
     corig = origin[cverts]
+    period = result.get("period") if hasattr(result, "get") else None
+    if period is not None:  # a tile: the images of a node across a seam each get their own bottom
+        per = np.r_[np.asarray(period, dtype=np.float64)[:2], 1.0]
+        k = np.round((v[cverts] - nodes[corig]) / per)[:, :2].astype(np.int64)
+        corig = corig * 9 + (k[:, 0] + 1) * 3 + (k[:, 1] + 1)
     uorig, first, copies = np.unique(corig, return_index=True, return_counts=True)
     bottom = np.arange(nv)  # identity: a tip's bottom is itself
     deep = copies >= 2
@@ -335,7 +350,13 @@ def widen(result: Mapping[str, Any], params: Mapping[str, Any] | None = None,
     sel = deep[where]
     bottom[cverts[sel]] = bid[where[sel]]
     bot_orig = uorig[deep]
-    bot_pos = nodes[bot_orig] - depth * normals[bot_orig]
+    if period is not None:
+        code = bot_orig % 9
+        bot_orig = bot_orig // 9
+        shift = np.c_[code // 3 - 1, code % 3 - 1, np.zeros(len(code))] * per
+        bot_pos = nodes[bot_orig] + shift - depth * normals[bot_orig]
+    else:
+        bot_pos = nodes[bot_orig] - depth * normals[bot_orig]
     walls = _walls(f, sides, nv, bottom)
     out = {
         "vertices": np.concatenate([top, bot_pos]),

@@ -9,7 +9,42 @@ impl Mesh {
     /// Position of the tail of half-edge (corner) h: geometry is read per corner.
     #[inline]
     pub fn corner_pos(&self, h: u32) -> [f64; 3] {
-        self.pos[self.vert[h as usize] as usize]
+        let p = self.pos[self.vert[h as usize] as usize];
+        let k = self.off[h as usize];
+        if k == [0, 0] {
+            return p;
+        }
+        [
+            p[0] + k[0] as f64 * self.period[0],
+            p[1] + k[1] as f64 * self.period[1],
+            p[2],
+        ]
+    }
+    /// The offset (in periods) that carries position `p` nearest to `q`: `q − p` rounded to
+    /// whole periods (zero if not periodic).
+    pub fn offset_between(&self, p: &[f64; 3], q: &[f64; 3]) -> [i32; 2] {
+        let r = |i: usize| {
+            if self.period[i] > 0.0 {
+                ((q[i] - p[i]) / self.period[i]).round() as i32
+            } else {
+                0
+            }
+        };
+        [r(0), r(1)]
+    }
+    /// `q − p` by the shortest way: the difference less whole periods (the nearest image of
+    /// q to p; plain `q − p` if not periodic).
+    pub fn delta_between(&self, p: &[f64; 3], q: &[f64; 3]) -> [f64; 3] {
+        let k = self.offset_between(p, q);
+        [
+            q[0] - p[0] - k[0] as f64 * self.period[0],
+            q[1] - p[1] - k[1] as f64 * self.period[1],
+            q[2] - p[2],
+        ]
+    }
+    /// The edge vector of half-edge h, tail to head, in its own face.
+    pub fn edge_vector(&self, h: u32) -> [f64; 3] {
+        sub(&self.corner_pos(super::next(h)), &self.corner_pos(h))
     }
     pub fn face_pos(&self, f: u32) -> [[f64; 3]; 3] {
         let h = 3 * f;
@@ -112,12 +147,7 @@ impl Mesh {
         let edges: Vec<u32> = (0..self.n_halfedges() as u32)
             .filter(|&h| self.twin(h) == NONE || h < self.twin(h))
             .collect();
-        let len = |h: u32| {
-            norm(&sub(
-                &self.pos[self.head(h) as usize],
-                &self.pos[self.vert(h) as usize],
-            ))
-        };
+        let len = |h: u32| norm(&self.edge_vector(h));
         let lengths: Vec<f64> = edges.iter().map(|&h| len(h)).collect();
         let mut d = Degenerate {
             median_area: median(areas.clone()),
@@ -216,14 +246,14 @@ pub fn outline_constraint(mesh: &Mesh, v: u32) -> [[f64; 3]; 2] {
         Some(h) => super::prev(h),
         None => return none,
     };
-    let p = |x: u32| mesh.pos[x as usize];
-    let pv = p(v);
+    // Outline edges in their own faces (corner positions: a periodic mesh places a vertex
+    // differently across a seam): first runs v → on, last runs back → v.
     let mut sides = Vec::with_capacity(2);
     if !mesh.is_crack(first) {
-        sides.push(normalize(&sub(&p(mesh.head(first)), &pv)));
+        sides.push(normalize(&mesh.edge_vector(first)));
     }
     if !mesh.is_crack(last) {
-        sides.push(normalize(&sub(&pv, &p(mesh.vert(last)))));
+        sides.push(normalize(&mesh.edge_vector(last)));
     }
     let n = vertex_normal(mesh, v);
     let across = |t: &[f64; 3]| normalize(&cross(t, &n));
@@ -271,10 +301,7 @@ pub fn mean_edge_length(mesh: &Mesh) -> f64 {
     for h in 0..mesh.n_halfedges() as u32 {
         let t = mesh.twin(h);
         if t == NONE || h < t {
-            sum += norm(&sub(
-                &mesh.pos[mesh.head(h) as usize],
-                &mesh.pos[mesh.vert(h) as usize],
-            ));
+            sum += norm(&mesh.edge_vector(h));
             n += 1;
         }
     }

@@ -5,7 +5,7 @@
 use super::Simulation;
 use super::{crack_node_towards, Event};
 use crate::error::Error;
-use crate::math::{cross, dot, max_eigenpair, norm, normalize, scale, sub};
+use crate::math::{add, cross, dot, max_eigenpair, norm, normalize, scale, sub};
 use crate::mesh::{prev, vertex_normal, CrackTag, NONE};
 use std::time::Instant;
 
@@ -25,9 +25,11 @@ impl Simulation {
         self.mesh.is_boundary(h) && m != NONE && self.mesh.head(m) == v
     }
 
-    /// The two crack edges bounding v's fan, as the vertices they run to, when v's origin
-    /// has exactly two crack edges: v sits inside one crack line (or where two met).
-    fn crack_pair(&self, v: u32) -> Option<(u32, u32)> {
+    /// The two crack edges bounding v's fan, as the vectors from v to the vertices they run
+    /// to (each read in its own face's corners: a periodic mesh places a vertex differently
+    /// across a seam), when v's origin has exactly two crack edges: v sits inside one crack
+    /// line (or where two met).
+    fn crack_pair(&self, v: u32) -> Option<([f64; 3], [f64; 3])> {
         let first = self.mesh.out_halfedge(v);
         if !self.mesh.is_boundary(first) || !self.mesh.is_crack(first) || self.is_tip(v) {
             return None;
@@ -36,7 +38,11 @@ impl Simulation {
         if !self.mesh.is_crack(last) || self.mesh.crack_degree(v) != 2 {
             return None;
         }
-        Some((self.mesh.head(first), self.mesh.vert(last)))
+        // first runs v → a, last runs b → v.
+        Some((
+            self.mesh.edge_vector(first),
+            scale(&self.mesh.edge_vector(last), -1.0),
+        ))
     }
 
     /// True if v is the tip an intersection made (§6.4, Fig. 6.8): its origin has two crack
@@ -44,12 +50,10 @@ impl Simulation {
     /// rather than one crack going on, and v is the copy on the open side of that angle (its
     /// fan turns through more than 180°), where the crack is continued.
     pub fn is_intersection_tip(&self, v: u32) -> bool {
-        let Some((a, b)) = self.crack_pair(v) else {
+        let Some((ea, eb)) = self.crack_pair(v) else {
             return false;
         };
-        let p = self.mesh.pos[v as usize];
-        let ua = normalize(&sub(&self.mesh.pos[a as usize], &p));
-        let ub = normalize(&sub(&self.mesh.pos[b as usize], &p));
+        let (ua, ub) = (normalize(&ea), normalize(&eb));
         if dot(&ua, &ub) <= self.params.finish_angle.to_radians().cos() {
             return false; // the edges meet at θ_f or more: one crack going on
         }
@@ -57,8 +61,9 @@ impl Simulation {
             .mesh
             .outgoing(v)
             .map(|h| {
-                let x = normalize(&sub(&self.mesh.pos[self.mesh.head(h) as usize], &p));
-                let y = normalize(&sub(&self.mesh.pos[self.mesh.vert(prev(h)) as usize], &p));
+                // The fan's corner at v, in h's face.
+                let x = normalize(&self.mesh.edge_vector(h));
+                let y = normalize(&scale(&self.mesh.edge_vector(prev(h)), -1.0));
                 dot(&x, &y).clamp(-1.0, 1.0).acos()
             })
             .sum();
@@ -157,10 +162,8 @@ impl Simulation {
     fn finish_direction(&self, t: u32) -> ([f64; 3], [f64; 3]) {
         let (straight, forward) = self.straight_on(t);
         let n = vertex_normal(&self.mesh, t);
-        let p = self.mesh.pos[t as usize];
         let radius = self.params.relief_radius * super::SIM_MEAN_EDGE;
-        if let Some(q) = self.nearest_target(t, radius, &forward) {
-            let c = sub(&q, &p);
+        if let Some(c) = self.nearest_target(t, radius, &forward) {
             let c = sub(&c, &scale(&n, dot(&c, &n)));
             if norm(&c) > 0.0 {
                 let c = normalize(&c);
@@ -175,14 +178,15 @@ impl Simulation {
     /// outward bisector of its two crack edges.
     fn straight_on(&self, t: u32) -> ([f64; 3], [f64; 3]) {
         let n = vertex_normal(&self.mesh, t);
-        let p = self.mesh.pos[t as usize];
-        let line = if let Some((a, b)) = self.crack_pair(t) {
-            let ua = normalize(&sub(&self.mesh.pos[a as usize], &p));
-            let ub = normalize(&sub(&self.mesh.pos[b as usize], &p));
+        let line = if let Some((ea, eb)) = self.crack_pair(t) {
+            let (ua, ub) = (normalize(&ea), normalize(&eb));
             normalize(&[-(ua[0] + ub[0]), -(ua[1] + ub[1]), -(ua[2] + ub[2])])
         } else {
-            let other = self.mesh.pos[self.mesh.head(self.mesh.out_halfedge(t)) as usize];
-            normalize(&sub(&p, &other))
+            // Away from the tip's crack edge, read in its face.
+            normalize(&scale(
+                &self.mesh.edge_vector(self.mesh.out_halfedge(t)),
+                -1.0,
+            ))
         };
         let rho = self.at.rho[t as usize];
         if rho[0] + rho[3] + rho[5] > 1e-12 && !self.is_intersection_tip(t) {
@@ -199,11 +203,10 @@ impl Simulation {
     }
 
     /// The nearest vertex within `radius` of tip t (walking the mesh from t) that lies on
-    /// another crack or on the outline and not behind t's `forward` direction; the tip's own
-    /// crack (`OWN_HOPS` edges back) is not a target.
+    /// another crack or on the outline and not behind t's `forward` direction, as its
+    /// position relative to t; the tip's own crack (`OWN_HOPS` edges back) is not a target.
     fn nearest_target(&self, t: u32, radius: f64, forward: &[f64; 3]) -> Option<[f64; 3]> {
         let m = &self.mesh;
-        let p = m.pos[t as usize];
         // The tip's own crack, as origins: walk back along it.
         let mut own = vec![m.origin[t as usize]];
         let mut cur = t;
@@ -231,24 +234,42 @@ impl Simulation {
         }
         let mut best: Option<(f64, [f64; 3])> = None;
         let mut seen = vec![t];
-        let mut queue = std::collections::VecDeque::from([t]);
-        while let Some(v) = queue.pop_front() {
+        // (vertex, its position relative to t): carried along the walk edge by edge, each
+        // neighbour read against v's corner in the same face (a periodic mesh places a
+        // vertex differently across a seam), then taken exactly as the image of w that the
+        // walk reached (the plain difference when not periodic).
+        let period = m.period();
+        let image = |w: u32, walk: &[f64; 3]| {
+            let raw = sub(&m.pos[w as usize], &m.pos[t as usize]);
+            let k = m.offset_between(&raw, walk);
+            [
+                raw[0] + k[0] as f64 * period[0],
+                raw[1] + k[1] as f64 * period[1],
+                raw[2],
+            ]
+        };
+        let mut queue = std::collections::VecDeque::from([(t, [0.0; 3])]);
+        while let Some((v, pv)) = queue.pop_front() {
             for h in m.outgoing(v) {
-                for w in [m.head(h), m.vert(prev(h))] {
+                let ring = [
+                    (m.head(h), m.edge_vector(h)),
+                    (m.vert(prev(h)), scale(&m.edge_vector(prev(h)), -1.0)),
+                ];
+                for (w, e) in ring {
                     if seen.contains(&w) {
                         continue;
                     }
                     seen.push(w);
-                    let q = m.pos[w as usize];
-                    let d = norm(&sub(&q, &p));
+                    let q = image(w, &add(&pv, &e));
+                    let d = norm(&q);
                     if d > radius {
                         continue;
                     }
-                    queue.push_back(w);
+                    queue.push_back((w, q));
                     if own.contains(&m.origin[w as usize]) || !m.is_boundary_vertex(w) {
                         continue;
                     }
-                    if dot(&sub(&q, &p), forward) < AHEAD_COS * d {
+                    if dot(&q, forward) < AHEAD_COS * d {
                         continue;
                     }
                     if best.map_or(true, |(bd, _)| d < bd) {

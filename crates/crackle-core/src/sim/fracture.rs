@@ -92,34 +92,33 @@ fn branches(
     s: &CrackSettings,
     only: Option<&[f64; 3]>,
 ) -> Vec<Branch> {
-    let pn = mesh.pos[n as usize];
     let ring: Vec<u32> = mesh.outgoing(n).collect();
+    // Positions relative to the node are read in each face's own corners (a periodic mesh
+    // places a vertex differently across a seam).
+    let rel = |h: u32, corner: u32| sub(&mesh.corner_pos(corner), &mesh.corner_pos(h));
     // Spokes: (ring vertex, edge is boundary).
     let mut spokes: Vec<(u32, bool)> = ring
         .iter()
         .map(|&h| (mesh.head(h), mesh.is_boundary(h)))
         .collect();
+    let mut spoke_dirs: Vec<[f64; 3]> = ring.iter().map(|&h| normalize(&rel(h, next(h)))).collect();
     if mesh.is_boundary(ring[0]) {
         let last = *ring.last().unwrap();
         spokes.push((mesh.vert(prev(last)), true));
+        spoke_dirs.push(normalize(&rel(last, prev(last))));
     }
-    let dir = |v: u32| normalize(&sub(&mesh.pos[v as usize], &pn));
-    let spoke_dirs: Vec<[f64; 3]> = spokes.iter().map(|&(r, _)| dir(r)).collect();
     // Best crossing per side of the node along c.
     let mut best: [Option<(f64, u32, f64, [f64; 3])>; 2] = [None, None];
     for &h in &ring {
         let link = next(h);
-        let x = mesh.vert(link);
-        let y = mesh.head(link);
-        let px = mesh.pos[x as usize];
-        let py = mesh.pos[y as usize];
-        let sx = dot(d, &sub(&px, &pn));
-        let sy = dot(d, &sub(&py, &pn));
+        let (px, py) = (rel(h, link), rel(h, prev(h)));
+        let sx = dot(d, &px);
+        let sy = dot(d, &py);
         if sx == sy || (sx > 0.0 && sy > 0.0) || (sx < 0.0 && sy < 0.0) {
             continue;
         }
         let t = sx / (sx - sy);
-        let w = normalize(&sub(&lerp(&px, &py, t), &pn));
+        let w = normalize(&lerp(&px, &py, t));
         let a = dot(c, &w);
         if only.is_some_and(|o| dot(o, &w) <= 0.0) {
             continue;
@@ -175,18 +174,22 @@ fn branches(
 /// `cap_fraction` × the edge's length of n or of the vertex across the edge (or across its
 /// crack mate), and no new triangle with an altitude under `min_height`.
 fn split_is_clean(mesh: &Mesh, n: u32, link: u32, t: f64, s: &CrackSettings) -> bool {
-    let pos = |v: u32| mesh.pos[v as usize];
+    // Positions in link's face; apexes across the edge brought over from their faces
+    // (a periodic mesh places a vertex differently across a seam).
+    let _ = n;
+    let (px, py) = (mesh.corner_pos(link), mesh.corner_pos(next(link)));
+    let pos = |v: u32| if v == mesh.vert(link) { px } else { py };
     let (x, y) = (mesh.vert(link), mesh.head(link));
     let p = lerp(&pos(x), &pos(y), t);
     let tol = s.cap_fraction * norm(&sub(&pos(y), &pos(x)));
-    let mut apexes = vec![n];
+    let mut apexes = vec![mesh.corner_pos(prev(link))];
     for other in [mesh.twin(link), mesh.mate(link)] {
         if other != NONE {
-            apexes.push(mesh.vert(prev(other)));
+            let rel = sub(&mesh.corner_pos(prev(other)), &mesh.corner_pos(other));
+            apexes.push([py[0] + rel[0], py[1] + rel[1], py[2] + rel[2]]);
         }
     }
-    apexes.iter().all(|&z| {
-        let pz = pos(z);
+    apexes.iter().all(|&pz| {
         norm(&sub(&p, &pz)) >= tol
             && altitude_and_normal(&pz, &pos(x), &p).0 >= s.min_height
             && altitude_and_normal(&pz, &p, &pos(y)).0 >= s.min_height
@@ -350,8 +353,10 @@ impl Simulation {
                 break;
             }
             let p = self.mesh.pos[v as usize];
+            // By the shortest way round a periodic domain (nearest image).
             let near = |q: &[f64; 3]| {
-                (p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2) + (p[2] - q[2]).powi(2) < r2
+                let e = self.mesh.delta_between(&p, q);
+                e[0] * e[0] + e[1] * e[1] + e[2] * e[2] < r2
             };
             if !own.contains(&v) && cracked.iter().any(near) {
                 waited += 1;
