@@ -113,3 +113,20 @@ def test_analyze_reports_the_clean_measures(tmp_path):
     s = network.analyze(p)
     assert s["clean"]["doubled"]["share"] == pytest.approx(1.0)
     assert "clean.doubled.share" in dict(network._flatten(s))
+
+
+def test_two_ts_facing_across_a_crack_read_as_one_crossing():
+    def net(dx):
+        xs = sorted(set(np.round(np.r_[np.arange(0.1, 0.9001, 0.01), 0.5 + dx], 6)))
+        nodes, edges = polyline([[x, 0.5, 0.0] for x in xs])
+        for x0, sign in ((0.5, 1.0), (0.5 + dx, -1.0)):  # a stem up at 0.5, one down at 0.5 + dx
+            j = xs.index(round(x0, 6))
+            o = len(nodes)
+            nodes += [[x0, 0.5 + sign * 0.01 * i, 0.0] for i in range(1, 20)]
+            edges += [[j, o, 0, 0]] + [[o + i, o + i + 1, 0, 0] for i in range(18)]
+        return {"nodes": nodes, "edges": edges, "outline": [SQUARE], "area": 1.0}
+
+    close = clean.crossings(net(0.002))  # 0.2 h apart: one crossing to the eye
+    assert close["x"] == 1 and close["clusters"] == 1, close
+    apart = clean.crossings(net(0.03))  # 3 h apart: two T junctions
+    assert apart["x"] == 0 and apart["clusters"] == 2, apart

@@ -14,6 +14,11 @@ Definitions (lengths in the network's own units; h = the median crack-edge lengt
   ``BAND_FRACTION`` (4%) of the side (the square root of the area) from the outline, over the
   crack length per area inside it. 1 means a patch looks at its edge as it does inside (a piece
   cut from a larger flat); a held outline's fringe of short cracks reads 2 or more.
+* **Crossings as they look**: junctions (degree 3 or more, off the outline) closer together than
+  ``CLUSTER_EDGES`` (0.5) h read as one node in a picture; ``crossings.share`` is the share of such
+  clusters with four branches or more (a true X, or two T junctions facing each other across a
+  crack a fraction of an edge apart), of all clusters. The network's own X fraction counts only
+  nodes of degree 4 or more.
 * **Degenerate faces** of a mesh: faces with area at most ``DEGENERATE_AREA`` (1e-10) x the
   median face area and edges at most ``DEGENERATE_EDGE`` (1e-6) x the median edge
   (``crackle.base.geometry.degenerate_counts``, the core's ``Mesh::validate`` rule), counted in
@@ -35,6 +40,7 @@ DOUBLED_DEG = 15.0
 DOUBLED_HOPS = 4
 DIR_HOPS = 2
 BAND_FRACTION = 0.04
+CLUSTER_EDGES = 0.5
 
 
 def _arrays(net: Any):
@@ -178,11 +184,62 @@ def outline_band(net: Any, fraction: float = BAND_FRACTION) -> dict[str, Any]:
     return out
 
 
+def crossings(net: Any, within: float = CLUSTER_EDGES) -> dict[str, Any]:
+    """{share, clusters, x}: junction clusters closer than `within` h, and the share of them with
+    four branches or more (module docstring)."""
+    from scipy.spatial import cKDTree
+
+    pos, edges, loops, _, _ = _arrays(net)
+    out = {"share": None, "clusters": 0, "x": 0}
+    if not len(edges):
+        return out
+    n = len(pos)
+    deg = np.bincount(edges.ravel(), minlength=n)
+    h = float(np.median(np.linalg.norm(pos[edges[:, 0]] - pos[edges[:, 1]], axis=1)))
+    J = np.flatnonzero(deg >= 3)
+    if loops and len(J):  # junctions with the outline are not crossings
+        from shapely import LineString, Point  # noqa: F401
+        import shapely
+
+        ring = shapely.MultiLineString([np.vstack([lp[:, :2], lp[:1, :2]]) for lp in loops if len(lp) >= 2])
+        on = shapely.dwithin(shapely.points(pos[J, :2]), ring, 1e-3 * h)
+        J = J[~on]
+    if not len(J):
+        out["share"] = 0.0
+        return out
+    parent = np.arange(len(J))
+
+    def find(i):
+        while parent[i] != i:
+            parent[i] = parent[parent[i]]
+            i = parent[i]
+        return i
+
+    for a, b in cKDTree(pos[J]).query_pairs(within * h):
+        parent[find(a)] = find(b)
+    roots = np.array([find(i) for i in range(len(J))])
+    inside = {(int(a), int(b)) for a, b in edges.tolist()}
+    branches = {}
+    members = {}
+    for i, r in enumerate(roots):
+        members.setdefault(r, []).append(int(J[i]))
+    x = 0
+    for r, m in members.items():
+        ms = set(m)
+        links = sum(1 for a, b in inside if a in ms and b in ms)
+        if int(deg[m].sum()) - 2 * links >= 4:
+            x += 1
+        branches[r] = None
+    out.update(clusters=len(members), x=x, share=x / len(members))
+    return out
+
+
 def network_measures(net: Any) -> dict[str, Any]:
     """The network's clean measures: doubled cracks and the outline band."""
-    return {"doubled": doubled_share(net), "outline_band": outline_band(net),
+    return {"doubled": doubled_share(net), "outline_band": outline_band(net), "crossings": crossings(net),
             "params": {"doubled_within_h": DOUBLED_EDGES, "doubled_angle_deg": DOUBLED_DEG,
-                       "doubled_hops": DOUBLED_HOPS, "direction_hops": DIR_HOPS, "band_fraction": BAND_FRACTION}}
+                       "doubled_hops": DOUBLED_HOPS, "direction_hops": DIR_HOPS, "band_fraction": BAND_FRACTION,
+                       "cluster_within_h": CLUSTER_EDGES}}
 
 
 def mesh_measures(vertices: np.ndarray, faces: np.ndarray) -> dict[str, Any]:

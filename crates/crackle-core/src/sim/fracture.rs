@@ -150,7 +150,7 @@ fn branches(
             .map(|(i, sd)| (i, dot(&w, sd)))
             .fold((0, f64::NEG_INFINITY), |a, b| if b.1 > a.1 { b } else { a });
         // A junction (three crack edges or more) is never snapped to: a fourth would make a
-        // crossing; the branch splits the crossed edge next to it instead, a T on its crack.
+        // crossing; the branch splits the crossed edge beside it instead, a T on its crack.
         let open = |v: u32| mesh.crack_degree(v) < 3;
         let (x, y) = (mesh.vert(link), mesh.head(link));
         let b = if bc > s.cos_snap && open(spokes[bi].0) {
@@ -159,6 +159,14 @@ fn branches(
             follow(x)
         } else if t > 1.0 - s.edge_snap && open(y) {
             follow(y)
+        } else if mesh.is_crack(link) {
+            // Landing on a crack: at least half an edge from a junction at either end, so that
+            // the new T does not sit against it (a picture reads the two as one crossing).
+            let (lo, hi) = (
+                if open(x) { s.edge_snap } else { 0.5 },
+                if open(y) { 1.0 - s.edge_snap } else { 0.5 },
+            );
+            Some(Branch::Split(link, t.clamp(lo.min(hi), hi.max(lo))))
         } else {
             Some(Branch::Split(link, t.clamp(s.edge_snap, 1.0 - s.edge_snap)))
         };
