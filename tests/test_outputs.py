@@ -17,7 +17,7 @@ import trimesh
 
 import crackle
 from conftest import needs_core
-from crackle.cli.app import app
+from crackle.cli.main import app  # main registers the commands on the app
 from crackle.outputs import export
 from crackle.outputs import post
 

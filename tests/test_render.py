@@ -13,7 +13,7 @@ from conftest import needs_core
 from crackle.outputs import crackmap
 from crackle.outputs import render
 from crackle.outputs import textures
-from crackle.cli.app import app
+from crackle.cli.main import app  # main registers the commands on the app
 
 pytestmark = needs_core
 

@@ -231,18 +231,7 @@ def bake(folder: str | os.PathLike, size: int = 1024, bits: int = 8, out_dir: st
     if period is not None:
         return _bake_tile(folder, period, size, bits, out_dir, normal_convention, material)
     config = tomllib.loads((folder / "params.toml").read_text()) if (folder / "params.toml").is_file() else {}
-    ply = read_ply(folder / "cracked.ply")
-    vx = ply["vertex"]
-    v = np.c_[vx["x"], vx["y"], vx["z"]].astype(np.float64)
-    f = np.asarray(ply["face"]["vertex_indices"], dtype=np.int64)
-    e = ply["crack_edge"]
-    sides = np.c_[e["vertex1"], e["vertex2"], e["set"], e["iteration"]].astype(np.int64)
-    origin = np.asarray(vx["origin"], dtype=np.int64)
-    if (folder / "widened.ply").is_file():
-        w = read_ply(folder / "widened.ply")["vertex"]
-        top = np.c_[w["x"], w["y"], w["z"]][: len(v)].astype(np.float64)
-    else:
-        top = v
+    v, f, sides, origin, top = _folder_mesh(folder)
     mesh = str(config.get("mesh", ""))
     corner_uv, uv_source = None, ""
     if mesh and not mesh.startswith("builtin:") and Path(mesh.split("?")[0]).is_file():
@@ -290,18 +279,7 @@ def _bake_tile(folder: Path, period, size: int, bits: int, out_dir, normal_conve
     from crackle.outputs import seamless
 
     config = tomllib.loads((folder / "params.toml").read_text()) if (folder / "params.toml").is_file() else {}
-    ply = read_ply(folder / "cracked.ply")
-    vx = ply["vertex"]
-    v = np.c_[vx["x"], vx["y"], vx["z"]].astype(np.float64)
-    e = ply["crack_edge"]
-    sides = np.c_[e["vertex1"], e["vertex2"], e["set"], e["iteration"]].astype(np.int64)
-    origin = np.asarray(vx["origin"], dtype=np.int64)
-    if (folder / "widened.ply").is_file():
-        w = read_ply(folder / "widened.ply")["vertex"]
-        top = np.c_[w["x"], w["y"], w["z"]][: len(v)].astype(np.float64)
-    else:
-        top = v
-    f = np.asarray(ply["face"]["vertex_indices"], dtype=np.int64)
+    v, f, sides, origin, top = _folder_mesh(folder)
     scale = float(config.get("scale", 0.0) or 0.0)
     me = post.mean_edge({"vertices": v, "faces": f, "scale": scale})
     depth = float(config.get("params", {}).get("crack_depth", 0.5)) * me
@@ -330,6 +308,23 @@ def _bake_tile(folder: Path, period, size: int, bits: int, out_dir, normal_conve
 
         paths.update(_material.write(out, maps["mask"], png_bytes, bits))
     return paths
+
+
+def _folder_mesh(folder: Path):
+    """(vertices, faces, crack sides, origins, widened positions of the same vertices) of an
+    output folder's cracked.ply (and widened.ply, when there is one)."""
+    ply = read_ply(folder / "cracked.ply")
+    vx = ply["vertex"]
+    v = np.c_[vx["x"], vx["y"], vx["z"]].astype(np.float64)
+    f = np.asarray(ply["face"]["vertex_indices"], dtype=np.int64)
+    e = ply["crack_edge"]
+    sides = np.c_[e["vertex1"], e["vertex2"], e["set"], e["iteration"]].astype(np.int64)
+    origin = np.asarray(vx["origin"], dtype=np.int64)
+    top = v
+    if (folder / "widened.ply").is_file():
+        w = read_ply(folder / "widened.ply")["vertex"]
+        top = np.c_[w["x"], w["y"], w["z"]][: len(v)].astype(np.float64)
+    return v, f, sides, origin, top
 
 
 def read_png(path: str | os.PathLike) -> np.ndarray:
