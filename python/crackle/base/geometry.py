@@ -170,12 +170,20 @@ def project(T: np.ndarray, normals: np.ndarray) -> np.ndarray:
     return pack(P @ unpack(T) @ P)
 
 
+def in_sorted(sorted_keys: np.ndarray, keys: np.ndarray) -> np.ndarray:
+    """``np.isin(keys, sorted_keys)`` for a sorted ``sorted_keys``, by one binary search (np.isin
+    sorts both and, on numpy 2, imports numpy.ma on its first call)."""
+    if len(sorted_keys) == 0:
+        return np.zeros(np.shape(keys), dtype=bool)
+    return sorted_keys[np.minimum(np.searchsorted(sorted_keys, keys), len(sorted_keys) - 1)] == keys
+
+
 def side_orientation(f: np.ndarray, sides: np.ndarray, nv: int) -> np.ndarray:
     """(S, 2) each crack side as the directed edge its face runs along."""
     he = np.stack([f, f[:, [1, 2, 0]]], axis=2).reshape(-1, 2)
     hkey = np.sort(he[:, 0] * nv + he[:, 1])
     s = sides[:, :2]
-    fwd = hkey[np.minimum(np.searchsorted(hkey, s[:, 0] * nv + s[:, 1]), len(hkey) - 1)] == s[:, 0] * nv + s[:, 1]
+    fwd = in_sorted(hkey, s[:, 0] * nv + s[:, 1])
     return np.where(fwd[:, None], s, s[:, ::-1])
 
 
@@ -203,6 +211,20 @@ DEGENERATE_AREA = 1e-10
 DEGENERATE_EDGE = 1e-6
 
 
+def median(a: np.ndarray) -> float:
+    """``float(np.median(a))`` of a float array, bit for bit (NaN if any element is), without
+    np.median's NaN check, which imports numpy.ma on its first call (8 ms of a run's start)."""
+    a = np.asarray(a, dtype=np.float64).ravel()
+    n = len(a)
+    if n == 0 or np.isnan(a).any():
+        return float("nan")
+    k = n // 2
+    if n % 2:
+        return float(np.partition(a, k)[k])
+    part = np.partition(a, [k - 1, k])
+    return float((part[k - 1] + part[k]) / 2.0)
+
+
 def degenerate_counts(V: np.ndarray, F: np.ndarray) -> dict:
     """{faces, edges, median_area, median_edge}: the degenerate faces and vanishing edges of a
     triangle mesh (edges by vertex ids, each once)."""
@@ -218,6 +240,6 @@ def degenerate_counts(V: np.ndarray, F: np.ndarray) -> dict:
     key = key[np.r_[True, key[1:] != key[:-1]]]  # np.unique's result, 5x faster than its hashing
     e = np.c_[key // nv, key % nv]
     ln = np.linalg.norm(V[e[:, 0]] - V[e[:, 1]], axis=1)
-    ma, me = float(np.median(a)), float(np.median(ln))
+    ma, me = median(a), median(ln)
     return {"faces": int(np.sum(a <= DEGENERATE_AREA * ma)), "edges": int(np.sum(ln <= DEGENERATE_EDGE * me)),
             "median_area": ma, "median_edge": me}

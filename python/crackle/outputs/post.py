@@ -46,7 +46,7 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from crackle.base.geometry import side_orientation, face_normals, unit_rows, vertex_normals  # noqa: F401  (vertex_normals re-exported)
+from crackle.base.geometry import in_sorted, side_orientation, face_normals, unit_rows, vertex_normals  # noqa: F401  (vertex_normals re-exported)
 from crackle.config import params as _params
 
 #: at γ = 1 and crack_width = 1, the mean widening offset of a crack vertex, in mean edge lengths
@@ -94,10 +94,10 @@ def shade_split(result: Mapping[str, Any]) -> dict[str, Any]:
         return out
     is_crack = crack_vertex_mask(result)
     sides = np.asarray(result["crack_sides"], dtype=np.int64).reshape(-1, 4)
-    crack_keys = np.unique(np.minimum(sides[:, 0], sides[:, 1]) * nv + np.maximum(sides[:, 0], sides[:, 1]))
+    crack_keys = np.sort(np.minimum(sides[:, 0], sides[:, 1]) * nv + np.maximum(sides[:, 0], sides[:, 1]))
     a, b = f, f[:, [1, 2, 0]]  # edge j of a face runs from corner j to corner j+1
     key = np.minimum(a, b) * nv + np.maximum(a, b)
-    on_crack = np.isin(key, crack_keys)
+    on_crack = in_sorted(crack_keys, key)
     split = is_crack[a] & is_crack[b] & ~on_crack
     centre = on_crack.all(axis=1)
     if not split.any() and not centre.any():

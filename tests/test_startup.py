@@ -1,0 +1,112 @@
+"""What a `crackle run` process loads and how its command line is coerced (performance issue
+#16): a plain run imports nothing it does not need, and crackle's pydantic-free coercion of
+plain parameters gives exactly what Typer's own adapters give."""
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import typer.main
+import typer.testing
+
+import crackle.cli.app as app_mod
+import crackle.cli.main as cli
+from conftest import needs_core
+
+#: a value of each form a command line (or a default) hands to a parameter
+VALUES = [None, "", "0", "5", "-5", "+5", " 5", "05", "1_000", "5.0", "1e3", "abc", "a b", "/tmp", "x.toml",
+          "-", "18446744073709551615", "99999999999999999999999999999999", 16, 0, True, False, 2.5,
+          Path("p"), ("a",), ("a", "b"), (), ["1", "2"]]
+
+
+def _outcome(runtime, value, param):
+    try:
+        out = runtime.coerce(value, param=param, ctx=None)
+        return ("ok", type(out).__name__, repr(out))
+    except Exception as exc:  # both sides must fail alike (a BadParameter with one message)
+        return ("error", type(exc).__name__, str(exc))
+
+
+def _params():
+    cmd = typer.main.get_command(cli.app)
+    yield "crackle", cmd.params
+    for name, sub in sorted(cmd.commands.items()):
+        yield name, sub.params
+
+
+@pytest.mark.skipif(not app_mod.PLAIN_COERCION, reason="this Typer has no coercion hook")
+def test_plain_coercion_matches_typers_adapters():
+    import typer.core
+
+    original = typer.core.build_runtime_param.original
+    checked = 0
+    for command, params in _params():
+        for p in params:
+            d = p.type_descriptor
+            ours = typer.core.build_runtime_param(d)
+            if type(ours).__name__ != "PlainRuntimeParam":
+                continue
+            for value in VALUES:
+                fresh = typer.core.build_runtime_param(d)  # delegating replaces a param's runtime
+                want = _outcome(original(d), value, p)
+                got = _outcome(fresh, value, p)
+                assert got == want, f"{command} {p.name} ({d.annotation}) given {value!r}"
+                checked += 1
+    assert checked > 300  # every plain parameter of every command, every value form
+
+
+@pytest.mark.skipif(not app_mod.PLAIN_COERCION, reason="this Typer has no coercion hook")
+def test_coercion_errors_read_as_before():
+    r = typer.testing.CliRunner().invoke(cli.app, ["run", "--seed", "abc"])
+    assert r.exit_code == 2 and "valid integer" in r.output
+    r = typer.testing.CliRunner().invoke(cli.app, ["run", "--frames", "2.5"])
+    assert r.exit_code == 2 and "valid integer" in r.output
+
+
+#: what a plain `crackle run` must not import (each costs start-up time and none is used)
+NOT_FOR_A_RUN = ("pydantic", "scipy", "trimesh", "matplotlib", "rich", "gpytoolbox", "numpy.ma",
+                 "crackle.analysis", "crackle.cli.analyze", "crackle.cli.fit", "crackle.cli.batch",
+                 "crackle.cli.bench", "crackle.outputs.render", "crackle.outputs.animation",
+                 "crackle.outputs.textures", "mitsuba")
+
+
+@needs_core
+def test_a_plain_run_imports_only_what_it_uses(tmp_path):
+    from crackle.mesh import meshes
+
+    meshes.plane()  # cached, so that the run loads it (building it imports gpytoolbox)
+    listing = tmp_path / "modules.txt"
+    code = (
+        "import atexit, runpy, sys\n"
+        f"atexit.register(lambda: open({str(listing)!r}, 'w').write('\\n'.join(sorted(sys.modules))))\n"
+        f"sys.argv = ['crackle', 'run', '--preset', 'mud', '--set', 'iterations=5', "
+        f"'--out', {str(tmp_path / 'out')!r}]\n"
+        "runpy.run_module('crackle', run_name='__main__', alter_sys=True)\n"
+    )
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    assert (tmp_path / "out" / "summary.json").is_file()
+    loaded = set(listing.read_text().split())
+    assert "crackle.outputs.crackmap" in loaded and "crackle._core" in loaded  # it did run and write
+    bad = sorted(m for m in loaded if any(m == n or m.startswith(n + ".") for n in NOT_FOR_A_RUN))
+    assert not bad, f"a plain run imported {bad}"
+
+
+def test_median_and_in_sorted_equal_numpys():
+    """The helpers that keep numpy.ma out of a run give numpy's answers bit for bit."""
+    import numpy as np
+
+    from crackle.base.geometry import in_sorted, median
+
+    rng = np.random.default_rng(3)
+    for n in (1, 2, 3, 4, 7, 10, 1001, 4096):
+        a = rng.standard_normal(n) * 10.0 ** rng.uniform(-3, 6)
+        for arr in (a, np.round(a, 1), np.abs(a)):
+            assert median(arr) == float(np.median(arr))
+        keys = rng.integers(0, 3 * n, size=2 * n)
+        table = np.sort(rng.integers(0, 3 * n, size=n))
+        assert np.array_equal(in_sorted(table, keys), np.isin(keys, table))
+    assert np.isnan(median(np.array([1.0, np.nan, 2.0])))
+    assert not in_sorted(np.zeros(0, dtype=np.int64), np.arange(3)).any()
