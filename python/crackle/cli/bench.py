@@ -29,9 +29,15 @@ from typing import Any
 GOALS = {
     "mud-19602": {"total": 0.5},
     "mud-100k": {"total": 5.0},
-    "mud-1m": {"total": 90.0, "peak_bytes": 2e9},
+    # #16: ≤ 40 s and ≤ 1 GB peak at 1M, mesh generation included (the first round's goals: 90 s, 2 GB)
+    "mud-1m": {"total_with_mesh": 40.0, "peak_bytes": 1e9},
     "glaze-bunny-56k": {"crack_events_per_s": 5000.0},
+    # #13: a 40k mud tile plus its 2048² texture set
+    "mud-tile-40k": {"total": 5.0},
 }
+#: #16: the cost of a crack event flat from 20k to 1M triangles (seconds per event at the
+#: largest mud scene run ÷ at mud-19602, separation and cracking phases)
+PER_EVENT_FLAT_GOAL = 1.5
 BANDWIDTH_GOAL = 0.5  # relaxation at ≥ 50% of the measured bandwidth (meshes beyond cache)
 #: the second performance issue (#16): whole processes, previews, threads
 PROCESS_GOALS = {"run-mud": 0.5, "mud-thesis-19602": 2.5}
@@ -282,6 +288,11 @@ def run_suite(quick: bool = False, names: list[str] | None = None, echo=print, g
         if sc.group == "scale":
             out["scale_goals"] = scale_goals(out["scenes"])
         echo(f"  {sc.name}: {r['seconds']['total']:.2f} s, {r['crack_events']} events")
+    flat = per_event_flatness(out["scenes"])
+    if flat:
+        out["per_event"] = flat
+        echo(f"  per-event cost {flat['largest']} / mud-19602: {flat['ratio']:.2f}× "
+             f"({'met' if flat['met'] else 'MISSED'} ≤ {PER_EVENT_FLAT_GOAL})")
     if group == "performance" and not names:
         out["processes"] = {}
         for name, args in PROCESS_SCENES.items():
@@ -387,9 +398,25 @@ def threads_report(triangles: int = 100000, iterations: int = 30) -> dict[str, A
             "speedup_1_to_2": rates[2] / rates[1], "bitwise_identical": bool(same)}
 
 
+def per_event_flatness(rows: list[dict]) -> dict[str, Any] | None:
+    """Seconds per crack event (separation + cracking) at the largest mud scene run against
+    mud-19602 (#16: flat from 20k to 1M triangles); None without both."""
+    by = {r["name"]: r for r in rows}
+    big = [n for n in ("mud-1m", "mud-100k") if n in by]
+    if "mud-19602" not in by or not big:
+        return None
+
+    def cost(r):
+        return (r["seconds"]["separation"] + r["seconds"]["cracking"]) / max(1, r["crack_events"])
+
+    ratio = cost(by[big[0]]) / cost(by["mud-19602"])
+    return {"largest": big[0], "seconds_per_event": {n: cost(by[n]) for n in ("mud-19602", big[0])},
+            "ratio": ratio, "goal": PER_EVENT_FLAT_GOAL, "met": ratio <= PER_EVENT_FLAT_GOAL}
+
+
 def _goal_check(name: str, r: dict) -> dict[str, Any]:
-    got = {"total": r["seconds"]["total"], "peak_bytes": r["peak_bytes"],
-           "crack_events_per_s": r["crack_events_per_s"]}
+    got = {"total": r["seconds"]["total"], "total_with_mesh": r["seconds"]["mesh"] + r["seconds"]["total"],
+           "peak_bytes": r["peak_bytes"], "crack_events_per_s": r["crack_events_per_s"]}
     checks = {}
     for key, goal in GOALS.get(name, {}).items():
         v = got[key]
