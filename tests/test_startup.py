@@ -110,3 +110,24 @@ def test_median_and_in_sorted_equal_numpys():
         assert np.array_equal(in_sorted(table, keys), np.isin(keys, table))
     assert np.isnan(median(np.array([1.0, np.nan, 2.0])))
     assert not in_sorted(np.zeros(0, dtype=np.int64), np.arange(3)).any()
+
+
+def test_the_builtins_load_check_measures_what_quality_does():
+    """meshes._check's lean measures (every built-in load runs them) equal meshes.quality's."""
+    import numpy as np
+
+    from crackle.mesh import meshes
+
+    for spec in ("builtin:plane?triangles=2000", "builtin:sphere?triangles=2000", "builtin:cylinder?triangles=2000"):
+        m = meshes.from_spec(spec)
+        V, F = m.vertices, m.faces
+        he = np.concatenate([F[:, [1, 2]], F[:, [2, 0]], F[:, [0, 1]]])
+        lean = meshes._check_measures(V, F, he, int(F.max()) + 1)
+        full = meshes.quality(V, F)
+        assert lean == {k: full[k] for k in lean}, spec
+    # an open strip of two triangles: one boundary loop, Euler characteristic 1
+    V = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0]], dtype=float)
+    F = np.array([[0, 1, 2], [0, 2, 3]])
+    he = np.concatenate([F[:, [1, 2]], F[:, [2, 0]], F[:, [0, 1]]])
+    lean = meshes._check_measures(V, F, he, 4)
+    assert lean["boundary_loops"] == 1 and lean["euler_characteristic"] == 1 and lean["vertices"] == 4

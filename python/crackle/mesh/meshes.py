@@ -145,6 +145,11 @@ def _boundary_loops(F: np.ndarray) -> list[list[int]]:
     key = he[:, 0] * n + he[:, 1]
     rkey = he[:, 1] * n + he[:, 0]
     bnd = he[~_contains(np.sort(key), rkey)]  # no twin (as np.isin(key, rkey), by one sort)
+    return _trace_loops(bnd)
+
+
+def _trace_loops(bnd: np.ndarray) -> list[list[int]]:
+    """The loops of boundary half-edges ``bnd`` (k, 2), as vertex lists."""
     nxt = {int(a): int(b) for a, b in bnd}
     loops: list[list[int]] = []
     seen: set[int] = set()
@@ -858,15 +863,34 @@ def _build(
 # --------------------------------------------------------------------------------------------
 
 
+def _check_measures(V: np.ndarray, F: np.ndarray, he: np.ndarray, n: int) -> dict:
+    """The entries of :func:`quality` that :func:`_check` reads (vertices, euler_characteristic,
+    boundary_loops, min_angle_deg), the same values at half the cost (every load of a built-in
+    runs it, cached ones too), for a mesh whose directed edges ``he`` are all distinct: each
+    undirected edge is then used once (a boundary edge) or twice (both ways)."""
+    ukey = np.minimum(he[:, 0], he[:, 1]) * n + np.maximum(he[:, 0], he[:, 1])
+    u = np.sort(ukey)
+    first = np.r_[True, u[1:] != u[:-1]]
+    single = u[first & np.r_[first[1:], True]]  # the undirected edges used once
+    bnd = he[_contains(single, ukey)] if len(single) else he[:0]
+    used = np.zeros(len(V), dtype=bool)
+    used[F.ravel()] = True
+    min_ang = np.degrees(_corner_angles(V, F).min(axis=1))
+    return {"vertices": int(used.sum()), "euler_characteristic": int(used.sum() - int(first.sum()) + len(F)),
+            "boundary_loops": len(_trace_loops(bnd)),
+            "min_angle_deg": float(min_ang.min()) if len(F) else float("nan")}
+
+
 def _check(mesh: Mesh, name: str, euler: int, loops: int, requested: int | None = None) -> Mesh:
     """Refuse a built-in that is not what it claims to be (topology, orientation, size); warn
     when its minimum angle is below the floor the simulation is calibrated on."""
     V, F = mesh.vertices, mesh.faces
     he = np.concatenate([F[:, [1, 2]], F[:, [2, 0]], F[:, [0, 1]]])
-    key = np.sort(he[:, 0] * (int(F.max()) + 1) + he[:, 1])
+    n = int(F.max()) + 1
+    key = np.sort(he[:, 0] * n + he[:, 1])
     if (key[1:] == key[:-1]).any():
         raise RuntimeError(f"builtin:{name}: a directed edge occurs twice (non-manifold or mis-oriented)")
-    q = quality(V, F)
+    q = _check_measures(V, F, he, n)
     if q["euler_characteristic"] != euler or q["boundary_loops"] != loops:
         raise RuntimeError(
             f"builtin:{name}: expected Euler characteristic {euler} with {loops} boundary loops, "

@@ -284,8 +284,52 @@ def mesh_quality(folder: Path) -> dict[str, dict[str, int]]:
     return out
 
 
+class _Beside:
+    """``fn(*args)`` in a thread beside the caller: :meth:`result` waits for it and returns its
+    value or raises its exception; :meth:`wait` only waits (for cleaning up after a failure)."""
+
+    def __init__(self, fn, *args):
+        import threading
+
+        self._value = self._error = None
+        self._thread = threading.Thread(target=self._run, args=(fn, args), name="crackle-output", daemon=True)
+        self._thread.start()
+
+    def _run(self, fn, args) -> None:
+        try:
+            self._value = fn(*args)
+        except BaseException as exc:  # handed to the caller by result()
+            self._error = exc
+
+    def wait(self) -> None:
+        while self._thread.is_alive():
+            try:
+                self._thread.join()
+            except KeyboardInterrupt:  # an interrupt still waits: the writer is inside the stage
+                continue
+
+    def result(self):
+        self._thread.join()
+        if self._error is not None:
+            raise self._error
+        return self._value
+
+
 def _write_all(stage: Path, result, config, seed, mesh, seconds, curl, obj, t0, started,
                extra_summary, params_extra) -> dict[str, Path]:
+    # crackmap.png needs only the result and spends its time in Pillow's resampling and zlib,
+    # which release the GIL: it is drawn beside the meshes (waited for before anything can
+    # remove the stage)
+    beside = _Beside(crackmap.write, stage / "crackmap.png", result)
+    try:
+        return _write_files(stage, result, config, seed, mesh, seconds, curl, obj, t0, started,
+                            extra_summary, params_extra, beside)
+    finally:
+        beside.wait()
+
+
+def _write_files(stage: Path, result, config, seed, mesh, seconds, curl, obj, t0, started,
+                 extra_summary, params_extra, crackmap_png: _Beside) -> dict[str, Path]:
     shaded = post.shaded(result, config)
     _step("shaded")
     paths = {"cracked.ply": write_ply(stage / "cracked.ply", shaded)}
@@ -294,10 +338,10 @@ def _write_all(stage: Path, result, config, seed, mesh, seconds, curl, obj, t0, 
     _step("cracks.json")
     paths["params.toml"] = atomic_write(stage / "params.toml", _params_text(config, seed, mesh, result, params_extra))
     _step("params.toml")
-    paths["crackmap.png"] = crackmap.write(stage / "crackmap.png", result)
-    _step("crackmap.png")
     paths.update(export.write_post(stage, shaded, config, z_up=str(mesh).startswith("builtin:"), curl=curl, obj=obj))
     _step("post")
+    paths["crackmap.png"] = crackmap_png.result()
+    _step("crackmap.png")
     if getattr(result, "frames", None):
         from crackle.outputs import animation
 
