@@ -62,12 +62,21 @@ def _round_array(a: np.ndarray, digits: int = 9) -> np.ndarray:
     return out.reshape(np.shape(a))
 
 
-def cracks_dict(result: Mapping[str, Any]) -> dict[str, Any]:
-    """cracks.json's content: nodes, normals, edges, tips, outline, area, scale."""
+def _rounded(a: Any) -> np.ndarray:
+    """:func:`_round` as an array (same checks, same values)."""
+    a = np.asarray(a, dtype=np.float64)
+    if not np.isfinite(a).all():
+        raise InputError("refusing to write NaN or infinity to cracks.json")
+    return _round_array(a)
+
+
+def _cracks_content(result: Mapping[str, Any]) -> dict[str, Any]:
+    """cracks.json's content with nodes and normals as rounded (n, 3) arrays (the rest as in
+    :func:`cracks_dict`)."""
     nodes = np.asarray(result["nodes"], dtype=np.float64).reshape(-1, 3)
     return {
-        "nodes": _round(nodes),
-        "normals": _round(np.asarray(result["normals"]).reshape(-1, 3)),
+        "nodes": _rounded(nodes),
+        "normals": _rounded(np.asarray(result["normals"]).reshape(-1, 3)),
         "edges": np.asarray(result["edges"], dtype=np.int64).reshape(-1, 4).tolist(),
         "tips": np.asarray(result["tips"], dtype=np.int64).reshape(-1).tolist(),
         "outline": [_round(nodes[np.asarray(loop, dtype=np.int64)]) for loop in result["outline"]],
@@ -75,6 +84,11 @@ def cracks_dict(result: Mapping[str, Any]) -> dict[str, Any]:
         "scale": _round(float(result["scale"])),
         **_periodic(result),
     }
+
+
+def cracks_dict(result: Mapping[str, Any]) -> dict[str, Any]:
+    """cracks.json's content: nodes, normals, edges, tips, outline, area, scale."""
+    return {k: (v.tolist() if isinstance(v, np.ndarray) else v) for k, v in _cracks_content(result).items()}
 
 
 def _periodic(result: Mapping[str, Any]) -> dict[str, Any]:
@@ -92,8 +106,103 @@ def _json(obj: Any) -> str:
     return json.dumps(obj, separators=(",", ":"), ensure_ascii=False, allow_nan=False) + "\n"
 
 
+#: the three ASCII digits of 0..999, and how many of them are trailing zeros (3 for 0)
+_DIGITS3 = np.array([[48 + i // 100, 48 + i // 10 % 10, 48 + i % 10] for i in range(1000)], dtype=np.uint8)
+_ZEROS3 = np.array([3 if i == 0 else (2 if i % 100 == 0 else (1 if i % 10 == 0 else 0)) for i in range(1000)])
+
+
+def _float_rows_json(a: np.ndarray) -> bytes:
+    """``json.dumps(a.tolist(), separators=(",", ":"))`` of an (n, c) float array whose values
+    have at most 9 significant digits (:func:`_round_array`'s), encoded, vectorised: the same
+    bytes (tests/test_outputs.py checks against json), 2x faster (the encoder's float repr is
+    most of cracks.json's time; rows all alike, as a plane's normals, are written once).
+
+    repr writes such a value as its 9 digits D without trailing zeros, in fixed notation for
+    decimal exponents -4 < decpt <= 16 (value = 0.D x 10^decpt; "0." and zeros before D when
+    decpt <= 0, a "." inside D, or zeros and ".0" after it) and as d.ddde±XX otherwise. Each
+    number gets a row of bytes, 0 where nothing is written: [row separator] [open/comma] [sign]
+    ["0."] [3 zeros] [9 digit slots, each followed by a "." slot] [zeros] [".0"] [close]; the
+    rare exponent-notation values take Python's repr. The text is the table's non-zero bytes."""
+    a = np.asarray(a, dtype=np.float64)
+    if a.ndim != 2:
+        a = a.reshape(len(a), -1)
+    if len(a) > 1 and (a.view(np.int64) == a[:1].view(np.int64)).all():  # one row, n times
+        row = _float_rows_json(a[:1])[1:-1]
+        return b"[" + b",".join([row] * len(a)) + b"]"
+    c = a.shape[1]
+    x = a.reshape(-1)
+    m = len(x)
+    if m == 0:
+        return b"[]"
+    ax = np.abs(x)
+    zero = ax == 0
+    e = np.zeros(m, dtype=np.int64)
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        e[~zero] = np.floor(np.log10(ax[~zero])).astype(np.int64)
+        for _ in range(2):  # log10 can be one off next to a power of ten
+            k = 8 - e
+            digits = np.rint(np.where(k >= 0, ax * _POW10[np.clip(k, 0, 22)], ax / _POW10[np.clip(-k, 0, 22)]))
+            up, down = (digits >= 1e9) & ~zero, (digits < 1e8) & ~zero
+            if not (up.any() or down.any()):
+                break
+            e = e + up - down
+    decpt = e + 1
+    special = ~zero & ((decpt <= -4) | (decpt > 16) | (np.abs(k) > 22) | (digits >= 1e9) | (digits < 1e8))
+    fixed = ~special & ~zero
+    n = np.where(fixed, digits, 0).astype(np.int64)
+    hi, mid, lo = n // 1_000_000, n // 1000 % 1000, n % 1000
+    zeros = np.where(lo > 0, _ZEROS3[lo], np.where(mid > 0, 3 + _ZEROS3[mid], 6 + _ZEROS3[hi]))
+    length = np.where(fixed, 9 - zeros, 0)  # digits written
+    whole = fixed & (decpt >= length)  # D, zeros up to the units, ".0"
+    gap = np.where(whole, decpt - length, 0)
+    g = int(gap.max())
+    W = 26 + g + 3
+    R = np.zeros((m, W), dtype=np.uint8)
+    d = np.concatenate([_DIGITS3[hi], _DIGITS3[mid], _DIGITS3[lo]], axis=1)
+    d *= np.arange(9, dtype=np.int64)[None, :] < length[:, None]
+    R[:, 8:26:2] = d
+    small = fixed & (decpt <= 0)  # 0.000D
+    R[small, 3] = ord("0")
+    R[small, 4] = ord(".")
+    for t in range(1, 4):
+        R[fixed & (decpt <= -t), 4 + t] = ord("0")
+    inside = np.flatnonzero(fixed & (decpt > 0) & (decpt < length))  # D[:decpt] . D[decpt:]
+    R[inside, 7 + 2 * decpt[inside]] = ord(".")
+    if g:
+        R[:, 26:26 + g][np.arange(g)[None, :] < gap[:, None]] = ord("0")
+    R[zero, 25] = ord("0")
+    R[whole | zero, W - 3] = ord(".")
+    R[whole | zero, W - 2] = ord("0")
+    R[np.signbit(x) & ~special, 2] = ord("-")
+    for i in np.flatnonzero(special).tolist():
+        text = repr(float(x[i])).encode("ascii")
+        R[i, 2:2 + len(text)] = np.frombuffer(text, dtype=np.uint8)
+    R[::c, 1] = ord("[")
+    if c > 1:
+        for col in range(1, c):
+            R[col::c, 1] = ord(",")
+    R[c::c, 0] = ord(",")  # between rows
+    R[c - 1::c, W - 1] = ord("]")
+    flat = R.reshape(-1)
+    return b"[" + flat[flat != 0].tobytes() + b"]"
+
+
+def cracks_json_bytes(result: Mapping[str, Any]) -> bytes:
+    """cracks.json: ``_json(cracks_dict(result))`` encoded, with nodes and normals written by
+    :func:`_float_rows_json`."""
+    content = _cracks_content(result)
+    parts = []
+    for key, value in content.items():
+        if isinstance(value, np.ndarray):
+            text = _float_rows_json(value)
+        else:
+            text = json.dumps(value, separators=(",", ":"), ensure_ascii=False, allow_nan=False).encode("utf-8")
+        parts.append(json.dumps(key, ensure_ascii=False).encode("utf-8") + b":" + text)
+    return b"{" + b",".join(parts) + b"}\n"
+
+
 def write_cracks_json(path: str | os.PathLike, result: Mapping[str, Any]) -> Path:
-    return atomic_write(path, _json(cracks_dict(result)))
+    return atomic_write(path, cracks_json_bytes(result))
 
 
 #: the order summary.json lists counts and phases in (others follow in the core's order)
