@@ -45,11 +45,14 @@ def _quad() -> tuple[str, int]:
 
 
 def write(out: str | os.PathLike, mask: np.ndarray, encode, bits: int = 8, name: str = "crackle") -> dict[str, Path]:
-    """The material files for the maps in ``out`` (module doc); ``mask`` is crack_mask.png's array,
-    ``encode(array, bits)`` the PNG encoder of the maps (crackle.outputs.textures.png_bytes)."""
+    """The material files for the maps in ``out`` (module doc); ``mask`` is crack_mask.png's array
+    (floats in [0, 1], or quantised to uint8/uint16), ``encode(array, bits)`` the PNG encoder of
+    the maps (crackle.outputs.textures.png_bytes)."""
     out = Path(out)
-    m = np.clip(np.asarray(mask, dtype=np.float64), 0.0, 1.0)[..., None]
-    tint = np.asarray(TINT)
+    m = np.asarray(mask)
+    m = m / np.float32(np.iinfo(m.dtype).max) if m.dtype.kind in "ui" else m.astype(np.float32, copy=False)
+    m = np.clip(m, 0.0, 1.0)[..., None]  # quantised maps (uint8/uint16) as their fraction of full scale
+    tint = np.asarray(TINT, dtype=np.float32)
     base = tint * (1.0 - CRACK_DARKEN * m)
     rough = ROUGHNESS[0] + (ROUGHNESS[1] - ROUGHNESS[0]) * m[..., 0]
     mr = np.stack([np.ones_like(rough), rough, np.zeros_like(rough)], axis=-1)

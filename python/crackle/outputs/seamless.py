@@ -1,11 +1,13 @@
 """Seamless texture sets from a periodic result (``builtin:tile``): every map wraps.
 
-The maps come from the periodic network itself: the crack sides of the unwrapped cracked mesh
-(``cracked.ply``) are drawn with their 3 × 3 images on a canvas with a margin, so a texel near
-one edge sees the cracks across the seam exactly as an interior texel sees its neighbours;
-distances are exact to the nearest segment (a Euclidean distance transform finds it), gradients
+The maps come from the periodic network itself: the crack edges of the unwrapped cracked mesh
+(``cracked.ply``) are segments on a periodic canvas, every index wrapping, so a texel near one
+edge sees the cracks across the seam exactly as an interior texel sees its neighbours. A crack is
+as wide at each node as the gap between the node's widened copies, tapering linearly between
+nodes; the cracks are the union of these troughs. Distances to a crack's edge are exact (float32)
+within :data:`BAND_TEXELS` of every edge and come from a half-resolution field beyond, gradients
 are periodic differences, plates are joined across the seams. Nothing is mirrored or
-cross-faded.
+cross-faded, and no step loops over segments or texels in Python.
 
 | file | content |
 |---|---|
@@ -32,25 +34,6 @@ from crackle.base.errors import CrackleError
 MIN_WIDTH_TEXELS = 1.5
 
 
-def _canvas_segments(P: np.ndarray, period: tuple[float, float], W: int, H: int, M: int):
-    """Segments (S, 2, 2) in canvas pixels (margin M) for each of the 3 × 3 images that touch
-    the canvas, and per drawn segment its source index."""
-    px, py = period
-    sx, sy = W / px, H / py
-    out, src = [], []
-    for kx in (-1, 0, 1):
-        for ky in (-1, 0, 1):
-            q = P + np.array([kx * px, ky * py])
-            u = (q[..., 0] + 0.5 * px) * sx + M
-            v = (0.5 * py - q[..., 1]) * sy + M  # row 0 at the top (v = 1)
-            c = np.stack([u, v], axis=-1)
-            lo, hi = c.min(axis=1), c.max(axis=1)
-            ok = (hi[:, 0] >= -2) & (lo[:, 0] <= W + 2 * M + 2) & (hi[:, 1] >= -2) & (lo[:, 1] <= H + 2 * M + 2)
-            out.append(c[ok])
-            src.append(np.flatnonzero(ok))
-    return np.concatenate(out), np.concatenate(src)
-
-
 def _periodic_labels(solid: np.ndarray) -> np.ndarray:
     """4-connected labels of ``solid`` (H, W) joined across the wrap; 0 where not solid."""
     from scipy import ndimage
@@ -70,19 +53,250 @@ def _periodic_labels(solid: np.ndarray) -> np.ndarray:
     first = np.zeros(comp.max() + 1, np.int64)
     order = np.unique(comp[1:], return_index=True)  # components numbered by first label
     first[order[0]] = np.arange(1, len(order[0]) + 1)
-    out = first[comp]
+    out = first[comp].astype(np.int32)
     out[0] = 0
     return out[lab]
 
 
-def bake_periodic(vertices: np.ndarray, origin: np.ndarray, sides: np.ndarray, top: np.ndarray,
-                  period: tuple[float, float], depth: float, size: int, normal_convention: str = "gl",
-                  distance_range: float | None = None, seed: int = 0) -> dict[str, Any]:
-    """The maps as float arrays (module doc): mask, height, normal, distance, cells, tile, and
-    the texel size, distance range and image shape."""
-    from PIL import Image, ImageDraw
+#: every texel within this many texels of a crack's edge gets its exact distance to the crack
+#: lines (beyond, the distance comes from a half-resolution field)
+BAND_TEXELS = 2.0
+#: candidate texels per batch of the band: small enough that a batch's arrays stay in cache
+_BATCH = 1 << 18
+#: texels per strip of the per-texel work (the same reason)
+STRIP_TEXELS = 1 << 17
+#: a texel's key in :func:`_band`: (edge distance + offset) in 1/65536 texel above the low 32
+#: bits, the segment's index in them
+_KEY_SCALE = 65536.0
+_KEY_OFFSET = 16384.0
+_NONE = np.int64(0x7FFFFFFFFFFFFFFF)
+
+
+class _Segments:
+    """The crack segments in texel coordinates (float32): start (ax, ay), direction (bx, by),
+    1 / |b|², and the half-width at either end (h0, h1; texels)."""
+
+    def __init__(self, seg: np.ndarray, half: np.ndarray):
+        f32 = np.float32
+        self.seg = seg.astype(f32)
+        self.ax, self.ay = self.seg[:, 0, 0].copy(), self.seg[:, 0, 1].copy()
+        self.bx, self.by = self.seg[:, 1, 0] - self.ax, self.seg[:, 1, 1] - self.ay
+        self.il2 = f32(1) / np.maximum(self.bx * self.bx + self.by * self.by, f32(1e-30))
+        self.h0, self.h1 = half[:, 0].astype(f32), half[:, 1].astype(f32)
+        self.dh = self.h1 - self.h0
+
+    def edge(self, qx, qy, s):
+        """(signed distance to the crack's edge d − h(t), d, h(t)) of points (qx, qy) relative to
+        the start of segments ``s``, h interpolated along the segment."""
+        bx, by = self.bx[s], self.by[s]
+        t = np.clip((qx * bx + qy * by) * self.il2[s], 0, 1)
+        dx, dy = qx - t * bx, qy - t * by
+        d = np.sqrt(dx * dx + dy * dy)
+        h = self.h0[s] + t * self.dh[s]
+        return d - h, d, h
+
+
+def _raster(seg: np.ndarray, owner: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
+    """(H, W) int32 labels on a periodic raster: ``owner + 1`` of a segment passing through a
+    pixel (segments in pixel coordinates, pixel (i, j) covering [j, j + 1) × [i, i + 1), wrapped),
+    0 elsewhere. Points every half pixel along each segment, no Python loop."""
+    H, W = shape
+    a, d = seg[:, 0], seg[:, 1] - seg[:, 0]
+    k = np.ceil(2.0 * np.hypot(d[:, 0], d[:, 1])).astype(np.int64) + 1  # samples, both ends included
+    idx = np.repeat(np.arange(len(seg)), k)
+    t = (np.arange(int(k.sum())) - np.repeat(np.cumsum(k) - k, k)) / np.repeat(np.maximum(k - 1, 1), k)
+    p = a[idx] + t[:, None] * d[idx]
+    ix = np.floor(p[:, 0]).astype(np.int64) % W
+    iy = np.floor(p[:, 1]).astype(np.int64) % H
+    lab = np.zeros(H * W, np.int32)
+    lab[iy * W + ix] = owner[idx] + 1
+    return lab.reshape(H, W)
+
+
+class _Upsampler:
+    """Bilinear, periodic interpolation of a coarse (Hc, Wc) field at the centres of (H, W)
+    texels, a strip of rows at a time."""
+
+    def __init__(self, coarse: np.ndarray, H: int, W: int):
+        self.c, self.H = coarse, H
+        Hc, Wc = coarse.shape
+        x = (np.arange(W) + 0.5) * (Wc / W) - 0.5
+        x0 = np.floor(x).astype(np.int64)
+        self.x0, self.x1 = x0 % Wc, (x0 + 1) % Wc
+        self.fx = (x - x0).astype(np.float32)[None, :]
+
+    def rows(self, r0: int, r1: int) -> np.ndarray:
+        """(r1 − r0, W) float32: the field at texel rows r0 .. r1 − 1."""
+        Hc = self.c.shape[0]
+        y = (np.arange(r0, r1) + 0.5) * (Hc / self.H) - 0.5
+        y0 = np.floor(y).astype(np.int64)
+        fy = (y - y0).astype(np.float32)[:, None]
+        first = int(y0.min())
+        band = self.c[np.arange(first, int(y0.max()) + 2) % Hc]
+        band = band[:, self.x0] * (1 - self.fx) + band[:, self.x1] * self.fx
+        return band[y0 - first] * (1 - fy) + band[y0 + 1 - first] * fy
+
+
+def _far_field(sg: _Segments, shape: tuple[int, int]) -> _Upsampler:
+    """The signed distance (texels) of every texel centre to the edge of a nearby crack, from a
+    half-resolution periodic raster: each coarse texel's nearest crack pixel (a Euclidean
+    feature transform of the raster padded by wrapping; the padding grows until no texel's
+    nearest crack lies beyond it) names a segment, the exact distance to that segment's edge at
+    the coarse texel's centre is interpolated bilinearly (and periodically) to the texels. Off by about a texel at most where two cracks are nearly equally far; used only
+    beyond :data:`BAND_TEXELS` of every crack."""
     from scipy import ndimage
 
+    f32 = np.float32
+    H, W = shape
+    Hc, Wc = max(2, H // 2), max(2, W // 2)
+    sx, sy = Wc / W, Hc / H
+    lab = _raster(sg.seg * np.array([sx, sy], dtype=f32), np.arange(len(sg.seg)), (Hc, Wc))
+    M = max(8, max(Hc, Wc) // 16)
+    rows, cols = np.arange(Hc)[:, None], np.arange(Wc)[None, :]
+    while True:
+        big = np.pad(lab, M, mode="wrap")
+        iy, ix = ndimage.distance_transform_edt(big == 0, return_distances=False, return_indices=True)
+        iy, ix = iy[M:M + Hc, M:M + Wc], ix[M:M + Hc, M:M + Wc]
+        reach = float(np.sqrt(((iy - M - rows) ** 2 + (ix - M - cols) ** 2).max()))
+        if reach < M - 1 or M >= max(Hc, Wc):
+            break
+        M *= 2
+    near = big[iy, ix] - 1
+    del big, iy, ix
+    qx = ((np.arange(Wc, dtype=f32) + f32(0.5)) / f32(sx))[None, :] - sg.ax[near]  # coarse centres, texels
+    qy = ((np.arange(Hc, dtype=f32) + f32(0.5)) / f32(sy))[:, None] - sg.ay[near]
+    qx -= f32(W) * np.rint(qx / f32(W))  # the nearest image
+    qy -= f32(H) * np.rint(qy / f32(H))
+    e, _, _ = sg.edge(qx, qy, near)
+    return _Upsampler(e, H, W)
+
+
+def _band(sg: _Segments, W: int, H: int) -> np.ndarray:
+    """The union of the cracks, exactly, for every texel within ``max(h0, h1) + BAND_TEXELS + ½``
+    of a segment (its capsule; all segments at once, row by row, in cache-sized batches; the
+    wrap by index arithmetic): (H·W,) int64 keys, the least signed distance to a crack's edge
+    over the segments, packed with the index of the segment that gives it (:func:`_unpack`;
+    ``_NONE`` where no segment reaches)."""
+    f32 = np.float32
+    N = len(sg.seg)
+    R = (np.maximum(sg.h0, sg.h1) + f32(BAND_TEXELS + 0.5)).astype(f32)
+    ax, ay, bx, by = sg.ax, sg.ay, sg.bx, sg.by
+    y_lo = np.floor(np.minimum(ay, ay + by) - R - 0.5).astype(np.int64) + 1
+    y_hi = np.floor(np.maximum(ay, ay + by) + R - 0.5).astype(np.int64)
+    ny = np.maximum(y_hi - y_lo + 1, 0)
+    # rows: (segment, texel row) pairs, and each row's x extent of the capsule
+    rs = np.repeat(np.arange(N), ny)
+    ry = (y_lo[rs] + np.arange(int(ny.sum())) - np.repeat(np.cumsum(ny) - ny, ny)).astype(np.int64)
+    qy = (ry + 0.5).astype(f32) - ay[rs]  # the row's centre relative to the segment's start
+    Rr, bxr, byr = R[rs], bx[rs], by[rs]
+    lo = np.full(len(rs), np.inf, f32)
+    hi = np.full(len(rs), -np.inf, f32)
+    for cy, cx in ((qy, f32(0)), (qy - byr, bxr)):  # the end discs
+        h2 = Rr * Rr - cy * cy
+        ok = h2 >= 0
+        h = np.sqrt(np.where(ok, h2, 0))
+        lo = np.where(ok, np.minimum(lo, cx - h), lo)
+        hi = np.where(ok, np.maximum(hi, cx + h), hi)
+    L = np.sqrt(bxr * bxr + byr * byr)
+    ux, uy = bxr / np.maximum(L, f32(1e-30)), byr / np.maximum(L, f32(1e-30))
+    # the strip: |ux·qy − uy·x| ≤ R and 0 ≤ ux·x + uy·qy ≤ L, each an interval of x (relative to the start)
+    s_lo, s_hi = np.full(len(rs), -np.inf, f32), np.full(len(rs), np.inf, f32)
+    empty = L <= 0
+    for coef, c, lim_lo, lim_hi in ((-uy, ux * qy, -Rr, Rr), (ux, uy * qy, f32(0) * Rr, L)):
+        nz = np.abs(coef) > 1e-12  # lim_lo ≤ coef·x + c ≤ lim_hi
+        safe = np.where(nz, coef, 1)
+        a1, a2 = (lim_lo - c) / safe, (lim_hi - c) / safe
+        s_lo = np.where(nz, np.maximum(s_lo, np.minimum(a1, a2)), s_lo)
+        s_hi = np.where(nz, np.minimum(s_hi, np.maximum(a1, a2)), s_hi)
+        empty |= ~nz & ((c < lim_lo) | (c > lim_hi))
+    strip = ~empty & (s_lo <= s_hi)
+    lo = np.where(strip, np.minimum(lo, s_lo), lo)
+    hi = np.where(strip, np.maximum(hi, s_hi), hi)
+    some = hi >= lo
+    axr = ax[rs]
+    x_lo = np.floor(axr + np.where(some, lo, 0) - 0.5).astype(np.int64) + 1
+    nx = np.where(some, np.maximum(np.floor(axr + np.where(some, hi, 0) - 0.5).astype(np.int64) - x_lo + 1, 0), 0)
+    base = (ry % H) * W
+    key = np.full(H * W, _NONE, np.int64)
+    ends = np.cumsum(nx)
+    first = 0
+    while first < len(rs):
+        last = max(first + 1, int(np.searchsorted(ends, (ends[first - 1] if first else 0) + _BATCH)))
+        r = np.arange(first, last)
+        c = nx[r]
+        ri = np.repeat(r, c)
+        ix = x_lo[ri] + (np.arange(int(c.sum())) - np.repeat(np.cumsum(c) - c, c))
+        s = rs[ri]
+        e, _, _ = sg.edge((ix + 0.5).astype(f32) - ax[s], qy[ri], s)
+        q = np.rint((e + f32(_KEY_OFFSET)) * f32(_KEY_SCALE)).astype(np.int64)
+        np.minimum.at(key, base[ri] + ix % W, (q << 32) | s)
+        first = last
+    return key
+
+
+def _unpack(key: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(edge distance in texels, float32, +inf where none; segment index, −1 where none) of
+    :func:`_band`'s keys."""
+    none = key == _NONE
+    e = ((key >> 32).astype(np.float32) * np.float32(1.0 / _KEY_SCALE) - np.float32(_KEY_OFFSET))
+    e[none] = np.inf
+    near = (key & 0xFFFFFFFF).astype(np.int32)
+    near[none] = -1
+    return e, near
+
+
+def _side_plates(sg: _Segments, plates: np.ndarray) -> np.ndarray:
+    """(S, 2) the plate beside each segment on its left (cross > 0) and right: the first
+    plate texel met at a few points along the segment, stepped out past the crack's edge
+    (0 where none is met)."""
+    H, W = plates.shape
+    L = np.maximum(np.hypot(sg.bx, sg.by), 1e-30)
+    nx_, ny_ = -sg.by / L, sg.bx / L  # cross(b, n) > 0
+    out = np.zeros((len(sg.seg), 2), plates.dtype)
+    for t in (0.5, 0.3, 0.7, 0.15, 0.85):
+        for step in (1.5, 3.0, 6.0):
+            off = sg.h0 + t * sg.dh + step
+            for k, sgn in ((0, 1.0), (1, -1.0)):
+                x = sg.ax + t * sg.bx + sgn * off * nx_
+                y = sg.ay + t * sg.by + sgn * off * ny_
+                lab = plates[np.floor(y).astype(np.int64) % H, np.floor(x).astype(np.int64) % W]
+                out[:, k] = np.where(out[:, k] == 0, lab, out[:, k])
+    return out
+
+
+def _fill_cracks(plates: np.ndarray, limit: int) -> np.ndarray:
+    """``plates`` with every 0 (crack) texel given a plate: grown from the plates one texel ring at
+    a time (4-neighbours, across the wrap; where two plates meet, the larger label)."""
+    H, W = plates.shape
+    flat = plates.reshape(-1).copy()
+    z = np.flatnonzero(flat == 0)
+    r, c = z // W, z % W
+    nb = np.stack([((r - 1) % H) * W + c, ((r + 1) % H) * W + c, r * W + (c - 1) % W, r * W + (c + 1) % W])
+    for _ in range(limit):
+        if len(z) == 0:
+            break
+        val = flat[nb].max(axis=0)
+        got = val > 0
+        flat[z[got]] = val[got]
+        z, nb = z[~got], nb[:, ~got]
+    return flat.reshape(H, W)
+
+
+def bake_periodic(vertices: np.ndarray, origin: np.ndarray, sides: np.ndarray, top: np.ndarray,
+                  period: tuple[float, float], depth: float, size: int, normal_convention: str = "gl",
+                  distance_range: float | None = None, seed: int = 0, bits: int | None = None) -> dict[str, Any]:
+    """The maps (module doc): mask, height, normal, distance, cells, tile, and the texel size,
+    distance range and image shape. The maps are float32 in [0, 1], or with ``bits`` (8 or 16)
+    already quantised as the PNG stores them (uint8 or uint16: a quarter or half the memory).
+
+    A crack is as wide at each node as the gap between the widened copies of that node, the
+    width running linearly along each crack edge between them (at least
+    :data:`MIN_WIDTH_TEXELS`); the cracks are the union of these tapered troughs. A texel's
+    distance to a crack's edge is the least over the segments, exact (float32) for every texel
+    within :data:`BAND_TEXELS` of an edge (:func:`_band`) and from a half-resolution field beyond
+    (:func:`_far_field`; the distance map's 8-bit level is 2 texels at 2048²); its coverage,
+    trough depth and plate come from the segment whose edge is nearest. No Python loop over
+    segments or texels."""
     if normal_convention not in ("gl", "dx"):
         raise CrackleError(f"--normal-convention must be gl or dx, got {normal_convention!r}")
     n = int(size)
@@ -95,9 +309,11 @@ def bake_periodic(vertices: np.ndarray, origin: np.ndarray, sides: np.ndarray, t
     sides = np.asarray(sides, dtype=np.int64).reshape(-1, 4)
     origin = np.asarray(origin, dtype=np.int64)
     drange = float(distance_range) if distance_range else 0.25 * min(px, py)
+    f32 = np.float32
     if len(sides) == 0:
-        flat = {"mask": np.zeros((H, W)), "height": np.ones((H, W)), "normal": np.tile([0.5, 0.5, 1.0], (H, W, 1)),
-                "distance": np.ones((H, W)), "cells": np.tile([0.5, 0.5, 0.5], (H, W, 1))}
+        flat = {"mask": np.zeros((H, W), f32), "height": np.ones((H, W), f32),
+                "normal": np.tile(np.array([0.5, 0.5, 1.0], f32), (H, W, 1)), "distance": np.ones((H, W), f32),
+                "cells": np.tile(np.array([0.5, 0.5, 0.5], f32), (H, W, 1))}
         flat["tile"] = np.tile(flat["mask"][::2, ::2], (2, 2))
         return {**flat, "texel": texel, "distance_range": drange, "shape": (H, W)}
     # the crack width at each node: the widest spread of its copies' widened positions, each
@@ -112,69 +328,112 @@ def bake_periodic(vertices: np.ndarray, origin: np.ndarray, sides: np.ndarray, t
     shift = np.round((v[cv] - ref) / np.where(per > 0, per, 1.0)) * per
     tw = top[cv] - shift
     gap = np.linalg.norm(np.maximum.reduceat(tw, start, axis=0) - np.minimum.reduceat(tw, start, axis=0), axis=1)
-    gap_of = lambda vv: gap[np.searchsorted(uo, origin[vv])]  # noqa: E731
-    width = 0.5 * (gap_of(sides[:, 0]) + gap_of(sides[:, 1]))
-    half = np.maximum(0.5 * width / texel, 0.5 * MIN_WIDTH_TEXELS)  # texels
-    P = v[sides[:, :2], :2]  # (S, 2, 2) unwrapped model coordinates
-    M = max(16, n // 16)  # widened below when a texel's nearest crack lies farther
-    while True:
-        seg, src = _canvas_segments(P, (px, py), W, H, M)
-        label = Image.new("I", (W + 2 * M, H + 2 * M), 0)
-        d = ImageDraw.Draw(label)
-        for k, (a, b) in enumerate(seg.tolist()):
-            d.line([(a[0] - 0.5, a[1] - 0.5), (b[0] - 0.5, b[1] - 0.5)], fill=k + 1, width=1)
-        lab = np.asarray(label, dtype=np.int64)
-        _, (iy, ix) = ndimage.distance_transform_edt(lab == 0, return_indices=True)
-        iy, ix = iy[M:M + H, M:M + W], ix[M:M + H, M:M + W]
-        near = lab[iy, ix] - 1
-        reach = np.hypot(iy - np.arange(M, M + H)[:, None], ix - np.arange(M, M + W)[None, :]).max()
-        if reach < M - 2 or M >= 4 * n:
-            break
-        M *= 2  # a texel's nearest crack may lie beyond the margin: widen it
-    # exact distance to the nearest segment (float32 components: a texel is far coarser)
-    seg32 = seg.astype(np.float32)
-    px_ = (np.arange(M, M + W, dtype=np.float32) + 0.5)[None, :]
-    py_ = (np.arange(M, M + H, dtype=np.float32) + 0.5)[:, None]
-    ax, ay = seg32[near, 0, 0], seg32[near, 0, 1]
-    bx, by = seg32[near, 1, 0] - ax, seg32[near, 1, 1] - ay
-    qx, qy = px_ - ax, py_ - ay
-    t = np.clip((qx * bx + qy * by) / np.maximum(bx * bx + by * by, np.float32(1e-30)), 0, 1)
-    dist = np.hypot(qx - t * bx, qy - t * by).astype(np.float64)  # texels
-    hw = half[src[near]]
-    mask = np.clip(hw - dist + 0.5, 0.0, 1.0)
-    height = np.sin(0.5 * np.pi * np.clip(dist / hw, 0.0, 1.0)) ** 2
+    # the two sides of a crack edge are one segment (their copies share the unwidened position)
+    _, one = np.unique(np.sort(origin[sides[:, :2]], axis=1), axis=0, return_index=True)
+    sides = sides[np.sort(one)]
+    node_half = np.maximum(0.5 * gap / texel, 0.5 * MIN_WIDTH_TEXELS)  # texels
+    half = node_half[np.searchsorted(uo, origin[sides[:, :2]])]  # (S, 2): at either end
+    # segments in texel coordinates: u = 0 at x = −Px/2, row 0 at the top (v = 1)
+    P = v[sides[:, :2], :2]
+    sg = _Segments(np.stack([(P[..., 0] + 0.5 * px) * (W / px), (0.5 * py - P[..., 1]) * (H / py)], axis=-1), half)
+    # the union of the cracks: exact near them (one pass over the segments), a half-resolution
+    # field beyond; then the maps a strip of rows at a time (small arrays: fast, and no fresh
+    # memory for every temporary of a 4096² map)
+    key = _band(sg, W, H)
+    far = _far_field(sg, (H, W))
+    step = max(1, STRIP_TEXELS // W)
+    strips = [(r0, min(H, r0 + step)) for r0 in range(0, H, step)]
+    if bits not in (None, 8, 16):
+        raise CrackleError(f"--bits must be 8 or 16, got {bits}")
+    out_t = f32 if bits is None else (np.uint8 if bits == 8 else np.uint16)
+    top_q = f32((1 << bits) - 1) if bits else f32(1)
+
+    def q(x: np.ndarray) -> np.ndarray:  # a strip as stored: float32, or quantised as png_bytes does
+        return x if bits is None else np.rint(np.clip(x, 0, 1) * top_q).astype(out_t)
+
+    mask, distance = (np.empty((H, W), out_t) for _ in range(2))
+    height = np.empty((H, W), f32)
+    solid = np.empty((H, W), bool)
+    cracks = []  # per strip: the crack texels' flat indices, segments and positions relative to them
+    for r0, r1 in strips:
+        e, nr = _unpack(key[r0 * W:r1 * W])
+        e = e.reshape(r1 - r0, W)
+        beyond = e > f32(BAND_TEXELS)
+        e[beyond] = np.minimum(e[beyond], far.rows(r0, r1)[beyond])
+        mask[r0:r1] = q(np.clip(f32(0.5) - e, 0, 1))
+        distance[r0:r1] = q(np.clip(e * f32(texel / drange), 0, 1))
+        solid[r0:r1] = e > 0
+        # the trough (d < h), texel by texel of the cracks only
+        zi = np.flatnonzero(e <= 0)
+        sz = nr[zi]
+        qx = (zi % W).astype(f32) + f32(0.5) - sg.ax[sz]
+        qy = (zi // W + r0).astype(f32) + f32(0.5) - sg.ay[sz]
+        qx -= f32(W) * np.rint(qx / f32(W))
+        qy -= f32(H) * np.rint(qy / f32(H))
+        _, d, h = sg.edge(qx, qy, sz)
+        hs = height[r0:r1].reshape(-1)
+        hs[:] = 1
+        hs[zi] = np.sin(f32(0.5 * np.pi) * np.minimum(d / h, f32(1))) ** 2
+        cracks.append((zi + r0 * W, sz, sg.bx[sz] * qy - sg.by[sz] * qx))
+    del key
     # normal of H = −depth (1 − height), periodic central differences (input units)
-    hgt = -depth * (1.0 - height)
-    gx = (np.roll(hgt, -1, axis=1) - np.roll(hgt, 1, axis=1)) / (2 * texel)
-    gy = (np.roll(hgt, -1, axis=0) - np.roll(hgt, 1, axis=0)) / (2 * texel)  # rows grow downward: dH/dv = −gy
-    green = gy if normal_convention == "gl" else -gy
-    nrm = np.stack([-gx, green, np.ones_like(gx)], axis=-1)
-    nrm /= np.linalg.norm(nrm, axis=-1, keepdims=True)
-    # distance to the crack's edge, in input units over the range
-    edge_dist = np.maximum(dist - hw, 0.0) * texel
-    distance = np.clip(edge_dist / drange, 0.0, 1.0)
-    # plates: the texels off every crack, joined across the seams; crack texels take the nearest
-    plates = _periodic_labels(dist > hw)
+    k = f32(depth / (2 * texel))
+    green = f32(1) if normal_convention == "gl" else f32(-1)  # rows grow downward: dH/dv = −gy
+    nrm = np.empty((H, W, 3), out_t)
+    height_out = np.empty((H, W), out_t) if bits else height
+    for r0, r1 in strips:
+        hh = height[np.arange(r0 - 1, r1 + 1) % H]
+        gx = (np.roll(hh[1:-1], -1, axis=1) - np.roll(hh[1:-1], 1, axis=1)) * k
+        gy = (hh[2:] - hh[:-2]) * k
+        inv = f32(0.5) / np.sqrt(gx * gx + gy * gy + f32(1))
+        nrm[r0:r1, :, 0] = q(f32(0.5) - gx * inv)
+        nrm[r0:r1, :, 1] = q(f32(0.5) + green * gy * inv)
+        nrm[r0:r1, :, 2] = q(f32(0.5) + inv)
+        if bits:
+            height_out[r0:r1] = q(hh[1:-1])
+    height = height_out
+    # plates: the texels off every crack, joined across the seams; a crack texel takes the plate
+    # on its side of the segment whose edge is nearest it
+    plates = _periodic_labels(solid)
+    del solid
     if plates.max() > 0:
-        r = int(min(np.ceil(half.max()) + 4, min(H, W) // 2))  # cracks are at most this wide
-        big = np.pad(plates, r, mode="wrap")
-        _, (jy, jx) = ndimage.distance_transform_edt(big == 0, return_indices=True)
-        plates = big[jy, jx][r:r + H, r:r + W]
+        side = _side_plates(sg, plates)
+        flat = plates.reshape(-1)
+        for zi, sz, cross in cracks:
+            flat[zi] = side[sz, (cross <= 0).astype(np.int64)]
+        if any((flat[zi] == 0).any() for zi, _, _ in cracks):  # a step out met no plate (cracks crowd)
+            plates = _fill_cracks(plates, H + W)
+    del cracks
     rng = np.random.default_rng(seed)
-    colours = rng.uniform(0.15, 0.95, size=(int(plates.max()) + 1, 3))
-    cells = colours[plates]
+    colours = rng.uniform(0.15, 0.95, size=(int(plates.max()) + 1, 3)).astype(f32)
+    colours = q(colours)
+    cells = np.empty((H, W, 3), out_t)
+    for r0, r1 in strips:
+        cells[r0:r1] = colours[plates[r0:r1]]
     tile = np.tile(mask[::2, ::2], (2, 2))
-    return {"mask": mask, "height": height, "normal": 0.5 * (nrm + 1.0), "distance": distance, "cells": cells,
+    return {"mask": mask, "height": height, "normal": nrm, "distance": distance, "cells": cells,
             "tile": tile, "texel": texel, "distance_range": drange, "shape": (H, W), "plates": int(plates.max())}
 
 
 def seam_figures(a: np.ndarray) -> dict[str, float]:
     """How a map wraps: the mean absolute difference across the seam (last column against the
     first, last row against the first) against the mean between adjacent interior columns and
-    rows; ``ratio`` ≤ 1.5 is the target."""
-    a = np.asarray(a, dtype=np.float64)
+    rows; ``ratio`` ≤ 1.5 is the target. Quantised maps (uint8/uint16) count in fractions of
+    full scale. (Summed a strip of rows at a time.)"""
+    a = np.asarray(a)
+    unit = 1.0 / np.iinfo(a.dtype).max if a.dtype.kind in "ui" else 1.0
     if a.ndim == 2:
         a = a[..., None]
-    seam = 0.5 * (np.abs(a[:, -1] - a[:, 0]).mean() + np.abs(a[-1] - a[0]).mean())
-    inner = 0.5 * (np.abs(np.diff(a, axis=1)).mean() + np.abs(np.diff(a, axis=0)).mean())
+    H, W, C = a.shape
+    ft = a.dtype if a.dtype.kind == "f" else np.float32
+    seam = 0.5 * (np.abs(a[:, -1].astype(ft) - a[:, 0]).mean(dtype=np.float64)
+                  + np.abs(a[-1].astype(ft) - a[0]).mean(dtype=np.float64))
+    cols = rows = 0.0
+    step = max(1, STRIP_TEXELS // max(W * C, 1))
+    for r0 in range(0, H, step):
+        b = a[r0:min(H, r0 + step + 1)].astype(ft, copy=False)  # one row of overlap
+        cols += float(np.abs(np.diff(b[:step], axis=1)).sum(dtype=np.float64))
+        rows += float(np.abs(np.diff(b, axis=0)).sum(dtype=np.float64))
+    inner = 0.5 * (cols / max(H * (W - 1) * C, 1) + rows / max((H - 1) * W * C, 1)) * unit
+    seam *= unit
     return {"seam": float(seam), "interior": float(inner), "ratio": float(seam / inner) if inner > 0 else 0.0}

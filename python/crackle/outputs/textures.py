@@ -44,23 +44,48 @@ from crackle.outputs.ply import read_ply
 MIN_WIDTH_TEXELS = 1.5
 
 
-def png_bytes(a: np.ndarray, bits: int = 8) -> bytes:
-    """PNG of an (H, W) grey or (H, W, 3) RGB image of floats in [0, 1], 8- or 16-bit."""
+#: zlib level of the maps: 2 writes a 2048² map about 3× faster than the default 6, for files
+#: about a tenth larger (measured on mud, issue 13)
+PNG_LEVEL = 2
+
+
+def png_bytes(a: np.ndarray, bits: int = 8, level: int = PNG_LEVEL) -> bytes:
+    """PNG of an (H, W) grey or (H, W, 3) RGB image of floats in [0, 1] (or of integers already
+    quantised to ``bits``: uint8 for 8, uint16 for 16), 8- or 16-bit, rows unfiltered. Quantised
+    and compressed a block of rows at a time (small arrays: no fresh memory per temporary)."""
     if bits not in (8, 16):
         raise CrackleError(f"--bits must be 8 or 16, got {bits}")
-    a = np.clip(np.nan_to_num(np.asarray(a, dtype=np.float64)), 0.0, 1.0)
+    a = np.asarray(a)
     h, w = a.shape[:2]
     channels = 1 if a.ndim == 2 else a.shape[2]
     colour = {1: 0, 3: 2}[channels]
     top = (1 << bits) - 1
-    q = np.round(a * top).astype(">u2" if bits == 16 else "u1").reshape(h, w * channels)
-    raw = np.concatenate([np.zeros((h, 1), np.uint8), q.view(np.uint8).reshape(h, -1)], axis=1).tobytes()
+    row = w * channels * bits // 8
+    ready = a.dtype == (np.uint8 if bits == 8 else np.uint16)
+    ft = a.dtype if a.dtype in (np.float32, np.float64) else np.float64  # float32 maps stay float32
+    comp = zlib.compressobj(level)
+    parts = []
+    step = max(1, (1 << 19) // max(row, 1))
+    for r0 in range(0, h, step):
+        block = a[r0:r0 + step]
+        if ready:
+            q = block
+        else:
+            x = np.multiply(block, top, dtype=ft)
+            np.nan_to_num(x, copy=False, nan=0.0)
+            np.clip(x, 0, top, out=x)
+            q = np.rint(x, out=x)
+        q = q.astype(">u2" if bits == 16 else "u1", copy=False).reshape(len(block), w * channels)
+        raw = np.zeros((len(block), row + 1), np.uint8)  # filter byte 0: none
+        raw[:, 1:] = q.view(np.uint8).reshape(len(block), row)
+        parts.append(comp.compress(raw.data))
+    parts.append(comp.flush())
 
     def chunk(tag: bytes, data: bytes) -> bytes:
         return struct.pack(">I", len(data)) + tag + data + struct.pack(">I", zlib.crc32(tag + data) & 0xFFFFFFFF)
 
     ihdr = struct.pack(">IIBBBBB", w, h, bits, colour, 0, 0, 0)
-    return b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", ihdr) + chunk(b"IDAT", zlib.compress(raw, 6)) + chunk(b"IEND", b"")
+    return b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", ihdr) + chunk(b"IDAT", b"".join(parts)) + chunk(b"IEND", b"")
 
 
 # --------------------------------------------------------------------------- UVs
@@ -284,13 +309,15 @@ def _bake_tile(folder: Path, period, size: int, bits: int, out_dir, normal_conve
     me = post.mean_edge({"vertices": v, "faces": f, "scale": scale})
     depth = float(config.get("params", {}).get("crack_depth", 0.5)) * me
     seed = int(config.get("seed", 0) or 0)
-    maps = seamless.bake_periodic(v, origin, sides, top, tuple(period), depth, size, normal_convention, seed=seed)
+    maps = seamless.bake_periodic(v, origin, sides, top, tuple(period), depth, size, normal_convention, seed=seed,
+                                  bits=bits)
     out = Path(out_dir) if out_dir is not None else folder
     out.mkdir(parents=True, exist_ok=True)
     paths = {}
     for name in ("mask", "height", "normal", "distance", "cells"):
         paths[f"crack_{name}.png"] = atomic_write(out / f"crack_{name}.png", png_bytes(maps[name], bits))
-    paths["tile.png"] = atomic_write(out / "tile.png", png_bytes(maps["tile"], 8))
+    tile = maps["tile"] if bits == 8 else np.rint(maps["tile"] * (255 / 65535)).astype(np.uint8)
+    paths["tile.png"] = atomic_write(out / "tile.png", png_bytes(tile, 8))
     H, W = maps["shape"]
     meta = {"size": int(size), "width": int(W), "height_px": int(H), "bits": int(bits),
             "uv": "periodic: u along x, v along y over one period", "period": [float(x) for x in period],
