@@ -27,7 +27,8 @@ def cross_rows(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 def face_normals(V: np.ndarray, F: np.ndarray, unit: bool = True, areas: bool = False):
     """Normals of the faces by their winding: unit vectors (``unit``) or the raw cross products
     (length twice the area). With ``areas`` returns (normals, areas)."""
-    n = cross_rows(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]])
+    p0 = V[F[:, 0]]
+    n = cross_rows(V[F[:, 1]] - p0, V[F[:, 2]] - p0)
     if not (unit or areas):
         return n
     a = np.linalg.norm(n, axis=1)
@@ -47,10 +48,11 @@ def vertex_normals(V: np.ndarray, F: np.ndarray) -> np.ndarray:
     n = np.zeros_like(V)
     if len(F):
         # np.bincount adds in input order, as np.add.at over the corners 0, 1, 2 did: the same
-        # sums, bit for bit, several times faster
+        # sums, bit for bit, several times faster; one bincount over (vertex, component) bins
+        # adds each bin's terms in the same order as one per component did
         idx = np.asarray(F, dtype=np.intp).T.ravel()
-        for c in range(3):
-            n[:, c] = np.bincount(idx, weights=np.tile(fn[:, c], 3), minlength=len(V))[:len(V)]
+        bins = (idx[:, None] * 3 + np.arange(3)).ravel()
+        n[:] = np.bincount(bins, weights=np.tile(fn, (3, 1)).ravel(), minlength=3 * len(V))[:3 * len(V)].reshape(-1, 3)
     return n / np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-300)
 
 
