@@ -92,3 +92,18 @@ def test_cracks_json_bytes_are_cracks_dict_dumped():
     assert records.cracks_json_bytes(result) == want
     with pytest.raises(Exception, match="NaN"):
         records.cracks_json_bytes({**result, "nodes": np.array([[np.nan, 0.0, 0.0], [0.0, 0.0, 0.0]])})
+
+
+def test_vertex_normals_sum_as_per_component_bincounts():
+    from crackle.base.geometry import face_normals, vertex_normals
+
+    rng = np.random.default_rng(9)
+    V = rng.standard_normal((400, 3))
+    F = rng.integers(0, 400, (700, 3))
+    fn = face_normals(V, F, unit=False)
+    idx = F.T.ravel()
+    want = np.zeros_like(V)
+    for c in range(3):  # the previous form, whose sums are np.add.at's over corners 0, 1, 2
+        want[:, c] = np.bincount(idx, weights=np.tile(fn[:, c], 3), minlength=len(V))
+    want /= np.maximum(np.linalg.norm(want, axis=1, keepdims=True), 1e-300)
+    assert np.array_equal(vertex_normals(V, F).view(np.int64), want.view(np.int64))
