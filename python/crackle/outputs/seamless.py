@@ -5,7 +5,7 @@ The maps come from the periodic network itself: the crack edges of the unwrapped
 edge sees the cracks across the seam exactly as an interior texel sees its neighbours. A crack is
 as wide at each node as the gap between the node's widened copies, tapering linearly between
 nodes; the cracks are the union of these troughs. Distances to a crack's edge are exact (float32)
-within :data:`BAND_TEXELS` of every edge and come from a half-resolution field beyond, gradients
+within :data:`BAND_TEXELS` of every edge and come from a coarse field beyond, gradients
 are periodic differences, plates are joined across the seams. Nothing is mirrored or
 cross-faded, and no step loops over segments or texels in Python.
 
@@ -59,8 +59,12 @@ def _periodic_labels(solid: np.ndarray) -> np.ndarray:
 
 
 #: every texel within this many texels of a crack's edge gets its exact distance to the crack
-#: lines (beyond, the distance comes from a half-resolution field)
+#: lines (beyond, the distance comes from a coarse field, :func:`_far_field`)
 BAND_TEXELS = 2.0
+#: the far field's raster is at most this many coarse texels across (at least 2 texels each):
+#: it is smooth, and its error stays a fixed share of the period, under one 8-bit level of the
+#: distance map at any size
+FAR_TEXELS = 1024
 #: candidate texels per batch of the band: small enough that a batch's arrays stay in cache
 _BATCH = 1 << 18
 #: texels per strip of the per-texel work (the same reason)
@@ -96,23 +100,6 @@ class _Segments:
         return d - h, d, h
 
 
-def _raster(seg: np.ndarray, owner: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
-    """(H, W) int32 labels on a periodic raster: ``owner + 1`` of a segment passing through a
-    pixel (segments in pixel coordinates, pixel (i, j) covering [j, j + 1) × [i, i + 1), wrapped),
-    0 elsewhere. Points every half pixel along each segment, no Python loop."""
-    H, W = shape
-    a, d = seg[:, 0], seg[:, 1] - seg[:, 0]
-    k = np.ceil(2.0 * np.hypot(d[:, 0], d[:, 1])).astype(np.int64) + 1  # samples, both ends included
-    idx = np.repeat(np.arange(len(seg)), k)
-    t = (np.arange(int(k.sum())) - np.repeat(np.cumsum(k) - k, k)) / np.repeat(np.maximum(k - 1, 1), k)
-    p = a[idx] + t[:, None] * d[idx]
-    ix = np.floor(p[:, 0]).astype(np.int64) % W
-    iy = np.floor(p[:, 1]).astype(np.int64) % H
-    lab = np.zeros(H * W, np.int32)
-    lab[iy * W + ix] = owner[idx] + 1
-    return lab.reshape(H, W)
-
-
 class _Upsampler:
     """Bilinear, periodic interpolation of a coarse (Hc, Wc) field at the centres of (H, W)
     texels, a strip of rows at a time."""
@@ -137,37 +124,54 @@ class _Upsampler:
         return band[y0 - first] * (1 - fy) + band[y0 + 1 - first] * fy
 
 
-def _far_field(sg: _Segments, shape: tuple[int, int]) -> _Upsampler:
-    """The signed distance (texels) of every texel centre to the edge of a nearby crack, from a
-    half-resolution periodic raster: each coarse texel's nearest crack pixel (a Euclidean
-    feature transform of the raster padded by wrapping; the padding grows until no texel's
-    nearest crack lies beyond it) names a segment, the exact distance to that segment's edge at
-    the coarse texel's centre is interpolated bilinearly (and periodically) to the texels. Off by about a texel at most where two cracks are nearly equally far; used only
-    beyond :data:`BAND_TEXELS` of every crack."""
+def _far_field(sg: _Segments, key_cols: np.ndarray, col_start: np.ndarray, W: int) -> _Upsampler:
+    """The signed distance (texels) of every texel centre to the nearest crack's edge, from a
+    coarse periodic raster (half the resolution, coarser above 2048²: :data:`FAR_TEXELS`; used
+    only beyond :data:`BAND_TEXELS` of every crack, where it is smooth). A coarse texel is a
+    crack where one of its texels is (the band's least key over its block: ``key_cols`` has the
+    least over each block of columns, row by row, ``col_start`` their first columns); a coarse
+    texel's nearest crack texel (a Euclidean feature transform of the raster padded by wrapping;
+    the padding grows until no texel's nearest crack lies beyond it) names a segment, and the
+    distance to that segment's edge, or to its own block's segment where it has one, whichever
+    is less, is computed exactly at the coarse texel's centre and interpolated bilinearly (and
+    periodically) to the texels."""
     from scipy import ndimage
 
     f32 = np.float32
-    H, W = shape
-    Hc, Wc = max(2, H // 2), max(2, W // 2)
-    sx, sy = Wc / W, Hc / H
-    lab = _raster(sg.seg * np.array([sx, sy], dtype=f32), np.arange(len(sg.seg)), (Hc, Wc))
-    M = max(8, max(Hc, Wc) // 16)
-    rows, cols = np.arange(Hc)[:, None], np.arange(Wc)[None, :]
-    while True:
-        big = np.pad(lab, M, mode="wrap")
-        iy, ix = ndimage.distance_transform_edt(big == 0, return_distances=False, return_indices=True)
-        iy, ix = iy[M:M + Hc, M:M + Wc], ix[M:M + Hc, M:M + Wc]
-        reach = float(np.sqrt(((iy - M - rows) ** 2 + (ix - M - cols) ** 2).max()))
-        if reach < M - 1 or M >= max(Hc, Wc):
-            break
-        M *= 2
-    near = big[iy, ix] - 1
-    del big, iy, ix
-    qx = ((np.arange(Wc, dtype=f32) + f32(0.5)) / f32(sx))[None, :] - sg.ax[near]  # coarse centres, texels
-    qy = ((np.arange(Hc, dtype=f32) + f32(0.5)) / f32(sy))[:, None] - sg.ay[near]
-    qx -= f32(W) * np.rint(qx / f32(W))  # the nearest image
-    qy -= f32(H) * np.rint(qy / f32(H))
-    e, _, _ = sg.edge(qx, qy, near)
+    H = len(key_cols)
+    Wc = len(col_start)
+    f = max(1, W // Wc)
+    Hc = max(2, H // f)
+    row_start = (np.arange(Hc) * H) // Hc
+    e_c, near_c = _unpack(np.minimum.reduceat(key_cols, row_start, axis=0).reshape(-1))
+    e_c, near_c = e_c.reshape(Hc, Wc), near_c.reshape(Hc, Wc)
+    crack = e_c <= 0
+    qx0 = ((np.arange(Wc, dtype=f32) + f32(0.5)) * f32(W / Wc))[None, :]  # coarse centres, texels
+    qy0 = ((np.arange(Hc, dtype=f32) + f32(0.5)) * f32(H / Hc))[:, None]
+
+    def edge(s: np.ndarray) -> np.ndarray:
+        qx, qy = qx0 - sg.ax[s], qy0 - sg.ay[s]
+        qx -= f32(W) * np.rint(qx / f32(W))  # the nearest image
+        qy -= f32(H) * np.rint(qy / f32(H))
+        return sg.edge(qx, qy, s)[0]
+
+    if crack.any():
+        M = max(8, max(Hc, Wc) // 16)
+        rows, cols = np.arange(Hc)[:, None], np.arange(Wc)[None, :]
+        while True:
+            big = np.pad(~crack, M, mode="wrap")
+            iy, ix = ndimage.distance_transform_edt(big, return_distances=False, return_indices=True)
+            iy, ix = iy[M:M + Hc, M:M + Wc], ix[M:M + Hc, M:M + Wc]
+            reach = float(np.sqrt(((iy - M - rows) ** 2 + (ix - M - cols) ** 2).max()))
+            if reach < M - 1 or M >= max(Hc, Wc):
+                break
+            M *= 2
+        e = edge(near_c[(iy - M) % Hc, (ix - M) % Wc])
+        del big, iy, ix
+    else:
+        e = np.full((Hc, Wc), np.inf, f32)
+    own = near_c >= 0
+    e[own] = np.minimum(e[own], edge(near_c)[own])
     return _Upsampler(e, H, W)
 
 
@@ -293,7 +297,7 @@ def bake_periodic(vertices: np.ndarray, origin: np.ndarray, sides: np.ndarray, t
     width running linearly along each crack edge between them (at least
     :data:`MIN_WIDTH_TEXELS`); the cracks are the union of these tapered troughs. A texel's
     distance to a crack's edge is the least over the segments, exact (float32) for every texel
-    within :data:`BAND_TEXELS` of an edge (:func:`_band`) and from a half-resolution field beyond
+    within :data:`BAND_TEXELS` of an edge (:func:`_band`) and from a coarse field beyond
     (:func:`_far_field`; the distance map's 8-bit level is 2 texels at 2048²); its coverage,
     trough depth and plate come from the segment whose edge is nearest. No Python loop over
     segments or texels."""
@@ -336,11 +340,10 @@ def bake_periodic(vertices: np.ndarray, origin: np.ndarray, sides: np.ndarray, t
     # segments in texel coordinates: u = 0 at x = −Px/2, row 0 at the top (v = 1)
     P = v[sides[:, :2], :2]
     sg = _Segments(np.stack([(P[..., 0] + 0.5 * px) * (W / px), (0.5 * py - P[..., 1]) * (H / py)], axis=-1), half)
-    # the union of the cracks: exact near them (one pass over the segments), a half-resolution
+    # the union of the cracks: exact near them (one pass over the segments), a coarse
     # field beyond; then the maps a strip of rows at a time (small arrays: fast, and no fresh
     # memory for every temporary of a 4096² map)
     key = _band(sg, W, H)
-    far = _far_field(sg, (H, W))
     step = max(1, STRIP_TEXELS // W)
     strips = [(r0, min(H, r0 + step)) for r0 in range(0, H, step)]
     if bits not in (None, 8, 16):
@@ -354,14 +357,16 @@ def bake_periodic(vertices: np.ndarray, origin: np.ndarray, sides: np.ndarray, t
     mask, distance = (np.empty((H, W), out_t) for _ in range(2))
     height = np.empty((H, W), f32)
     solid = np.empty((H, W), bool)
+    f = max(2, -(-max(H, W) // FAR_TEXELS))  # texels per coarse texel of the far field
+    col_start = (np.arange(max(2, W // f)) * W) // max(2, W // f)
+    key_cols = np.empty((H, len(col_start)), np.int64)
     cracks = []  # per strip: the crack texels' flat indices, segments and positions relative to them
     for r0, r1 in strips:
-        e, nr = _unpack(key[r0 * W:r1 * W])
+        ks = key[r0 * W:r1 * W].reshape(r1 - r0, W)
+        key_cols[r0:r1] = np.minimum.reduceat(ks, col_start, axis=1)
+        e, nr = _unpack(ks.reshape(-1))
         e = e.reshape(r1 - r0, W)
-        beyond = e > f32(BAND_TEXELS)
-        e[beyond] = np.minimum(e[beyond], far.rows(r0, r1)[beyond])
         mask[r0:r1] = q(np.clip(f32(0.5) - e, 0, 1))
-        distance[r0:r1] = q(np.clip(e * f32(texel / drange), 0, 1))
         solid[r0:r1] = e > 0
         # the trough (d < h), texel by texel of the cracks only
         zi = np.flatnonzero(e <= 0)
@@ -375,7 +380,17 @@ def bake_periodic(vertices: np.ndarray, origin: np.ndarray, sides: np.ndarray, t
         hs[:] = 1
         hs[zi] = np.sin(f32(0.5 * np.pi) * np.minimum(d / h, f32(1))) ** 2
         cracks.append((zi + r0 * W, sz, sg.bx[sz] * qy - sg.by[sz] * qx))
-    del key
+    # distance to the nearest crack's edge, in input units over the range: the band's where it is
+    # exact, the far field's beyond (never below the band's reach: it is beyond)
+    far = _far_field(sg, key_cols, col_start, W)
+    del key_cols
+    for r0, r1 in strips:
+        e, _ = _unpack(key[r0 * W:r1 * W])
+        e = e.reshape(r1 - r0, W)
+        beyond = e > f32(BAND_TEXELS)
+        e[beyond] = np.maximum(np.minimum(e[beyond], far.rows(r0, r1)[beyond]), f32(BAND_TEXELS))
+        distance[r0:r1] = q(np.clip(e * f32(texel / drange), 0, 1))
+    del key, far
     # normal of H = −depth (1 − height), periodic central differences (input units)
     k = f32(depth / (2 * texel))
     green = f32(1) if normal_convention == "gl" else f32(-1)  # rows grow downward: dH/dv = −gy
