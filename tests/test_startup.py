@@ -78,9 +78,10 @@ def test_a_plain_run_imports_only_what_it_uses(tmp_path):
 
     meshes.plane()  # cached, so that the run loads it (building it imports gpytoolbox)
     listing = tmp_path / "modules.txt"
-    code = (
-        "import atexit, runpy, sys\n"
-        f"atexit.register(lambda: open({str(listing)!r}, 'w').write('\\n'.join(sorted(sys.modules))))\n"
+    code = (  # the process ends by os._exit (crackle.cli.main._exit_at_once): list the modules there
+        "import os, runpy, sys\n"
+        "end = os._exit\n"
+        f"os._exit = lambda code: (open({str(listing)!r}, 'w').write('\\n'.join(sorted(sys.modules))), end(code))\n"
         f"sys.argv = ['crackle', 'run', '--preset', 'mud', '--set', 'iterations=5', "
         f"'--out', {str(tmp_path / 'out')!r}]\n"
         "runpy.run_module('crackle', run_name='__main__', alter_sys=True)\n"
@@ -88,6 +89,7 @@ def test_a_plain_run_imports_only_what_it_uses(tmp_path):
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stderr
     assert (tmp_path / "out" / "summary.json").is_file()
+    assert "files in" in r.stdout and r.stdout.endswith("/\n")  # flushed before the process ended
     loaded = set(listing.read_text().split())
     assert "crackle.outputs.crackmap" in loaded and "crackle._core" in loaded  # it did run and write
     bad = sorted(m for m in loaded if any(m == n or m.startswith(n + ".") for n in NOT_FOR_A_RUN))

@@ -12,6 +12,7 @@ Errors print one line on stderr and exit with status 2.
 
 from __future__ import annotations
 
+import os
 import re
 import sys
 import time
@@ -403,6 +404,23 @@ def _on_sigterm(signum, frame):  # pragma: no cover - exercised through subproce
     raise KeyboardInterrupt
 
 
+#: commands after whose success the ``crackle`` process ends at once, without the interpreter's
+#: teardown of every module and object (~30 ms of CPU, more wall on a loaded machine, of a
+#: 0.5 s run): when they return, their files are closed and renamed into place and their threads
+#: joined, and the only exit hooks a run registers (Pillow's cache, logging with no handlers)
+#: have nothing to do
+_EXIT_AT_ONCE = frozenset({"run", "presets"})
+
+
+def _exit_at_once(code: int = 0) -> None:  # pragma: no cover - exercised through subprocesses
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except (OSError, ValueError):  # a closed pipe: nothing more can be said there
+            pass
+    os._exit(code)
+
+
 def main() -> None:
     import signal
 
@@ -431,6 +449,8 @@ def main() -> None:
         sys.exit(2)
     if isinstance(rv, int) and rv:
         sys.exit(rv)
+    if _runs_own_command(sys.argv) and sys.argv[1] in _EXIT_AT_ONCE:
+        _exit_at_once(0)
 
 
 if __name__ == "__main__":  # pragma: no cover
