@@ -95,3 +95,20 @@ def test_a_plain_run_imports_only_what_it_uses(tmp_path):
     bad = sorted(m for m in loaded if any(m == n or m.startswith(n + ".") for n in NOT_FOR_A_RUN))
     assert not bad, f"a plain run imported {bad}"
 
+
+
+def test_the_progress_bar_starts_late_and_then_shows():
+    """A terminal run's bar (and rich) wait BAR_AFTER seconds; after that the bar follows the run."""
+    from crackle.base import progress as P
+
+    cb, ctx = P.progress_callback(False)
+    assert cb is None
+    cb, ctx = P.progress_callback(True, total=10)
+    with ctx:
+        cb(1, 10)  # at once: no bar yet
+        assert ctx.bar is None
+        ctx.start -= P.BAR_AFTER  # as if a second had passed
+        cb(2, 10)
+        assert ctx.bar is not None and ctx.bar.tasks[0].completed == 2
+        cb(7, 10)
+        assert ctx.bar.tasks[0].completed == 7
