@@ -746,14 +746,98 @@ def _orientation(net: _Net, paths, axis, center):
     return out
 
 
+# ----------------------------------------------------------------------------- interior
+
+
+def interior_network(cracks: dict, margin: float) -> dict:
+    """The part of a planar network more than ``margin`` (input units) inside its outline, as a
+    network of its own (``crackle analyze --interior``): edges that cross the inset outline end
+    on it, the inset outline is its outline and the inset's area its area. Measured like any
+    network, its border junctions and border cells are those within the margin of the original
+    outline, so its T/Y/X fractions, angles, cells and spacing are the interior's, free of
+    whatever the outline does to the pattern beside it."""
+    import shapely
+
+    nodes = _Net(cracks).pos  # validated
+    raw = np.asarray(cracks["edges"], dtype=np.int64)
+    edges = np.zeros((len(raw), 4), np.int64)
+    if raw.size:
+        edges[:, :min(4, raw.shape[1])] = raw[:, :4]
+    loops = [np.asarray(lp, dtype=np.float64).reshape(-1, 3) for lp in cracks.get("outline") or []]
+    loops = [lp for lp in loops if len(lp) >= 3]
+    if not loops:
+        raise AnalyzeError("--interior needs a network with an outline (this one has none: all of it is interior)")
+    if not is_flat_in_z(np.vstack([nodes] + loops)):
+        raise AnalyzeError("--interior needs a planar network (the margin is measured in the plane)")
+    if not (margin >= 0 and math.isfinite(margin)):
+        raise AnalyzeError(f"--interior: the margin must be a non-negative number, got {margin}")
+    domain = None
+    for lp in loops:
+        pg = shapely.make_valid(shapely.Polygon(lp[:, :2]))
+        domain = pg if domain is None else shapely.symmetric_difference(domain, pg)
+    inset = shapely.buffer(domain, -float(margin)) if margin > 0 else domain
+    if inset.is_empty or inset.area <= 0:
+        raise AnalyzeError(f"--interior: a margin of {margin:.4g} leaves nothing inside the outline; use a smaller one")
+    z = float(np.mean(np.vstack(loops)[:, 2]))
+    inside = shapely.contains_xy(inset, nodes[:, 0], nodes[:, 1]) if len(nodes) else np.zeros(0, bool)
+    i, j = edges[:, 0], edges[:, 1]
+    keep = edges[inside[i] & inside[j]].tolist()
+    extra = []
+    boundary = shapely.boundary(inset)
+    for a, b, st, it in edges[inside[i] != inside[j]].tolist():
+        if not inside[a]:
+            a, b = b, a
+        hit = shapely.get_coordinates(shapely.intersection(shapely.LineString([nodes[a, :2], nodes[b, :2]]), boundary))
+        if not len(hit):
+            continue
+        p = hit[np.argmin(np.linalg.norm(hit - nodes[a, :2], axis=1))]  # the first crossing from inside
+        extra.append([p[0], p[1], z])
+        keep.append([a, len(nodes) + len(extra) - 1, st, it])
+    rings = []
+    for part in shapely.get_parts(inset):
+        for ring in [shapely.get_exterior_ring(part)] + [shapely.get_interior_ring(part, k)
+                                                          for k in range(shapely.get_num_interior_rings(part))]:
+            xy = shapely.get_coordinates(ring)[:-1]
+            rings.append(np.column_stack([xy, np.full(len(xy), z)]).tolist())
+    tips = [t for t in (cracks.get("tips") or []) if isinstance(t, int) and 0 <= t < len(nodes) and inside[t]]
+    return {"nodes": np.vstack([nodes] + ([np.asarray(extra)] if extra else [])).tolist(), "edges": keep,
+            "outline": rings, "area": float(inset.area), "tips": tips}
+
+
+def _interior(cracks: dict, interior: float, analyse):
+    """(stats, geometry) of the network's interior: ``interior`` spacings (of the whole network)
+    inside its outline (:func:`interior_network`), measured by ``analyse``; a periodic network
+    has no outline and is all interior."""
+    if cracks.get("period") is not None:
+        stats, geom = analyse(cracks)
+        stats["interior"] = {"margin_spacings": float(interior), "margin": 0.0,
+                             "note": "periodic: no outline, all of it is interior"}
+        return stats, geom
+    whole = analyse(cracks)[0]
+    spacing = whole.get("spacing_mean")
+    if not spacing:
+        raise AnalyzeError("--interior needs the network's spacing (an outline or area, and cracks)")
+    margin = float(interior) * spacing
+    stats, geom = analyse(interior_network(cracks, margin))
+    stats["interior"] = {"margin_spacings": float(interior), "margin": margin, "spacing_whole": spacing,
+                         "area_whole": whole.get("area"),
+                         "note": "measured on the network clipped to `margin` inside the outline"}
+    return stats, geom
+
+
 # ----------------------------------------------------------------------------- public API
 
 
 def analyze_network(cracks: dict, axis=None, center=None, dir_len=None, t_angle=T_ANGLE_DEG,
-                    corner_turn=CORNER_TURN_DEG, border_tol=None) -> dict:
+                    corner_turn=CORNER_TURN_DEG, border_tol=None, interior=None) -> dict:
     """Statistics of a crack network given as a dict with the `cracks.json` keys (input units),
-    or a simulation result (``crackle.Result`` / the core's result dict)."""
-    return _analyze_network(_as_cracks(cracks), axis, center, dir_len, t_angle, corner_turn, border_tol)[0]
+    or a simulation result (``crackle.Result`` / the core's result dict). ``interior``: measure
+    only the part more than that many spacings inside the outline (:func:`interior_network`)."""
+    cracks = _as_cracks(cracks)
+    if interior is not None:
+        return _interior(cracks, interior, lambda c: _analyze_network(c, axis, center, dir_len, t_angle, corner_turn,
+                                                                      border_tol))[0]
+    return _analyze_network(cracks, axis, center, dir_len, t_angle, corner_turn, border_tol)[0]
 
 
 def _as_cracks(data):
@@ -827,14 +911,25 @@ def _load(source):
     return "image", p  # any other file is tried as an image; unreadable ones raise a clear error
 
 
-def measure(source, axis=None, center=None, invert=None, merge_px=None, threshold=None, dir_len=None, debug=None):
+def measure(source, axis=None, center=None, invert=None, merge_px=None, threshold=None, dir_len=None, debug=None,
+            interior=None):
     """(stats, geometry for plotting) of anything `analyze` takes; `debug` (a dict) receives an
-    image's extraction stages (see `crackle.analysis.image.save_debug`)."""
+    image's extraction stages (see `crackle.analysis.image.save_debug`); `interior` (spacings):
+    a network's interior only (:func:`interior_network`)."""
     kind, payload = _load(source)
     if kind == "stats":
+        if interior is not None:
+            raise AnalyzeError("--interior measures a network; this is a stored analysis")
         return payload, None
     if kind == "image":
+        if interior is not None:
+            raise AnalyzeError("--interior measures a network (an output folder or cracks.json), not an image")
         stats, geom = _analyze_image(payload, axis, center, invert, merge_px, threshold, dir_len, debug)
+    elif interior is not None:
+        stats, geom = _interior(payload, interior, lambda c: _analyze_network(c, axis, center, dir_len))
+        from crackle.analysis.clean import measures as _clean  # on the whole network, outline included
+
+        stats["clean"] = _clean(_analyze_network(payload, axis, center, dir_len)[1], source)
     else:
         stats, geom = _analyze_network(payload, axis, center, dir_len)
         from crackle.analysis.clean import measures as _clean  # doubled cracks, outline band, degenerate faces
@@ -844,12 +939,14 @@ def measure(source, axis=None, center=None, invert=None, merge_px=None, threshol
     return stats, geom
 
 
-def analyze(source, axis=None, center=None, invert=None, merge_px=None, threshold=None, dir_len=None) -> dict:
+def analyze(source, axis=None, center=None, invert=None, merge_px=None, threshold=None, dir_len=None,
+            interior=None) -> dict:
     """Statistics of an output directory, a cracks.json, an image, a network dict or an image array.
 
     A JSON file written by `crackle analyze --json` is returned as it is (so `compare` takes both).
+    `interior` (spacings): a network's interior only, that far inside its outline.
     """
-    return measure(source, axis, center, invert, merge_px, threshold, dir_len)[0]
+    return measure(source, axis, center, invert, merge_px, threshold, dir_len, interior=interior)[0]
 
 
 # ----------------------------------------------------------------------------- compare

@@ -37,6 +37,9 @@ def register(app) -> None:
                                                   help="images: grey threshold 0-1 (or 0-255); default Otsu"),
         debug: Optional[Path] = typer.Option(None, "--debug", metavar="DIR",
                                              help="images: write each extraction stage as DIR/NN-stage.png"),
+        interior: Optional[float] = typer.Option(None, "--interior", metavar="SPACINGS",
+                                                 help="networks: measure only the part this many spacings inside "
+                                                      "the outline (junctions, cells, spacing of the interior)"),
     ):
         """Crack-pattern statistics: junction types and angles, segments, cells, orientation, density."""
         from rich.console import Console
@@ -44,7 +47,7 @@ def register(app) -> None:
         try:
             stages = {} if debug is not None else None
             stats, geom = measure(source, parse_vector(axis, "axis"), parse_vector(center, "center"), invert, merge,
-                                  threshold, debug=stages)
+                                  threshold, debug=stages, interior=interior)
             if debug is not None:
                 if not stages:
                     raise AnalyzeError("--debug shows an image's extraction stages; the source is not an image")
