@@ -265,19 +265,27 @@ def _params_text(config, seed, mesh, result, params_extra) -> str:
     return _records._PARAMS_HEADER + tomli_w.dumps(data)
 
 
-def mesh_quality(folder: Path) -> dict[str, dict[str, int]]:
+def _ply_quality(path: Path) -> dict[str, int]:
+    """{degenerate_faces, vanishing_edges} of a PLY file (read back as written)."""
+    data = read_ply(path)
+    v = data["vertex"]
+    d = degenerate_counts(np.column_stack([v["x"], v["y"], v["z"]]), data["face"]["vertex_indices"])
+    return {"degenerate_faces": d["faces"], "vanishing_edges": d["edges"]}
+
+
+def mesh_quality(folder: Path, known: Mapping[str, Mapping[str, int]] | None = None) -> dict[str, dict[str, int]]:
     """The writers' check of every PLY in ``folder``: {file: {degenerate_faces, vanishing_edges}}
     (faces with area <= 1e-10 x the median, edges <= 1e-6 x the median edge:
     ``crackle.base.geometry.degenerate_counts``, the core's ``Mesh::validate`` rule). Both are 0
-    for every mesh crackle makes from a clean input; a warning names any that is not."""
+    for every mesh crackle makes from a clean input; a warning names any that is not.
+    ``known``: the counts of files already checked (by :func:`_ply_quality`)."""
     import warnings
 
     out = {}
     for p in sorted(Path(folder).glob("*.ply")):
-        data = read_ply(p)
-        v = data["vertex"]
-        d = degenerate_counts(np.column_stack([v["x"], v["y"], v["z"]]), data["face"]["vertex_indices"])
-        out[p.name] = {"degenerate_faces": d["faces"], "vanishing_edges": d["edges"]}
+        q = dict((known or {}).get(p.name) or _ply_quality(p))
+        out[p.name] = q
+        d = {"faces": q["degenerate_faces"], "edges": q["vanishing_edges"]}
         if d["faces"] or d["edges"]:
             warnings.warn(f"{p.name} has {d['faces']} degenerate faces and {d['edges']} vanishing edges "
                           "(area <= 1e-10 x the median, length <= 1e-6 x the median edge)", stacklevel=2)
@@ -330,16 +338,35 @@ def _write_all(stage: Path, result, config, seed, mesh, seconds, curl, obj, t0, 
 
 def _write_files(stage: Path, result, config, seed, mesh, seconds, curl, obj, t0, started,
                  extra_summary, params_extra, crackmap_png: _Beside) -> dict[str, Path]:
-    shaded = post.shaded(result, config)
+    paths: dict[str, Path] = {}
+    if "crack_distance" in result and "glaze" in result:
+        shaded = dict(result)
+    else:  # post.shaded, the crack distances (the core's segment grid, without the GIL) beside cracks.json
+        shaded = post.shade_split(result)
+        shading = _Beside(post.shading, shaded, config)
+        try:
+            paths["cracks.json"] = write_cracks_json(stage / "cracks.json", shaded)  # needs no distances
+            _step("cracks.json")
+            shaded.update(shading.result())
+        finally:
+            shading.wait()
     _step("shaded")
-    paths = {"cracked.ply": write_ply(stage / "cracked.ply", shaded)}
+    if "cracks.json" not in paths:
+        paths["cracks.json"] = write_cracks_json(stage / "cracks.json", shaded)
+        _step("cracks.json")
+    paths["cracked.ply"] = write_ply(stage / "cracked.ply", shaded)
     _step("cracked.ply")
-    paths["cracks.json"] = write_cracks_json(stage / "cracks.json", shaded)
-    _step("cracks.json")
-    paths["params.toml"] = atomic_write(stage / "params.toml", _params_text(config, seed, mesh, result, params_extra))
-    _step("params.toml")
-    paths.update(export.write_post(stage, shaded, config, z_up=str(mesh).startswith("builtin:"), curl=curl, obj=obj))
-    _step("post")
+    quality = {"cracked.ply": _Beside(_ply_quality, paths["cracked.ply"])}  # beside the other meshes
+    try:
+        paths["params.toml"] = atomic_write(stage / "params.toml",
+                                            _params_text(config, seed, mesh, result, params_extra))
+        _step("params.toml")
+        paths.update(export.write_post(stage, shaded, config, z_up=str(mesh).startswith("builtin:"), curl=curl,
+                                       obj=obj))
+        _step("post")
+    finally:
+        for job in quality.values():
+            job.wait()
     paths["crackmap.png"] = crackmap_png.result()
     _step("crackmap.png")
     if getattr(result, "frames", None):
@@ -367,7 +394,7 @@ def _write_files(stage: Path, result, config, seed, mesh, seconds, curl, obj, t0
         # request was above it), and the limit measured on the mesh
         summary["relax_rate"] = {"requested": float(requested), "used": round(float(result["relax_dt"]), 9),
                                  "stability_limit": round(float(result.get("stability_dt") or 0.0), 9)}
-    summary["mesh_quality"] = mesh_quality(stage)
+    summary["mesh_quality"] = mesh_quality(stage, {name: job.result() for name, job in quality.items()})
     if extra_summary:
         summary.update(extra_summary)
     paths["summary.json"] = atomic_write(stage / "summary.json", json.dumps(summary, indent=2) + "\n")

@@ -212,9 +212,15 @@ def shaded(result: Mapping[str, Any], params: Mapping[str, Any] | None = None) -
     if "crack_distance" in result and "glaze" in result:
         return dict(result)
     out = shade_split(result)
-    out["crack_distance"] = crack_distance(out)
-    out["glaze"] = glaze(out["crack_distance"], out, params)
+    out.update(shading(out, params))
     return out
+
+
+def shading(split: Mapping[str, Any], params: Mapping[str, Any] | None = None) -> dict[str, np.ndarray]:
+    """{crack_distance, glaze} per vertex of a :func:`shade_split` result (what :func:`shaded`
+    adds to it)."""
+    d = crack_distance(split)
+    return {"crack_distance": d, "glaze": glaze(d, split, params)}
 
 
 # --------------------------------------------------------------------------- §6.2 widening
