@@ -94,6 +94,7 @@ def run_job(mesh: Optional[str], preset: Optional[str], params_file: Optional[Pa
         typer.echo(f"crackle: warning: {text}" if not kind else f"crackle: note: {note}", err=True)
     for w in sim.warnings:
         typer.echo(f"crackle: warning: {w}", err=True)
+    _prefetch("PIL.Image", "PIL.ImageDraw", "tomli_w", "glob")  # what writing the folder imports
     sim.run(frames=frames)
     if finish or config.get("finish"):
         # recorded in params.toml, so that --params re-runs it
@@ -123,6 +124,24 @@ def run_job(mesh: Optional[str], preset: Optional[str], params_file: Optional[Pa
         typer.echo(f"spacing {pattern['spacing']:.4g} requested, {pattern['achieved_spacing']:.4g} achieved "
                    f"({how}; {pattern['simulation_triangles']} simulation triangles)")
     return result, out_dir
+
+
+def _prefetch(*modules: str) -> None:
+    """Imports ``modules`` in a thread while the core simulates (it releases the GIL), so that
+    writing the outputs finds them loaded (Pillow and tomli_w: ~15 ms of CPU off the run's
+    critical path). A module that fails to import is left to fail where it is used."""
+    import threading
+
+    def work() -> None:
+        import importlib
+
+        for name in modules:
+            try:
+                importlib.import_module(name)
+            except Exception:
+                pass
+
+    threading.Thread(target=work, name="crackle-prefetch", daemon=True).start()
 
 
 def load_mesh(spec: str, remesh: Optional[str] = None):
