@@ -15,7 +15,6 @@ import contextlib
 import errno
 import os
 import re
-import secrets
 import shutil
 from pathlib import Path
 
@@ -26,7 +25,7 @@ _TMP_RE = re.compile(r"^\..+\.crackle-(?:tmp|new|old)\.(\d+)\.[0-9a-f]{8}(?:\..*
 
 def temporary_name(name: str, kind: str = "tmp", suffix: str = "") -> str:
     """``.NAME.crackle-KIND.PID.RANDOM`` + ``suffix`` (kind: tmp, new, old)."""
-    return f".{name}.crackle-{kind}.{os.getpid()}.{secrets.token_hex(4)}{suffix}"
+    return f".{name}.crackle-{kind}.{os.getpid()}.{os.urandom(4).hex()}{suffix}"  # secrets.token_hex(4), without importing secrets
 
 
 def is_temporary(name: str) -> bool:
