@@ -118,3 +118,120 @@ def test_material_round_trip(tile_folder, tmp_path):
     (tmp_path / "crack_normal.png").unlink()
     with pytest.raises(CrackleError, match="missing"):
         material.read(tmp_path)
+
+
+# ----------------------------------------------------------------------------- image stress, tiled
+
+
+def test_image_lookup_wraps_on_a_tile():
+    from crackle.sim.images import sample_image
+
+    img = np.zeros((4, 8))
+    img[:, 0] = 1.0  # the first column bright
+    same = sample_image(img, np.array([[0.03, 0.4], [1.03, 0.4], [-0.97, 1.4]]), wrap=True)
+    assert same == pytest.approx([same[0]] * 3) and same[0] > 0.5
+    # the seam u = 0 = 1 is the edge between the last column and the first: half of each
+    assert sample_image(img, np.array([[0.0, 0.5], [1.0, 0.5]]), wrap=True) == pytest.approx([0.5, 0.5])
+    # on the plane (clamped) u = 1 is the last column's centre, and beyond it stays there
+    assert sample_image(img, np.array([[1.0, 0.5], [1.03, 0.5]])) == pytest.approx([0.0, 0.0])
+
+
+def _tile_driver(cfg, spec):
+    import crackle
+    from crackle.sim import driver as _driver
+    from crackle.sim import scale as _scale
+
+    sim = crackle.Simulation(spec, cfg, seed=0)
+    rc = _scale.scaled_config(sim.config, sim.sizing)
+    return sim.sim_mesh, _driver.Driver(_driver.plan(rc), sim.sim_mesh, rc)
+
+
+def test_image_stress_is_periodic_on_a_tile(tmp_path):
+    """The image's grey at a face corner is the same at every image of that corner's vertex
+    (the corners a period apart across a seam): the stress the image defines has no seam."""
+    import crackle
+    from PIL import Image
+
+    noise = np.random.default_rng(3).uniform(0, 255, (48, 64)).astype(np.uint8)  # grey up to the edges
+    Image.fromarray(noise).save(tmp_path / "noise.png")
+    cfg = crackle.presets.load("image-stress")
+    cfg["stress"][0]["image"] = str(tmp_path / "noise.png")
+    cfg["stages"] = []
+    mesh, drv = _tile_driver(cfg, SMALL)
+    V, F = mesh.vertices, mesh.faces
+    px, py = mesh.period
+    corner = np.repeat(np.arange(len(F)), 3)
+    which = np.tile(np.arange(3), len(F))
+    dark = drv.darkness(str(tmp_path / "noise.png"), corner, np.eye(3)[which])
+    p = V[F.reshape(-1), :2]
+    wrapped = np.round(((p + [0.5 * px, 0.5 * py]) % [px, py]) * 1e6).astype(np.int64)
+    key = wrapped[:, 0] * 10**8 + wrapped[:, 1]
+    order = np.argsort(key, kind="stable")
+    k, d = key[order], dark[order]
+    split = np.flatnonzero(np.diff(k)) + 1
+    spread = np.maximum.reduceat(d, np.r_[0, split]) - np.minimum.reduceat(d, np.r_[0, split])
+    across = np.diff(np.r_[0, split, len(k)]) > 1
+    images = p[order]
+    seam = np.add.reduceat((np.abs(images[:, 0]) > 0.5 * px) | (np.abs(images[:, 1]) > 0.5 * py),
+                           np.r_[0, split]) > 0
+    assert (seam & across).sum() > 20, "no vertex has images across a seam"
+    assert spread.max() < 1e-9, f"a point reads {spread.max():.3f} apart in grey at its images across a seam"
+    assert dark.std() > 0.1  # the image is there
+
+
+def test_a_tileable_image_gives_a_seamless_pattern(tmp_path):
+    """A dark disc around the image's corners (a tileable image): its fine cracks gather in the
+    four corners of the tile (one disc across the seams), and the maps wrap."""
+    import crackle
+    from PIL import Image
+
+    from crackle.outputs import textures
+
+    n = 128
+    yy, xx = np.mgrid[0:n, 0:n] + 0.5
+    r = np.hypot((xx + n / 2) % n - n / 2, (yy + n / 2) % n - n / 2)  # from the nearest image corner
+    Image.fromarray(np.where(r < 0.3 * n, 0, 255).astype(np.uint8)).save(tmp_path / "disc.png")
+    cfg = crackle.presets.load("image-stress")
+    cfg["stress"][0]["image"] = str(tmp_path / "disc.png")
+    cfg["stages"] = []
+    cfg["spacing"] = 0.25
+    sim = crackle.Simulation("builtin:tile?triangles=4000", cfg, seed=1)
+    sim.run(progress=False)
+    sim.finish()
+    sim.validate()
+    out = tmp_path / "run"
+    sim.result().save(out)
+    d = json.loads((out / "cracks.json").read_text())
+    seg = network_segments_wrapped(d)
+    mid = 0.5 * (seg[:, 0] + seg[:, 1])
+    length = np.linalg.norm(seg[:, 1] - seg[:, 0], axis=1)
+    rc = np.hypot(1.0 - np.abs(mid[:, 0]), 1.0 - np.abs(mid[:, 1]))  # from the nearest tile corner
+    inside = rc < 0.6
+    disc_area = np.pi * 0.6**2
+    dens_in = length[inside].sum() / disc_area
+    dens_out = length[~inside].sum() / (4.0 - disc_area)
+    assert dens_in > 3 * dens_out, (dens_in, dens_out)
+    quarter = [length[inside & (np.sign(mid[:, 0]) == sx) & (np.sign(mid[:, 1]) == sy)].sum()
+               for sx in (-1, 1) for sy in (-1, 1)]
+    assert min(quarter) > 0.5 * max(quarter), quarter  # the disc whole across the seams, not one corner
+    textures.bake(out, size=256, out_dir=tmp_path / "maps")
+    for name in ("mask", "height", "normal", "distance", "cells"):
+        a = textures.read_png(tmp_path / "maps" / f"crack_{name}.png")
+        # the seams run through the disc's dense cracks: against the lines beside them (the
+        # whole map's mean is mostly the open ground's)
+        a = a[..., None] if a.ndim == 2 else a
+        seam = 0.5 * (np.abs(a[:, -1] - a[:, 0]).mean() + np.abs(a[-1] - a[0]).mean())
+        near = np.mean([np.abs(a[:, k + 1] - a[:, k]).mean() + np.abs(a[k + 1] - a[k]).mean()
+                        for k in (0, 1, 2, -4, -3, -2)]) / 2
+        assert seam <= 1.5 * near, (name, seam, near)
+
+
+def network_segments_wrapped(d):
+    """A periodic network's edges (true length) with their midpoints brought into the cell."""
+    from crackle.base.geometry import network_segments
+
+    seg = network_segments(d)[:, :, :2]
+    px, py = d["period"]
+    mid = 0.5 * (seg[:, 0] + seg[:, 1])
+    shift = np.floor((mid + [0.5 * px, 0.5 * py]) / [px, py]) * [px, py]
+    return seg - shift[:, None, :]

@@ -141,7 +141,11 @@ def tile(triangles: int = 19602, aspect: str = "1:1", seed: int = 0) -> meshes.M
         V, F, _ = build(triangles, aspect_text, seed)
         cached = meshes.Mesh(V, F, spec)
         meshes._cache_store(cached)
-    mesh = meshes.Mesh(cached.vertices, cached.faces, spec, period=periods(aspect_text))
+    period = periods(aspect_text)
+    # texture coordinates over one period (u = 0 at x = −Px/2, v = 0 at y = −Py/2), unwrapped
+    # like the positions: a face across a seam reaches just past 0 or 1 (the image wraps there)
+    uv = (cached.vertices[cached.faces, :2] + 0.5 * np.asarray(period)) / np.asarray(period)
+    mesh = meshes.Mesh(cached.vertices, cached.faces, spec, corner_uv=uv, period=period)
     _check(mesh, triangles)
     return mesh
 

@@ -98,7 +98,8 @@ class Driver:
         if not spec:
             raise ParamError("'dark' needs an image: add image = \"builtin:letters\" (or a file) to the table")
         uv = self.surface.uv_at(face, bary, projection)
-        return 1.0 - sample_image(self.image(spec), uv)
+        # a periodic domain (builtin:tile) tiles the image: a tileable image gives a seamless stress
+        return 1.0 - sample_image(self.image(spec), uv, wrap=getattr(self.mesh, "period", None) is not None)
 
     def region(self, expr: str | None, centroids: np.ndarray, face: np.ndarray, bary: np.ndarray,
                image: str | None = None, projection: str = "auto") -> np.ndarray | None:

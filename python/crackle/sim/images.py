@@ -65,17 +65,29 @@ def load_image(spec: str) -> np.ndarray:
         raise InputError(f"cannot read image {spec}: {exc}") from None
 
 
-def sample_image(img: np.ndarray, uv: np.ndarray) -> np.ndarray:
-    """Bilinear grey level at texture coordinates (u right, v up, [0, 1]², clamped)."""
+def sample_image(img: np.ndarray, uv: np.ndarray, wrap: bool = False) -> np.ndarray:
+    """Bilinear grey level at texture coordinates (u right, v up). By default over [0, 1]²,
+    clamped, u = 0 and 1 at the centres of the first and last columns. ``wrap``: the image
+    tiles the plane (a periodic domain, ``builtin:tile``): it spans [0, 1)² pixel edge to pixel
+    edge, coordinates wrap modulo 1 and the last column blends into the first, so u and u + 1
+    read the same grey and a tileable image gives a seamless stress."""
     H, W = img.shape
-    x = np.clip(np.asarray(uv)[:, 0], 0, 1) * (W - 1)
-    y = (1.0 - np.clip(np.asarray(uv)[:, 1], 0, 1)) * (H - 1)
-    x0 = np.clip(np.floor(x).astype(np.int64), 0, W - 2 if W > 1 else 0)
-    y0 = np.clip(np.floor(y).astype(np.int64), 0, H - 2 if H > 1 else 0)
-    x1 = np.minimum(x0 + 1, W - 1)
-    y1 = np.minimum(y0 + 1, H - 1)
-    fx, fy = x - x0, y - y0
+    uv = np.asarray(uv, dtype=np.float64)
+    if wrap:
+        x = np.mod(uv[:, 0], 1.0) * W - 0.5
+        y = np.mod(1.0 - uv[:, 1], 1.0) * H - 0.5
+        x0, y0 = np.floor(x).astype(np.int64), np.floor(y).astype(np.int64)
+        fx, fy = x - x0, y - y0
+        x0, y0 = x0 % W, y0 % H
+        x1, y1 = (x0 + 1) % W, (y0 + 1) % H
+    else:
+        x = np.clip(uv[:, 0], 0, 1) * (W - 1)
+        y = (1.0 - np.clip(uv[:, 1], 0, 1)) * (H - 1)
+        x0 = np.clip(np.floor(x).astype(np.int64), 0, W - 2 if W > 1 else 0)
+        y0 = np.clip(np.floor(y).astype(np.int64), 0, H - 2 if H > 1 else 0)
+        x1 = np.minimum(x0 + 1, W - 1)
+        y1 = np.minimum(y0 + 1, H - 1)
+        fx, fy = x - x0, y - y0
     top = img[y0, x0] * (1 - fx) + img[y0, x1] * fx
     bot = img[y1, x0] * (1 - fx) + img[y1, x1] * fx
     return top * (1 - fy) + bot * fy
-
