@@ -92,7 +92,7 @@ def _png_rgb(gray: np.ndarray) -> bytes:
     h, w = gray.shape
     raw = np.empty((h, 1 + 3 * w), dtype=np.uint8)
     raw[:, 0] = 0  # filter type 0 (none) on every row
-    raw[:, 1:] = np.repeat(gray, 3, axis=1)
+    raw[:, 1:].reshape(h, w, 3)[...] = gray[:, :, None]  # R = G = B, without np.repeat's temporary
 
     def chunk(tag: bytes, data: bytes) -> bytes:
         return struct.pack(">I", len(data)) + tag + data + struct.pack(">I", zlib.crc32(tag + data) & 0xFFFFFFFF)
