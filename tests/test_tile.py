@@ -235,3 +235,71 @@ def network_segments_wrapped(d):
     mid = 0.5 * (seg[:, 0] + seg[:, 1])
     shift = np.floor((mid + [0.5 * px, 0.5 * py]) / [px, py]) * [px, py]
     return seg - shift[:, None, :]
+
+
+# ----------------------------------------------------------------------------- frames, curl, joint sets
+
+
+def _longest_face_edge(mesh) -> float:
+    v = np.asarray(mesh["vertices"], dtype=np.float64)
+    f = np.asarray(mesh["faces"], dtype=np.int64)
+    return float(np.linalg.norm(v[f[:, [1, 2, 0]]] - v[f], axis=2).max())
+
+
+@pytest.fixture(scope="module")
+def framed_tile():
+    """rock-crosscut (two joint sets, the first merged while the second runs) on a small tile,
+    with frames."""
+    import crackle
+
+    cfg = crackle.presets.load("rock-crosscut")
+    cfg["spacing"] = 0.4
+    sim = crackle.Simulation("builtin:tile?triangles=3000", cfg, seed=2)
+    sim.run(progress=False, frames=25)
+    sim.finish()
+    sim.validate()
+    return sim, sim.result()
+
+
+def test_frames_on_a_tile_keep_the_seams(framed_tile):
+    """Each frame knows the tile's period: its widened faces and its crack lines (a merged joint
+    set is drawn as lines) keep their true size across a seam instead of spanning the period."""
+    from crackle.base.geometry import network_segments
+    from crackle.outputs import animation, post
+
+    sim, res = framed_tile
+    params = sim.config["params"]
+    assert len(res.frames) >= 3
+    merged_lines = 0
+    for _, st in res.frames:
+        assert tuple(st["period"]) == (2.0, 2.0)
+        seg = network_segments(st)
+        if len(seg):
+            assert np.linalg.norm(seg[:, 1] - seg[:, 0], axis=1).max() < 0.5
+        assert _longest_face_edge(post.widen(st, params)) < 0.5
+        merged_lines += int((~animation._open(np.asarray(st["edges"]).reshape(-1, 4), st)).sum())
+    assert merged_lines > 0, "no frame shows a merged joint set"
+    assert len(np.unique(np.asarray(res["edges"]).reshape(-1, 4)[:, 2])) == 2  # both joint sets cracked
+
+
+def test_curl_wraps_on_a_tile(framed_tile):
+    """The curl's one-ring smoothing (eqs. 6.4-6.5) runs over the periodic mesh: a vertex's
+    images across a seam curl alike (they differed by up to half the largest curl)."""
+    from crackle.outputs import post
+
+    sim, _ = framed_tile
+    r = sim._sim.result()
+    params = dict(sim.config["params"])
+    d = post.curl_displacement(r, post.widen(r, params)["offset"], params)
+    o = np.asarray(r["origin"])
+    plain = np.flatnonzero(~post.crack_vertex_mask(r))  # one copy per node: same origin, same copy
+    oo = o[plain]
+    order = np.argsort(oo, kind="stable")
+    oo, dz = oo[order], d[plain[order], 2]
+    split = np.r_[0, np.flatnonzero(np.diff(oo)) + 1]
+    images = np.diff(np.r_[split, len(oo)]) > 1
+    spread = (np.maximum.reduceat(dz, split) - np.minimum.reduceat(dz, split))[images]
+    assert images.sum() > 20 and np.abs(d[:, 2]).max() > 0
+    assert spread.max() < 1e-9 * max(1.0, np.abs(d).max())
+    curled, _ = post.curl(r, None, params)
+    assert _longest_face_edge(curled) < 0.5

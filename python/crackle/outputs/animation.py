@@ -21,7 +21,7 @@ from typing import Any, Callable, Mapping, Sequence
 import numpy as np
 
 from crackle.base.files import atomic_path, atomic_write
-from crackle.base.geometry import face_normals
+from crackle.base.geometry import face_normals, network_segments
 from crackle.outputs import looks, post, render
 from crackle.sim.frames import FRAME_KEYS, capture, snapshot  # noqa: F401  (re-exported)
 
@@ -70,20 +70,22 @@ def draw_frame(state: Mapping[str, Any], look: str, cam, widen_scale: float, par
     for p, c in zip(pts, cols):
         draw.polygon(p, fill=c, outline=c)
     edges = np.asarray(state["edges"], dtype=np.int64).reshape(-1, 4)
-    nodes = np.asarray(state["nodes"], dtype=np.float64).reshape(-1, 3)
+    ends = network_segments(state)  # (k, 2, 3): on a tile an edge across a seam keeps its length
     halo = look in ("glaze", "glass")
     if look != "glaze":  # gaps show the open cracks; lines only for merged joint sets (§7)
-        edges = edges[~_open(edges, state)]
+        keep = ~_open(edges, state)
+        edges, ends = edges[keep], ends[keep]
     if len(edges) and look != "glass":  # opaque: only the cracks in front
-        edges = edges[_visible(edges, nodes, v, f, z, px, order, cam, w, h)]
+        keep = _visible(ends, v, f, z, px, order, cam, w, h)
+        edges, ends = edges[keep], ends[keep]
     if len(edges):
-        ep, _ = cam.project(nodes)
-        ep = ep * SUPERSAMPLE
+        ep, _ = cam.project(ends.reshape(-1, 3))
+        ep = (ep * SUPERSAMPLE).reshape(-1, 2, 2)
         mask = Image.new("L", (w, h), 0)
         md = ImageDraw.Draw(mask)
         lw = max(1, SUPERSAMPLE)
-        for i, j in edges[:, :2].tolist():
-            md.line([tuple(ep[i]), tuple(ep[j])], fill=255, width=lw)
+        for a, b in ep.tolist():
+            md.line([tuple(a), tuple(b)], fill=255, width=lw)
         alpha = np.asarray(mask, np.float64) / 255.0
         if halo:
             blur = np.asarray(mask.filter(ImageFilter.GaussianBlur(2.5 * SUPERSAMPLE)), np.float64) / 255.0
@@ -109,7 +111,7 @@ def _open(edges: np.ndarray, state: Mapping[str, Any]) -> np.ndarray:
     return np.isin(e, keys)
 
 
-def _visible(edges, nodes, v, f, z, px, order, cam, w, h) -> np.ndarray:
+def _visible(ends, v, f, z, px, order, cam, w, h) -> np.ndarray:
     """Mask of the crack edges not hidden by the surface: the face the painter leaves on top at
     an edge's midpoint lies at about the edge's depth (within two mean edge lengths)."""
     from PIL import Image, ImageDraw
@@ -119,14 +121,14 @@ def _visible(edges, nodes, v, f, z, px, order, cam, w, h) -> np.ndarray:
     for k, p in zip(order.tolist(), px[f[order]].reshape(len(order), 6).tolist()):
         d.polygon(p, fill=int(k), outline=int(k))
     idbuf = np.asarray(ids, dtype=np.int64)
-    mid = 0.5 * (nodes[edges[:, 0]] + nodes[edges[:, 1]])
+    mid = 0.5 * (ends[:, 0] + ends[:, 1])
     mp, mz = cam.project(mid)
     mp = mp * SUPERSAMPLE
     x = np.clip(mp[:, 0].astype(np.int64), 0, w - 1)
     y = np.clip(mp[:, 1].astype(np.int64), 0, h - 1)
     top = idbuf[y, x]
     face_z = z[f].mean(axis=1)
-    seg = np.linalg.norm(nodes[edges[:, 0]] - nodes[edges[:, 1]], axis=1)
+    seg = np.linalg.norm(ends[:, 1] - ends[:, 0], axis=1)
     tol = 2.0 * max(float(np.median(seg)) if len(seg) else 0.0, 1e-12)
     return (top < 0) | (np.abs(face_z[np.maximum(top, 0)] - mz) < tol)
 

@@ -403,18 +403,71 @@ def _ring_operator(f: np.ndarray, nv: int):
     return sparse.diags(1.0 / deg) @ a
 
 
-def curl_displacement(result: Mapping[str, Any], offset: np.ndarray, params: Mapping[str, Any] | None = None) -> np.ndarray:
-    """(V, 3) curl displacement d_n of each vertex copy (eqs. 6.3–6.5, module doc), from the
-    widening offset f_n of the crack vertices."""
+def _seam_images(result: Mapping[str, Any]) -> np.ndarray | None:
+    """On a tile (``period``): per vertex, one representative of the vertices that are images
+    of the same copy across a seam (the unwrapped mesh gives each its own id), found as the
+    ends of the same periodic edge in the faces on either side of a seam (crack sides, which
+    separate copies, left out); None on other results."""
+    period = result.get("period") if hasattr(result, "get") else None
+    if period is None:
+        return None
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
     v = np.asarray(result["vertices"], dtype=np.float64).reshape(-1, 3)
     f = np.asarray(result["faces"], dtype=np.int64).reshape(-1, 3)
+    o = np.asarray(result["origin"], dtype=np.int64)
     nv = len(v)
+    a, b = f.reshape(-1), f[:, [1, 2, 0]].reshape(-1)
+    sides = np.asarray(result["crack_sides"], dtype=np.int64).reshape(-1, 4)
+    cut = np.zeros(0, np.int64) if not len(sides) else np.unique(np.r_[sides[:, 0] * nv + sides[:, 1],
+                                                                        sides[:, 1] * nv + sides[:, 0]])
+    keep = ~np.isin(a * nv + b, cut)
+    a, b = a[keep], b[keep]
+    vec = np.round((v[b, :2] - v[a, :2]) * 1e6).astype(np.int64)  # an edge's vector names it among those of a node pair
+    fwd = np.stack([o[a], o[b], vec[:, 0], vec[:, 1]], axis=1)
+    rev = np.stack([o[b], o[a], -vec[:, 0], -vec[:, 1]], axis=1)
+    both = np.concatenate([fwd, rev])
+    _, inv = np.unique(both, axis=0, return_inverse=True)
+    inv = inv.reshape(-1)
+    k1, k2 = inv[:len(a)], inv[len(a):]
+    # half-edge i (a→b) meets half-edge j (b'→a') where fwd[i] == rev[j]: a ~ a', b ~ b'
+    order = np.argsort(k2, kind="stable")
+    pos = np.searchsorted(k2[order], k1)
+    pos = np.minimum(pos, len(order) - 1)
+    hit = k2[order][pos] == k1
+    i, j = np.flatnonzero(hit), order[pos[hit]]
+    pairs = np.r_[np.c_[a[i], b[j]], np.c_[b[i], a[j]]]
+    g = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(nv, nv))
+    _, comp = connected_components(g, directed=False)
+    return comp
+
+
+def curl_displacement(result: Mapping[str, Any], offset: np.ndarray, params: Mapping[str, Any] | None = None) -> np.ndarray:
+    """(V, 3) curl displacement d_n of each vertex copy (eqs. 6.3–6.5, module doc), from the
+    widening offset f_n of the crack vertices. On a tile the one-ring means run over the
+    periodic mesh (a vertex's images across a seam are one vertex), so the curl wraps."""
+    v = np.asarray(result["vertices"], dtype=np.float64).reshape(-1, 3)
+    f = np.asarray(result["faces"], dtype=np.int64).reshape(-1, 3)
+    n_hat = vertex_normals(v, f)
+    crack = crack_vertex_mask(result)
+    off = np.asarray(offset, dtype=np.float64)[:len(v)]
+    images = _seam_images(result)
+    if images is None:
+        return _curl(f, n_hat, crack, off, params)
+    # the curl of the wrapped mesh (normals and offsets as at the first image), read back at every image
+    _, first, rep = np.unique(images, return_index=True, return_inverse=True)
+    rep = rep.reshape(-1)
+    return _curl(rep[f], n_hat[first], crack[first], off[first], params)[rep]
+
+
+def _curl(f: np.ndarray, n_hat: np.ndarray, crack: np.ndarray, off: np.ndarray, params) -> np.ndarray:
+    """eqs. 6.3–6.5 on a mesh's faces ``f``: vertex normals ``n_hat``, ``crack`` marks the crack
+    vertices, ``off`` their widening offsets."""
+    nv = len(n_hat)
     xi, mu = _param(params, "curl_xi"), _param(params, "curl_mu")
     m = int(_param(params, "curl_iterations"))
     gamma = _param(params, "curl_gamma")
-    n_hat = vertex_normals(v, f)
-    crack = crack_vertex_mask(result)
-    off = np.asarray(offset, dtype=np.float64)[:nv]
     l_f = np.linalg.norm(off, axis=1)
     d = np.zeros((nv, 3))
     d[crack] = (mu * l_f[crack])[:, None] * (xi * unit_rows(off[crack]) + (1.0 - xi) * n_hat[crack])  # eq. 6.3

@@ -9,10 +9,15 @@ from typing import Any, Callable
 FRAME_KEYS = ("vertices", "faces", "origin", "crack_sides", "displacement", "nodes", "normals", "edges",
               "outline", "scale")
 
+#: and, on a periodic domain (builtin:tile), what unwraps it: without them a frame widens the
+#: faces across a seam a whole period wide
+PERIODIC_KEYS = ("period", "edge_offsets")
+
+
 def snapshot(core_sim) -> dict[str, Any]:
     """The state a frame needs, copied from a ``crackle._core.Simulation``."""
     r = core_sim.result()
-    return {k: r[k] for k in FRAME_KEYS}
+    return {k: r[k] for k in FRAME_KEYS + PERIODIC_KEYS if k in r and (k in FRAME_KEYS or r[k] is not None)}
 
 
 def capture(stepper, every: int, callback: Callable[[int, int], None] | None = None,
