@@ -2,7 +2,14 @@
 flat patch, photographed (`crackle.analysis.image.photograph`: anti-aliased cracks of varying
 width and darkness, grain and mottle, uneven light, blur, JPEG; a drawing, not Mitsuba, which
 takes far longer than a test may), analysed as an image; its statistics match the network's own:
-T/Y/X fractions within 0.10, corners per cell and spacing (relative to the picture) within 10%."""
+T/Y/X fractions within 0.10, corners per cell and spacing (relative to the picture) within 10%.
+
+Every preset on three seeds (0, 1, 2: the first three, not picked), each at a spacing that gives
+45-90 interior cells (a mean of corners over a dozen cells moves by 10% from one cell to the
+next), photographed with 120-160 px per spacing and cracks 2-4 px wide: two T's facing across a
+crack half a mesh edge apart (0.08 spacing, what a clean network allows) are then 10 px or more
+apart, which the picture resolves; at 640 px (40-80 px per spacing) they are one blob, read as a
+crossing (docs/junctions.md, "What a picture resolves")."""
 
 import numpy as np
 import pytest
@@ -11,13 +18,9 @@ from conftest import needs_core
 
 pytestmark = needs_core
 
-# Known gap (issue #14's note): since the clean-network work (#12) mud and glaze make T
-# junctions close together, and the image analysis reads pairs of them as crossings (mud: T 0.98
-# in the network, 0.85 in its photograph, X 0 vs 0.09; glaze: corners 3.4 vs 4.3). The check
-# stays, marked, until junction directions are measured relative to the spacing.
-_MERGED_T = pytest.mark.xfail(reason="image analysis reads close T pairs as X (known gap, #14)", strict=False)
-CASES = [pytest.param("mud", 0.25, 0, marks=_MERGED_T), pytest.param("glaze", 0.25, 0, marks=_MERGED_T),
-         ("crackle-glass", 0.4, 0)]
+#: preset -> (spacing in preview units: 45-90 cells on the patch, photo width: 120-160 px per spacing)
+SETUP = {"mud": (0.25, 1280), "glaze": (0.18, 1600), "crackle-glass": (0.2, 1280)}
+CASES = [(p, sp, w, seed) for p, (sp, w) in SETUP.items() for seed in (0, 1, 2)]
 
 
 def _patch():
@@ -27,7 +30,7 @@ def _patch():
     return np.asarray(m.vertices, float), np.asarray(m.faces, np.int64)
 
 
-def round_trip(preset, spacing, seed, width=640):
+def round_trip(preset, spacing, seed, width):
     import crackle
     from crackle.analysis.image import photograph
     from crackle.analysis.network import analyze, analyze_network
@@ -39,9 +42,9 @@ def round_trip(preset, spacing, seed, width=640):
     return summary(analyze_network(cr)), summary(analyze(img))
 
 
-@pytest.mark.parametrize("preset,spacing,seed", CASES)
-def test_round_trip(preset, spacing, seed):
-    net, img = round_trip(preset, spacing, seed)
+@pytest.mark.parametrize("preset,spacing,width,seed", CASES)
+def test_round_trip(preset, spacing, width, seed):
+    net, img = round_trip(preset, spacing, seed, width)
     for k in ("T", "Y", "X"):
         assert img[k] == pytest.approx(net[k], abs=0.10), (k, net, img)
     assert img["corners"] == pytest.approx(net["corners"], rel=0.10), (net, img)

@@ -5,7 +5,8 @@ that `crackle.analyze.analyze_network` measures photographs and simulated patter
 path. Pipeline: greyscale -> threshold (Otsu unless given; dark cracks unless inverted) -> small
 specks and holes removed -> skeleton (scikit-image) -> pixel paths (skan) -> spurs pruned,
 junction pairs joined by a path shorter than `merge_px` merged into one node (a thick X crossing
-skeletonises into two Y's a few pixels apart) -> cracks that reach the image edge snapped onto it.
+skeletonises into two Y's less than a crack width apart) -> junctions moved onto their branches'
+meeting point -> cracks that reach the image edge snapped onto it.
 
 Coordinates are pixels with x to the right and y *up* (x = column, y = height - 1 - row), so that
 orientations match `crackmap.png`-style drawings of planar patterns; the outline is the image
@@ -19,6 +20,9 @@ import numpy as np
 
 from crackle.base.errors import AnalyzeError
 
+MERGE_WIDTHS = 1.0  # junctions joined by a skeleton path shorter than this many crack widths are one
+MOVE_WIDTHS = 1.5  # the farthest a junction moves onto its branches' meeting point, in crack widths
+BRIDGE_SHARE = 0.6  # share of a bridge's pixels (between the crack ends) that must be ridge
 IMAGE_SUFFIXES = {".png", ".jpg", ".jpeg", ".tif", ".tiff", ".bmp", ".gif", ".webp", ".pgm", ".ppm"}
 
 
@@ -115,8 +119,9 @@ def _components(n: int, a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 def _scales(mask: np.ndarray, merge_px):
     """(width, merge_px, border_px) in pixels: the crack width measured from the distance transform on
-    the skeleton (edge-padded: the image border is not background), `merge_px` (default twice the
-    width, at least 3) and the distance from the edge within which a crack end counts as on it."""
+    the skeleton (edge-padded: the image border is not background), `merge_px` (default
+    `MERGE_WIDTHS` widths, at least 3) and the distance from the edge within which a crack end
+    counts as on it (a crack width, at least 2 px)."""
     from scipy import ndimage
     from skimage.morphology import skeletonize
 
@@ -124,11 +129,11 @@ def _scales(mask: np.ndarray, merge_px):
     sk0 = skeletonize(mask) if mask.any() else mask
     width = max(1.0, 2.0 * float(np.median(dt[sk0])) - 1.0) if sk0.any() else 1.0
     if merge_px is None:
-        merge_px = max(3.0, 2.0 * width)
+        merge_px = max(3.0, MERGE_WIDTHS * width)
     merge_px = float(merge_px)
     if not merge_px >= 0:
         raise ImageError(f"--merge must be >= 0, got {merge_px}")
-    border_px = max(2.0, 0.5 * merge_px)
+    border_px = max(2.0, float(width), 0.5 * merge_px)
     return width, merge_px, border_px
 
 
@@ -191,22 +196,32 @@ def _prune_spurs(npx, src, dst, lengths, near_border, keep, spur_px, min_len, ed
     return keep
 
 
-def _prune_paths(skel, deg, src, dst, lengths, near_border, merge_px, spur_px=None, min_len=None, edge_dist=None):
+def _prune_paths(skel, deg, src, dst, lengths, near_border, merge_px, spur_px=None, min_len=None, edge_dist=None,
+                 blob_px=None):
     """(keep, label): which skeleton paths stay (spurs, specks, tiny loops and the short paths
     between two junctions dropped) and, per pixel, the cluster of junctions merged into one node."""
     npx = len(deg)
     keep = np.ones(skel.n_paths, bool)
     e1, e2 = deg[src] == 1, deg[dst] == 1
-    speck = e1 & e2 & (lengths < merge_px)
-    tiny_loop = (src == dst) & (lengths < 4.0 * merge_px)  # a loop smaller than a merge_px square
+    blob_px = merge_px if blob_px is None else max(float(blob_px), merge_px)
+    speck = e1 & e2 & (lengths < blob_px)
+    tiny_loop = (src == dst) & (lengths < 4.0 * blob_px)  # a loop smaller than a blob_px square
     keep &= ~(speck | tiny_loop)
-    spur_px = merge_px if spur_px is None else max(float(spur_px), merge_px)
-    min_len = merge_px if min_len is None else max(float(min_len), merge_px)
-    _prune_spurs(npx, src, dst, lengths, near_border, keep, spur_px, min_len, edge_dist, merge_px)
+    spur_px = blob_px if spur_px is None else max(float(spur_px), blob_px)
+    min_len = blob_px if min_len is None else max(float(min_len), blob_px)
+    _prune_spurs(npx, src, dst, lengths, near_border, keep, spur_px, min_len, edge_dist, blob_px)
 
     ends = np.bincount(src[keep], minlength=npx) + np.bincount(dst[keep], minlength=npx)
     junction = ends >= 3
     merge = keep & (src != dst) & junction[src] & junction[dst] & (lengths < merge_px)
+    # junctions around a hole in a blob (short paths between them closing a loop, each shorter
+    # than blob_px) are one junction too: the hole is the thinning's, not a cell
+    near = keep & (src != dst) & junction[src] & junction[dst] & (lengths < blob_px)
+    if near.any():
+        lab = _components(npx, src[near], dst[near])
+        n_edges = np.bincount(lab[src[near]], minlength=npx)
+        n_nodes = np.bincount(lab[np.unique(np.concatenate([src[near], dst[near]]))], minlength=npx)
+        merge |= near & (n_edges[lab[src]] >= n_nodes[lab[src]])
     label = _components(npx, src[merge], dst[merge])
     # paths inside a merged cluster disappear; the cluster becomes one node at its centroid
     keep &= ~merge
@@ -243,6 +258,90 @@ def _path_graph(skel, coords, keep, label, H):
     ok = same_path & (a != b)
     edges = np.column_stack([a[ok], b[ok]])
     return pos, node_of_px, edges
+
+
+def _refine_junctions(pos, skel, coords, keep, node_of_px, edges, H: int, width: float) -> int:
+    """Move each junction node (in place) to the least-squares meeting point of its branches' lines;
+    the number moved.
+
+    A skeleton junction is not where the cracks meet: the medial axis of a T sits at the centre of
+    the largest circle inside the blob, pulled towards the stem by about half a crack width, and
+    the through crack's two branches then read as bent (a T read as a Y), the short piece between
+    two T's facing across a crack as slanting. Each branch's line is fitted (principal axis) to its
+    pixels at arc `width` to `5 width` from the junction (at least 8 px), past the blob; a branch
+    shorter than that has no line of its own. The node goes to the point nearest to all lines
+    (two of them at least, not parallel), unless that is more than `MOVE_WIDTHS` crack widths away.
+    """
+    indptr, ind = skel.paths.indptr, skel.paths.indices
+    deg = np.bincount(edges.ravel(), minlength=len(pos))
+    n = len(pos)
+    A = np.zeros((n, 2, 2))
+    b = np.zeros((n, 2))
+    lines = np.zeros(n, np.int64)
+    skip = max(1.0, float(width))
+    reach = skip + max(8.0, 4.0 * float(width))
+    for p in np.flatnonzero(keep).tolist():
+        px = ind[indptr[p]:indptr[p + 1]]
+        if len(px) < 4:
+            continue
+        xy = np.column_stack([coords[px, 1], H - 1 - coords[px, 0]])
+        arc = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(xy, axis=0).T))])
+        for end, a in ((px[0], arc), (px[-1], arc[-1] - arc)):
+            v = int(node_of_px[end])
+            if deg[v] < 3:
+                continue
+            sel = (a >= skip) & (a <= reach)
+            if sel.sum() < 3 or arc[-1] < reach:
+                continue
+            q = xy[sel]
+            c = q.mean(axis=0)
+            u = np.linalg.svd(q - c, full_matrices=False)[2][0]
+            M = np.eye(2) - np.outer(u, u)
+            A[v] += M
+            b[v] += M @ c
+            lines[v] += 1
+    moved = np.zeros(n, bool)
+    zone = np.zeros(n)
+    for v in np.flatnonzero((lines >= 2) & (deg >= 3)).tolist():
+        w = np.linalg.eigvalsh(A[v])
+        if w[0] < 0.05 * w[1]:  # all lines nearly parallel: no meeting point
+            continue
+        x = np.linalg.solve(A[v], b[v])
+        step = float(np.hypot(*(x - pos[v])))
+        if step <= MOVE_WIDTHS * max(1.0, width):
+            pos[v] = x
+            moved[v] = True
+            zone[v] = max(skip, 2.0 * step)
+    if not moved.any():
+        return 0
+    # the blob's pixels (within `skip`, or twice the step, of a moved junction) go onto the
+    # straight line from the junction to the branch's pixel there: no branch crosses another
+    for p in np.flatnonzero(keep).tolist():
+        px = ind[indptr[p]:indptr[p + 1]]
+        m0, m1 = bool(moved[node_of_px[px[0]]]), bool(moved[node_of_px[px[-1]]])
+        if len(px) < 3 or not (m0 or m1):
+            continue
+        xy = np.column_stack([coords[px, 1], H - 1 - coords[px, 0]])
+        arc = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(xy, axis=0).T))])
+        total = arc[-1]
+        s0, s1 = float(zone[node_of_px[px[0]]]), float(zone[node_of_px[px[-1]]])
+        a_end, b_start = pos[node_of_px[px[0]]], pos[node_of_px[px[-1]]]
+        inner = np.arange(1, len(px) - 1)
+        if s0 + s1 >= total:  # a short piece between two junctions: straight from one to the other
+            f = arc[inner] / max(total, 1e-9)
+            pos[node_of_px[px[inner]]] = a_end + f[:, None] * (b_start - a_end)
+            continue
+        if m0:
+            i0 = int(np.searchsorted(arc, s0))
+            sel = inner[inner < i0]
+            f = arc[sel] / max(arc[i0], 1e-9)
+            pos[node_of_px[px[sel]]] = a_end + f[:, None] * (xy[i0] - a_end)
+        if m1:
+            i1 = int(np.searchsorted(arc, total - s1, side="right")) - 1
+            sel = inner[inner > i1]
+            f = (total - arc[sel]) / max(total - arc[i1], 1e-9)
+            pos[node_of_px[px[sel]]] = b_start + f[:, None] * (xy[i1] - b_start)
+    return int(moved.sum())
 
 
 def _snap_to_edge(pos: np.ndarray, end_nodes: np.ndarray, edges: np.ndarray, W: int, H: int, border_px: float):
@@ -309,14 +408,17 @@ def _kept_pixels(skel, coords, keep, shape):
     return out
 
 
-def _bridges(kept: np.ndarray, gap_px: float, border_px: float, evidence=None, floor=None):
+def _bridges(kept: np.ndarray, gap_px: float, border_px: float, evidence=None, floor=None, end_px=0.0):
     """Line segments (r0, c0, r1, c1) that close the gaps in front of free crack ends.
 
     A crack whose last stretch is too faint for the threshold ends a few pixels short of the
     crack it runs into. From each free end (one neighbour, not at the image edge) the direction
     is taken over its last `gap_px / 2` pixels; the nearest crack pixel within `gap_px`, inside
-    a 40 deg cone ahead and not on the end's own chain, is joined to it, if `evidence` (the ridge
-    response) averages at least `floor` along the joining line (photographs) or always (drawings).
+    a 40 deg cone ahead and not on the end's own chain, is joined to it: always on drawings; on
+    photographs where `evidence` (the ridge response) is above `floor` on `BRIDGE_SHARE` of the
+    joining line's pixels between the two cracks' blurred ends (`end_px` from either end) - a faint
+    stretch of crack is a ridge all along, a gap of clean ground between a crack's tip and its
+    neighbour is not.
     """
     from scipy import ndimage
     from scipy.spatial import cKDTree
@@ -374,13 +476,17 @@ def _bridges(kept: np.ndarray, gap_px: float, border_px: float, evidence=None, f
         if best is None:
             continue
         rr, cc = line(r0, c0, best[0], best[1])
-        if evidence is not None and floor is not None and float(np.mean(evidence[rr, cc])) < floor:
-            continue
+        if evidence is not None and floor is not None:
+            # the stretch between the two cracks' blurred ends must itself look like a crack
+            t = np.hypot(rr - r0, cc - c0)
+            mid = (t > end_px) & (t < np.hypot(best[0] - r0, best[1] - c0) - end_px)
+            if mid.any() and float(np.mean(evidence[rr[mid], cc[mid]] > floor)) < BRIDGE_SHARE:
+                continue
         out.append((r0, c0, best[0], best[1]))
     return out
 
 
-def _skeleton_graph(sk, H, W, border_px, merge_px, spur_px, min_len):
+def _skeleton_graph(sk, H, W, border_px, merge_px, spur_px, min_len, blob_px=None):
     """(skel, coords, src, dst, keep, label) of a skeleton image, pruned, or None when empty."""
     import skan
 
@@ -400,7 +506,7 @@ def _skeleton_graph(sk, H, W, border_px, merge_px, spur_px, min_len):
     row, col = coords[:, 0], coords[:, 1]
     edge_dist = np.minimum.reduce([row, col, H - 1 - row, W - 1 - col])
     keep, label = _prune_paths(skel, deg, src, dst, lengths, edge_dist < border_px, merge_px, spur_px, min_len,
-                               edge_dist)
+                               edge_dist, blob_px)
     return skel, coords, src, dst, keep, label
 
 
@@ -408,8 +514,11 @@ def image_network(image, invert=None, merge_px=None, threshold=None, debug=None)
     """(cracks dict, meta dict) for an image path or array.
 
     `invert` None (the default) detects whether the cracks are dark or light. `merge_px`
-    defaults to twice the measured crack width (at least 3 px): junctions closer than the crack
-    is wide cannot be resolved in the photograph, so they are one junction. `debug`, a dict,
+    defaults to the measured crack width (at least 3 px): junctions closer than the crack is
+    wide cannot be resolved in the photograph, so they are one junction (a thick X crossing
+    skeletonises into two Y's less than a width apart); two T's facing across a crack further
+    apart than that stay two T's. Junction nodes are then moved onto the meeting point of their
+    branches (:func:`_refine_junctions`). `debug`, a dict,
     receives each stage's image (grey, flattened, ridge, hysteresis, mask, skeleton, pruned).
     """
     from skimage.draw import line
@@ -428,7 +537,8 @@ def image_network(image, invert=None, merge_px=None, threshold=None, debug=None)
 
     width, merge_px, border_px = _scales(mask, merge_px)
     spur_px, min_len = _lengths(H, W, width, merge_px)
-    gap_px = max(3.0 * merge_px, 0.03 * float(np.sqrt(H * W)))
+    blob_px = max(3.0, 2.0 * width)  # specks, spurs and loops smaller than this are the thinning's burrs
+    gap_px = max(3.0 * max(3.0, 2.0 * width), 3.0 * merge_px, 0.03 * float(np.sqrt(H * W)))
     meta.update(line_width_px=width, merge_px=merge_px, border_px=border_px, spur_px=spur_px, min_len_px=min_len,
                 gap_px=gap_px)
 
@@ -445,14 +555,14 @@ def image_network(image, invert=None, merge_px=None, threshold=None, debug=None)
     cracks = {"nodes": np.zeros((0, 3)), "normals": np.zeros((0, 3)), "edges": np.zeros((0, 4), int),
               "tips": [], "outline": [outline], "area": float(W * H), "scale": 1.0}
     meta["skeleton_px"] = int(sk.sum())
-    g = _skeleton_graph(sk, H, W, border_px, merge_px, spur_px, min_len)
+    g = _skeleton_graph(sk, H, W, border_px, merge_px, spur_px, min_len, blob_px)
     if g is None:
         return cracks, meta
     kept = _kept_pixels(g[0], g[1], g[4], (H, W))
     # close the gaps in front of free ends, then measure the joined skeleton again
     evidence = dbg.get("ridge")
     floor = meta.get("ridge_floor")
-    bridges = _bridges(kept, gap_px, border_px, evidence, floor)
+    bridges = _bridges(kept, gap_px, border_px, evidence, floor, 1.5 * width)
     meta["bridges"] = len(bridges)
     if bridges:
         joined = kept.copy()
@@ -460,7 +570,7 @@ def image_network(image, invert=None, merge_px=None, threshold=None, debug=None)
             rr, cc = line(r0, c0, r1, c1)
             joined[rr, cc] = True
         dbg["bridged"] = joined
-        g = _skeleton_graph(skeletonize(joined), H, W, border_px, merge_px, spur_px, min_len)
+        g = _skeleton_graph(skeletonize(joined), H, W, border_px, merge_px, spur_px, min_len, blob_px)
         if g is None:
             return cracks, meta
     skel, coords, src, dst, keep, label = g
@@ -471,7 +581,9 @@ def image_network(image, invert=None, merge_px=None, threshold=None, debug=None)
     pos, node_of_px, edges = graph
     n_nodes = len(pos)
 
-    # snap the crack ends near the image edge onto the outline rectangle
+    # junctions onto the meeting point of their branches' lines, then the ends near the image
+    # edge onto the outline rectangle
+    meta["junctions_moved"] = _refine_junctions(pos, skel, coords, keep, node_of_px, edges, H, width)
     end_nodes = node_of_px[np.unique(np.concatenate([src[keep], dst[keep]]))]
     _snap_to_edge(pos, end_nodes, edges, W, H, border_px)
 

@@ -55,7 +55,9 @@ from crackle.outputs.records import cracks_dict
 
 T_ANGLE_DEG = 160.0
 CORNER_TURN_DEG = 20.0
-DIR_EDGES = 5.0
+DIR_EDGES = 5.0  # direction length in resolutions where a network has no spacing (no area)
+DIR_SPACING = 0.3  # direction length / spacing
+DIR_RES = 2.0  # ... at least this many resolutions
 BIN_DEG = 10.0
 AREA_BINS = np.arange(0.0, 3.01, 0.25)  # cell area / mean area; the last bin also takes larger cells
 
@@ -319,9 +321,11 @@ def _simplify(P: np.ndarray, offs: np.ndarray, eps: float) -> np.ndarray:
 
 
 class _Paths:
-    """Segments as one concatenated point array, with the per-segment measures used everywhere."""
+    """Segments as one concatenated point array, with the per-segment measures used everywhere:
+    lengths on the polyline simplified with tolerance `tol` (the resolution), and, once
+    :meth:`directions` has been called, each segment's direction at either end."""
 
-    def __init__(self, segs, pos, L, skip=0.0):
+    def __init__(self, segs, pos, tol):
         ns = np.array([len(s) for s in segs], dtype=np.int64)
         self.ns = ns
         self.offs = np.concatenate([[0], np.cumsum(ns)])
@@ -332,32 +336,21 @@ class _Paths:
         P = pos[self.flat] - ref
         self.P = P
         sid = np.repeat(np.arange(S), ns)
-        local = np.arange(M) - self.offs[sid]
+        self.sid = sid
+        self.local = np.arange(M) - self.offs[sid]
         d = np.linalg.norm(P[1:] - P[:-1], axis=1)
         if S > 1:
             d[self.offs[1:-1] - 1] = 0.0
         C = np.concatenate([[0.0], np.cumsum(d)])
         first, last = self.offs[:-1], self.offs[1:] - 1
-        a = C - C[first][sid]
+        self.arc = C - C[first][sid]
         total = C[last] - C[first]
-        b = total[sid] - a
-        CP = np.vstack([np.zeros((1, 3)), np.cumsum(P, axis=0)])
-        # start direction: from the point at arc `skip` (the node itself when 0) to the centroid
-        # of the points after it within arc L (at least one)
-        def count(sel):
-            return np.bincount(sid, weights=sel.astype(float), minlength=S).astype(np.int64)
-
-        m = np.clip(count((local >= 1) & (a < skip + L)) + 1, 1, ns - 1)
-        k = np.minimum(count((local >= 1) & (a < skip)), m - 1) if skip > 0 else np.zeros(S, np.int64)
-        self.dir_start = CP[first + 1 + m] - CP[first + 1 + k] - (m - k)[:, None] * P[first + k]
-        m = np.clip(count((local <= ns[sid] - 2) & (b < skip + L)) + 1, 1, ns - 1)
-        k = np.minimum(count((local <= ns[sid] - 2) & (b < skip)), m - 1) if skip > 0 else np.zeros(S, np.int64)
-        self.dir_end = CP[last - k] - CP[last - m] - (m - k)[:, None] * P[last - k]
+        self.arc_back = total[sid] - self.arc
         self.start = self.flat[first]
         self.end = self.flat[last]
         self.raw_length = total
-        # Douglas-Peucker with tolerance L / 5: the pieces carry length and orientation
-        keep = _simplify(P, self.offs, 0.2 * L)
+        # Douglas-Peucker with tolerance `tol`: the pieces carry length and orientation
+        keep = _simplify(P, self.offs, tol)
         pi = np.flatnonzero(keep)
         same = sid[pi[1:]] == sid[pi[:-1]]
         i0, i1 = pi[:-1][same], pi[1:][same]
@@ -368,6 +361,26 @@ class _Paths:
         self.length = np.bincount(sid[i0], weights=self.piece_len, minlength=S)
         self.chord = np.linalg.norm(P[last] - P[first], axis=1)
         self.closed = self.start == self.end
+
+    def directions(self, L: float, skip: float = 0.0):
+        """Each segment's direction at its start and its end: from the node to the centroid of the
+        segment's points at arc `skip` to `skip + L` from it (at least the one point after the
+        node, or after the `skip` zone; never past the segment's other end)."""
+        P, sid, local, ns, S = self.P, self.sid, self.local, self.ns, self.S
+        first, last = self.offs[:-1], self.offs[1:] - 1
+        a, b = self.arc, self.arc_back
+        CP = np.vstack([np.zeros((1, 3)), np.cumsum(P, axis=0)])
+
+        def count(sel):
+            return np.bincount(sid, weights=sel.astype(float), minlength=S).astype(np.int64)
+
+        m = np.clip(count((local >= 1) & (a < skip + L)) + 1, 1, ns - 1)
+        k = np.minimum(count((local >= 1) & (a < skip)), m - 1) if skip > 0 else np.zeros(S, np.int64)
+        self.dir_start = CP[first + 1 + m] - CP[first + 1 + k] - (m - k)[:, None] * P[first]
+        m = np.clip(count((local <= ns[sid] - 2) & (b < skip + L)) + 1, 1, ns - 1)
+        k = np.minimum(count((local <= ns[sid] - 2) & (b < skip)), m - 1) if skip > 0 else np.zeros(S, np.int64)
+        self.dir_end = CP[last - k] - CP[last - m] - (m - k)[:, None] * P[last]
+        return self
 
 
 def _node_normals(net: _Net, nodes: np.ndarray, dirs_by_node=None) -> np.ndarray:
@@ -475,13 +488,35 @@ def _mean(x):
     return float(np.mean(x)) if len(x) else None
 
 
-def _scales(net: _Net, dir_len, border_tol):
-    """(L, tol): the direction length `dir_len` and the outline tolerance `border_tol`, defaults filled in."""
-    L = float(dir_len) if dir_len is not None else DIR_EDGES * net.h
-    if not L > 0:
-        L = 1e-9 * net.diag
+def _scales(net: _Net, resolution, border_tol):
+    """(res, tol): the resolution (simplification tolerance; default the median edge length) and
+    the outline tolerance `border_tol`, defaults filled in."""
+    res = float(resolution) if resolution is not None else net.h
+    if not res > 0:
+        res = 1e-9 * net.diag
     tol = float(border_tol) if border_tol is not None else max(1e-9 * net.diag, 1e-3 * net.h)
-    return L, tol
+    return res, tol
+
+
+def _loops_area(loops) -> Optional[float]:
+    """The area the outline loops enclose (planar, shoelace; holes subtract), None without loops."""
+    if not loops:
+        return None
+    tot = 0.0
+    for lp in loops:
+        x, y = lp[:, 0], lp[:, 1]
+        tot += 0.5 * float(np.dot(x, np.roll(y, -1)) - np.dot(np.roll(x, -1), y))
+    return abs(tot) or None
+
+
+def direction_length(spacing: Optional[float], resolution: float) -> float:
+    """The arc length over which branch directions and cell corners are measured:
+    `DIR_SPACING` x the network's spacing (2 area / crack length), at least `DIR_RES` x the
+    resolution (a mesh's median edge, a picture's crack width); see docs/junctions.md."""
+    floor = DIR_RES * float(resolution)
+    if not spacing or not math.isfinite(spacing):
+        return DIR_EDGES * float(resolution)
+    return max(DIR_SPACING * float(spacing), floor)
 
 
 def _outline_nodes(net: _Net, active: np.ndarray, tol: float):
@@ -638,12 +673,12 @@ def _unroll(cracks: dict) -> dict:
 
 
 def _analyze_network(cracks: dict, axis=None, center=None, dir_len=None, t_angle=T_ANGLE_DEG,
-                     corner_turn=CORNER_TURN_DEG, border_tol=None, units="input", dir_skip=0.0):
+                     corner_turn=CORNER_TURN_DEG, border_tol=None, units="input", dir_skip=0.0, resolution=None):
     """(stats, geometry for plotting) of a network; see the module docstring for the definitions.
     A periodic network is measured on its 3 × 3 repeat (:func:`_unroll`)."""
     if cracks.get("period") is not None and not cracks.get("_unrolled"):
         stats, geom = _analyze_network({**_unroll(cracks), "_unrolled": True}, axis, center, dir_len, t_angle,
-                                       corner_turn, border_tol, units, dir_skip)
+                                       corner_turn, border_tol, units, dir_skip, resolution)
         stats["crack_length"] = stats["crack_length"] / 9.0 if stats["crack_length"] else stats["crack_length"]
         stats["area"] = stats["area"] / 9.0 if stats["area"] else stats["area"]
         stats["network"]["periodic"] = [float(x) for x in cracks["period"]]
@@ -652,13 +687,23 @@ def _analyze_network(cracks: dict, axis=None, center=None, dir_len=None, t_angle
     net = _Net(cracks)
     axis = parse_vector(axis, "axis")
     center = parse_vector(center, "center")
-    L, tol = _scales(net, dir_len, border_tol)
+    res, tol = _scales(net, resolution, border_tol)
 
     active = net.deg > 0
     on_outline, seg_of, t_of = _outline_nodes(net, active, tol)
     key = active & ((net.deg != 2) | on_outline)
     segs = _walk_segments(net.n, net.edges, key)
-    paths = _Paths(segs, net.pos, L, dir_skip) if segs else None
+    paths = _Paths(segs, net.pos, res) if segs else None
+    if dir_len is not None:
+        L = float(dir_len)
+    else:  # relative to the network's own spacing (the area the outline encloses when none is given)
+        a0 = net.area if net.area is not None else (_loops_area(net.loops) if net.planar else None)
+        length0 = float(paths.length.sum()) if paths is not None else 0.0
+        L = direction_length(2.0 * a0 / length0 if a0 and length0 > 0 else None, res)
+    if not L > 0:
+        L = 1e-9 * net.diag
+    if paths is not None:
+        paths.directions(L, dir_skip)
 
     # junctions: branch directions at each interior node of degree >= 3
     junction = active & (net.deg >= 3) & ~on_outline
@@ -691,7 +736,7 @@ def _analyze_network(cracks: dict, axis=None, center=None, dir_len=None, t_angle
         "area": area,
         "network": {"nodes": int(active.sum()), "edges": int(len(net.edges)), "planar": net.planar,
                     "tips_listed": int(len(cracks.get("tips") or []))},
-        "params": {"dir_len": L, "dir_skip": float(dir_skip), "t_angle_deg": float(t_angle), "corner_turn_deg": float(corner_turn),
+        "params": {"dir_len": L, "dir_skip": float(dir_skip), "resolution": res, "t_angle_deg": float(t_angle), "corner_turn_deg": float(corner_turn),
                    "border_tol": tol, "spacing": "2 * area / crack_length",
                    "border_junctions": "nodes on the outline; not free ends, not in T/Y/X fractions"},
     }
@@ -854,11 +899,12 @@ def _analyze_image(image, axis=None, center=None, invert=None, merge_px=None, th
         cracks, meta = image_network(image, invert=invert, merge_px=merge_px, threshold=threshold, debug=stages)
     except ImageError as exc:
         raise AnalyzeError(str(exc)) from None
-    L = float(dir_len) if dir_len is not None else max(8.0, 2.0 * meta["merge_px"])
-    # the skeleton within a crack width of a junction is the junction's blob, bent towards its
-    # branches: directions are measured from there on (merge_px is twice the width)
-    stats, geom = _analyze_network(cracks, axis, center, dir_len=L, border_tol=1e-6, units="px",
-                                   dir_skip=0.5 * meta["merge_px"])
+    # the resolution of a picture is its crack width (the pixel staircase and the wobble of the
+    # skeleton are below it); the skeleton within a crack width of a junction is the junction's
+    # blob, bent towards its branches: directions are measured from there on
+    w = float(meta["line_width_px"])
+    stats, geom = _analyze_network(cracks, axis, center, dir_len=dir_len, border_tol=1e-6, units="px",
+                                   dir_skip=max(1.0, w), resolution=max(1.6, 0.8 * w))
     if stats["junctions"]["total"] == 0:
         what = "no crack pixels" if not meta.get("skeleton_px") else "cracks without a single junction"
         raise AnalyzeError(f"found no crack network in the image ({what}; mode {meta.get('mode')}): "
