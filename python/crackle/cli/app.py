@@ -20,8 +20,8 @@ from crackle.base.version import __version__
 # Typer (0.2x) coerces every parameter's value, given or not, through a pydantic TypeAdapter
 # built on first use: a `crackle run` spent ~70 ms of CPU importing pydantic and building eleven
 # adapters to pass through strings, paths and Nones. The values crackle's commands take are
-# plain (str, int, Path, bool, lists of str), so those are coerced here exactly as the adapters
-# do (tests/test_cli.py compares the two on every command's parameters); anything else — a
+# plain (str, bool, int, Path, lists of them), so those are coerced here exactly as the adapters
+# do (tests/test_startup.py compares the two on every command's parameters); anything else — a
 # constraint, another type, a value not of the plain forms below — goes to Typer's own adapter,
 # built then. Installed only where Typer has this design (`typer.core.build_runtime_param`).
 
@@ -100,7 +100,14 @@ def _install_plain_coercion() -> bool:
     return True
 
 
-PLAIN_COERCION = _install_plain_coercion()
+def _try_install() -> bool:
+    try:
+        return _install_plain_coercion()
+    except Exception:  # pragma: no cover - a Typer whose internals moved: its own coercion stays
+        return False
+
+
+PLAIN_COERCION = _try_install()
 
 app = typer.Typer(
     name="crackle",

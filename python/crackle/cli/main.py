@@ -128,7 +128,7 @@ def run_job(mesh: Optional[str], preset: Optional[str], params_file: Optional[Pa
 
 def _prefetch(*modules: str) -> None:
     """Imports ``modules`` in a thread while the core simulates (it releases the GIL), so that
-    writing the outputs finds them loaded (Pillow and tomli_w: ~15 ms of CPU off the run's
+    writing the outputs finds them loaded (Pillow and tomli_w: 15-25 ms of CPU off the run's
     critical path). A module that fails to import is left to fail where it is used."""
     import threading
 
