@@ -303,3 +303,111 @@ def test_curl_wraps_on_a_tile(framed_tile):
     assert spread.max() < 1e-9 * max(1.0, np.abs(d).max())
     curled, _ = post.curl(r, None, params)
     assert _longest_face_edge(curled) < 0.5
+
+
+# ----------------------------------------------------------------------------- the same material as the plane
+
+
+#: seeds of the comparison, and the tolerances on the difference of their means: about 2.5x the
+#: seed scatter of that difference, measured on 6 seeds of each at spacing 0.15 (single-run
+#: standard deviations, tile / plane interior: T 0.009 / 0.010, corners 0.035 / 0.050, spacing
+#: 1.7% / 2.9%, area CV 0.035 / 0.067; the means differed by T 0.006, corners 0.02, spacing 3.6%
+#: (the tile denser: the plane's spacing is calibrated on the whole plane, its outline fringe
+#: included), area CV 0.03)
+MATERIAL_SEEDS = (1, 2, 3)
+MATERIAL_TOL = {"T": 0.03, "corners": 0.12, "spacing_rel": 0.06, "area_cv": 0.15}
+
+
+def _wrapped_length_points(d, step=0.002):
+    """Points every ``step`` along a periodic network's edges, wrapped into the cell, and the
+    crack length each stands for."""
+    from crackle.base.geometry import network_segments
+
+    seg = network_segments(d)[:, :, :2]
+    length = np.linalg.norm(seg[:, 1] - seg[:, 0], axis=1)
+    k = np.maximum(np.ceil(length / step).astype(int), 1)
+    idx = np.repeat(np.arange(len(seg)), k)
+    t = (np.arange(k.sum()) - np.repeat(np.cumsum(k) - k, k) + 0.5) / np.repeat(k, k)
+    p = seg[idx, 0] + t[:, None] * (seg[idx, 1] - seg[idx, 0])
+    px, py = d["period"]
+    return (p + [0.5 * px, 0.5 * py]) % [px, py] - [0.5 * px, 0.5 * py], (length / k)[idx]
+
+
+def test_mud_on_a_tile_is_the_plane_interiors_material(tmp_path):
+    """Mud on the tile against mud on the plane's interior (cells and junctions more than one
+    spacing inside the outline: ``analyze --interior 1``), over a few seeds: T fraction, corners
+    per cell, spacing and cell-area CV agree within the seed scatter; and the tile has no crack
+    density excess anywhere: no block of a 4 x 4 grid far above the mean, no excess along the
+    seams (where a cut patch has its outline)."""
+    import crackle
+    from crackle.analysis import network
+
+    figs = {"tile": [], "plane": []}
+    blocks, seams = [], []
+    for seed in MATERIAL_SEEDS:
+        for dom in ("tile", "plane"):
+            cfg = crackle.presets.load("mud")
+            cfg["spacing"] = 0.15
+            sim = crackle.Simulation(f"builtin:{dom}?triangles=20000", cfg, seed=seed)
+            sim.run(progress=False)
+            sim.finish()
+            out = tmp_path / f"{dom}{seed}"
+            sim.result().save(out)
+            d = json.loads((out / "cracks.json").read_text())
+            s = network.analyze_network(d, interior=1.0 if dom == "plane" else None)
+            figs[dom].append([s["fractions"]["T"], s["cells"]["corners_mean"], s["spacing_mean"],
+                              s["cells"]["area_cv"]])
+            if dom == "tile":
+                p, w = _wrapped_length_points(d)
+                mean = w.sum() / 4.0
+                h, _, _ = np.histogram2d(p[:, 0], p[:, 1], bins=4, range=[[-1, 1], [-1, 1]], weights=w)
+                blocks.append(h.max() / 0.25 / mean)
+                sp = s["spacing_mean"]
+                near = (np.abs(p) > 1.0 - 0.5 * sp).any(axis=1)  # within half a spacing of a seam
+                seams.append(w[near].sum() / (4.0 - (2.0 - sp) ** 2) / mean)
+    t, pl = np.mean(figs["tile"], axis=0), np.mean(figs["plane"], axis=0)
+    report = {"tile": t.round(4).tolist(), "plane interior": pl.round(4).tolist()}
+    assert abs(t[0] - pl[0]) <= MATERIAL_TOL["T"], report
+    assert abs(t[1] - pl[1]) <= MATERIAL_TOL["corners"], report
+    assert abs(t[2] / pl[2] - 1.0) <= MATERIAL_TOL["spacing_rel"], report
+    assert abs(t[3] - pl[3]) <= MATERIAL_TOL["area_cv"], report
+    # no excess: blocks measured 1.21 +- 0.05 x the mean (6 seeds); the seams 1.05 +- 0.06, as
+    # interior lines (0.99, 1.04, 0.98); the plane's outline, the same way, 1.1-1.3
+    assert max(blocks) <= 1.45, blocks
+    assert np.mean(seams) <= 1.15, seams
+
+
+def test_interior_network_clips_to_the_inset_outline():
+    """``analyze --interior``'s region: a grid of cracks (x, y = ±0.25, ±0.75) in the square
+    [-1, 1]² clipped 0.3 inside its outline keeps the nodes inside, ends the crossing edges on
+    the inset square and has the inset's area; the junctions, cells and crack length near the
+    old outline drop out of the statistics."""
+    from crackle.analysis import network
+
+    xs = np.linspace(-1.0, 1.0, 41)
+    lines = (5, 15, 25, 35)  # x = -0.75, -0.25, 0.25, 0.75
+    nodes, edges, index = [], [], {}
+    for i, x in enumerate(xs):
+        for j, y in enumerate(xs):
+            index[i, j] = len(nodes)
+            nodes.append([x, y, 0.0])
+    for i in range(41):
+        for j in range(40):
+            if i in lines:
+                edges.append([index[i, j], index[i, j + 1], 0, 0])
+                edges.append([index[j, i], index[j + 1, i], 0, 0])
+    box = [[-1, -1, 0], [1, -1, 0], [1, 1, 0], [-1, 1, 0]]
+    d = {"nodes": nodes, "edges": edges, "outline": [box]}
+    inner = network.interior_network(d, 0.3)
+    assert inner["area"] == pytest.approx(1.4**2)
+    P = np.asarray(inner["nodes"])[np.unique(np.asarray(inner["edges"])[:, :2])]
+    assert np.abs(P[:, :2]).max() == pytest.approx(0.7)
+    whole = network.analyze_network(d)
+    assert whole["junctions"]["X"] == 16 and whole["cells"]["count"] == 9
+    s = network.analyze_network(d, interior=0.3 / whole["spacing_mean"])
+    assert s["interior"]["margin"] == pytest.approx(0.3)
+    assert s["junctions"]["X"] == 4 and s["junctions"]["border"] == 8  # the lines at ±0.25 end on the inset
+    assert s["cells"]["count"] == 1 and s["cells"]["area_mean"] == pytest.approx(0.25)
+    assert s["spacing_mean"] == pytest.approx(2 * 1.4**2 / (4 * 1.4))
+    with pytest.raises(CrackleError, match="leaves nothing"):
+        network.analyze_network(d, interior=100.0)
