@@ -296,11 +296,12 @@ def layer_ply_bytes(mesh: Mapping[str, Any]) -> bytes:
 
 
 def write_post(out, shaded: Mapping[str, Any], config: Mapping[str, Any], z_up: bool = False, curl: bool = False,
-               obj: bool = False, up: str | None = None) -> dict[str, Any]:
+               obj: bool = False, up: str | None = None, on_ply=None) -> dict[str, Any]:
     """Writes cracked.glb, widened.ply/.glb, with ``curl`` curled.* and underlayer.*, with
     ``obj`` an OBJ of each; returns {file name: path}. ``up``: the mesh's up axis, GLBs being
     rotated from it to y (without it the configuration's ``up``, as ``crackle run --up`` sets
-    it, else z with ``z_up``, else y)."""
+    it, else z with ``z_up``, else y). ``on_ply(name, path)`` is called as each PLY is written
+    (the output folder checks it meanwhile)."""
     from pathlib import Path
 
     out = Path(out)
@@ -308,17 +309,22 @@ def write_post(out, shaded: Mapping[str, Any], config: Mapping[str, Any], z_up: 
     look = looks.look_for(config)
     params = config.get("params", {})
     paths: dict[str, Any] = {}
-    sets = [("cracked", None, layer_parts(shaded, look, "cracked"))]
-    widened = post.widen(shaded, params)
-    sets.append(("widened", widened, layer_parts(widened, look, "widened")))
-    if curl:
-        curled, under = post.curl(shaded, widened, params)
-        sets.append(("curled", curled, layer_parts(curled, look, "curled")))
-        sets.append(("underlayer", under, layer_parts(under, look, "underlayer", colour="under")))
-    for stem, mesh, parts in sets:
+
+    def write(stem: str, mesh: Mapping[str, Any] | None, parts_of) -> None:
         if mesh is not None:
             paths[f"{stem}.ply"] = atomic_write(out / f"{stem}.ply", layer_ply_bytes(mesh))
+            if on_ply is not None:
+                on_ply(f"{stem}.ply", paths[f"{stem}.ply"])
+        parts = parts_of()
         paths[f"{stem}.glb"] = atomic_write(out / f"{stem}.glb", glb_bytes(parts, z_up=z_up, up=up))
         if obj:
             paths[f"{stem}.obj"] = atomic_write(out / f"{stem}.obj", obj_bytes(parts))
+
+    write("cracked", None, lambda: layer_parts(shaded, look, "cracked"))
+    widened = post.widen(shaded, params)
+    write("widened", widened, lambda: layer_parts(widened, look, "widened"))
+    if curl:
+        curled, under = post.curl(shaded, widened, params)
+        write("curled", curled, lambda: layer_parts(curled, look, "curled"))
+        write("underlayer", under, lambda: layer_parts(under, look, "underlayer", colour="under"))
     return paths

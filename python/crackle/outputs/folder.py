@@ -356,13 +356,14 @@ def _write_files(stage: Path, result, config, seed, mesh, seconds, curl, obj, t0
         _step("cracks.json")
     paths["cracked.ply"] = write_ply(stage / "cracked.ply", shaded)
     _step("cracked.ply")
-    quality = {"cracked.ply": _Beside(_ply_quality, paths["cracked.ply"])}  # beside the other meshes
+    # each PLY's mesh check (read back as written) beside the meshes still to write
+    quality = {"cracked.ply": _Beside(_ply_quality, paths["cracked.ply"])}
     try:
         paths["params.toml"] = atomic_write(stage / "params.toml",
                                             _params_text(config, seed, mesh, result, params_extra))
         _step("params.toml")
         paths.update(export.write_post(stage, shaded, config, z_up=str(mesh).startswith("builtin:"), curl=curl,
-                                       obj=obj))
+                                       obj=obj, on_ply=lambda name, p: quality.setdefault(name, _Beside(_ply_quality, p))))
         _step("post")
     finally:
         for job in quality.values():
