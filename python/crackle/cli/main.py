@@ -130,7 +130,7 @@ def _prefetch(*modules: str) -> None:
     """Imports ``modules`` in a thread while the core simulates (it releases the GIL), so that
     writing the outputs finds them loaded (Pillow and tomli_w: 15-25 ms of CPU off the run's
     critical path). A module that fails to import is left to fail where it is used."""
-    import threading
+    from crackle.base.threads import Beside
 
     def work() -> None:
         import importlib
@@ -141,7 +141,7 @@ def _prefetch(*modules: str) -> None:
             except Exception:
                 pass
 
-    threading.Thread(target=work, name="crackle-prefetch", daemon=True).start()
+    Beside(work, name="crackle-prefetch")  # not waited for: the imports' own locks order them
 
 
 def load_mesh(spec: str, remesh: Optional[str] = None):

@@ -26,6 +26,7 @@ import numpy as np
 
 from crackle.base.files import atomic_write
 from crackle.base.geometry import vertex_normals
+from crackle.base.threads import Beside
 from crackle.base.version import __version__
 from crackle.outputs import axes, looks, post
 
@@ -310,21 +311,29 @@ def write_post(out, shaded: Mapping[str, Any], config: Mapping[str, Any], z_up: 
     params = config.get("params", {})
     paths: dict[str, Any] = {}
 
-    def write(stem: str, mesh: Mapping[str, Any] | None, parts_of) -> None:
+    def write(stem: str, mesh: Mapping[str, Any] | None, parts_of) -> dict[str, Any]:
+        done: dict[str, Any] = {}
         if mesh is not None:
-            paths[f"{stem}.ply"] = atomic_write(out / f"{stem}.ply", layer_ply_bytes(mesh))
+            done[f"{stem}.ply"] = atomic_write(out / f"{stem}.ply", layer_ply_bytes(mesh))
             if on_ply is not None:
-                on_ply(f"{stem}.ply", paths[f"{stem}.ply"])
+                on_ply(f"{stem}.ply", done[f"{stem}.ply"])
         parts = parts_of()
-        paths[f"{stem}.glb"] = atomic_write(out / f"{stem}.glb", glb_bytes(parts, z_up=z_up, up=up))
+        done[f"{stem}.glb"] = atomic_write(out / f"{stem}.glb", glb_bytes(parts, z_up=z_up, up=up))
         if obj:
-            paths[f"{stem}.obj"] = atomic_write(out / f"{stem}.obj", obj_bytes(parts))
+            done[f"{stem}.obj"] = atomic_write(out / f"{stem}.obj", obj_bytes(parts))
+        return done
 
-    write("cracked", None, lambda: layer_parts(shaded, look, "cracked"))
-    widened = post.widen(shaded, params)
-    write("widened", widened, lambda: layer_parts(widened, look, "widened"))
-    if curl:
-        curled, under = post.curl(shaded, widened, params)
-        write("curled", curled, lambda: layer_parts(curled, look, "curled"))
-        write("underlayer", under, lambda: layer_parts(under, look, "underlayer", colour="under"))
+    # cracked.glb beside the widening (both mostly numpy, which releases the GIL)
+    cracked = Beside(write, "cracked", None, lambda: layer_parts(shaded, look, "cracked"), name="crackle-glb")
+    try:
+        widened = post.widen(shaded, params)
+        later = write("widened", widened, lambda: layer_parts(widened, look, "widened"))
+        if curl:
+            curled, under = post.curl(shaded, widened, params)
+            later.update(write("curled", curled, lambda: layer_parts(curled, look, "curled")))
+            later.update(write("underlayer", under, lambda: layer_parts(under, look, "underlayer", colour="under")))
+        paths.update(cracked.result())
+        paths.update(later)
+    finally:
+        cracked.wait()
     return paths

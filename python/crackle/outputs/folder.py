@@ -39,6 +39,7 @@ from crackle.base.errors import InputError
 from crackle.base.geometry import degenerate_counts
 from crackle.base.files import (atomic_path, atomic_write, fsync_dir, is_temporary,  # noqa: F401
                                 remove_stale_temporaries, swap_dirs, temporary_name)
+from crackle.base.threads import Beside as _Beside
 from crackle.base.version import __version__
 from crackle.outputs import crackmap, export, post  # animation: lazily, only a run with frames needs it (it imports render)
 from crackle.outputs.ply import read_ply, write_ply  # noqa: F401  (re-exported)
@@ -290,37 +291,6 @@ def mesh_quality(folder: Path, known: Mapping[str, Mapping[str, int]] | None = N
             warnings.warn(f"{p.name} has {d['faces']} degenerate faces and {d['edges']} vanishing edges "
                           "(area <= 1e-10 x the median, length <= 1e-6 x the median edge)", stacklevel=2)
     return out
-
-
-class _Beside:
-    """``fn(*args)`` in a thread beside the caller: :meth:`result` waits for it and returns its
-    value or raises its exception; :meth:`wait` only waits (for cleaning up after a failure)."""
-
-    def __init__(self, fn, *args):
-        import threading
-
-        self._value = self._error = None
-        self._thread = threading.Thread(target=self._run, args=(fn, args), name="crackle-output", daemon=True)
-        self._thread.start()
-
-    def _run(self, fn, args) -> None:
-        try:
-            self._value = fn(*args)
-        except BaseException as exc:  # handed to the caller by result()
-            self._error = exc
-
-    def wait(self) -> None:
-        while self._thread.is_alive():
-            try:
-                self._thread.join()
-            except KeyboardInterrupt:  # an interrupt still waits: the writer is inside the stage
-                continue
-
-    def result(self):
-        self._thread.join()
-        if self._error is not None:
-            raise self._error
-        return self._value
 
 
 def _write_all(stage: Path, result, config, seed, mesh, seconds, curl, obj, t0, started,
