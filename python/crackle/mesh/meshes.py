@@ -1207,7 +1207,7 @@ def _periodic_band_delaunay(P2: np.ndarray, period_x: float, period_y: float | N
     return ids[T[keep]]
 
 
-def _fast_planar(outline: np.ndarray, area: float, target: int, seed: int, inside: Callable, name: str):
+def _fast_planar(outline: np.ndarray, area: float, target: int, seed: int, inside: Callable, name: str, box=None):
     rng = np.random.default_rng(seed)
     B = len(outline)
     n_in = (target + B + 2) // 2 - B  # faces = 2V - B - 2
@@ -1215,6 +1215,8 @@ def _fast_planar(outline: np.ndarray, area: float, target: int, seed: int, insid
 
     def sample(k):
         P = rng.uniform(-1.0, 1.0, size=(k, 2))
+        if box is not None:
+            P = P * np.asarray(box)
         P = P[inside(P)]
         return P, P
 
@@ -1546,35 +1548,63 @@ def _fast_revolution(surface, r, z, rho, cdf, nb: int, target: int, seed: int, n
 # --------------------------------------------------------------------------------------------
 
 
-def plane(triangles: int = 19602, seed: int = 0) -> Mesh:
+def plane(triangles: int = 19602, seed: int = 0, aspect: str = "1:1") -> Mesh:
     """Square [-1, 1]² in z = 0, normal +z, unstructured isotropic triangles.
 
     19,602 triangles by default, the size of the thesis's planes (99 × 99 × 2). The outline is
     exactly straight (boundary points lie on x = ±1 or y = ±1) and keeps its corners.
     The count is exact when ``triangles`` is even (planar meshes with an even boundary can only
-    have an even number of faces), otherwise one less.
+    have an even number of faces), otherwise one less. ``aspect`` "W:H" (or one number, W/H)
+    makes it a rectangle of that width to height, the same area 4 and the same triangles
+    (``builtin:plane?aspect=3:2``: [-√1.5, √1.5] × [-1/√1.5, 1/√1.5]).
     """
     triangles = _check_count("plane", triangles)
     seed = int(seed)
-    spec = _spec("plane", triangles=triangles, seed=seed)
+    r = _aspect(aspect)
+    ax, ay = math.sqrt(r), 1.0 / math.sqrt(r)
+    opts = {} if r == 1.0 else {"aspect": r}
+    spec = _spec("plane", triangles=triangles, seed=seed, **opts)
 
     def build():
         h = _target_edge(4.0, triangles)
-        nb = _uniform_count(2.0, h)
-        t = np.linspace(-1.0, 1.0, nb + 1)[:-1]
-        one = np.ones_like(t)
+        nx, ny = _uniform_count(2.0 * ax, h), _uniform_count(2.0 * ay, h)
+        tx = np.linspace(-ax, ax, nx + 1)[:-1]
+        ty = np.linspace(-ay, ay, ny + 1)[:-1]
+        ox, oy = np.ones_like(tx), np.ones_like(ty)
         # counter-clockwise, starting at each corner, so the four corners are vertices
-        outline = np.concatenate([np.c_[t, -one], np.c_[one, t], np.c_[-t, one], np.c_[-one, -t]])
+        outline = np.concatenate([np.c_[tx, -ay * ox], np.c_[ax * oy, ty], np.c_[-tx, ay * ox], np.c_[-ax * oy, -ty]])
+        box = None if r == 1.0 else (ax, ay)
         if _fast(triangles):
             target = triangles - ((triangles - len(outline)) % 2)
-            return _fast_planar(outline, 4.0, target, seed, lambda P: np.all(np.abs(P) < 1.0, axis=1), "plane")
-        return _planar_build(outline, h, triangles, seed, lambda P: np.all(np.abs(P) < 1 - 0.5 * h, axis=1))
+            return _fast_planar(outline, 4.0, target, seed,
+                                lambda P: (np.abs(P[:, 0]) < ax) & (np.abs(P[:, 1]) < ay), "plane", box)
+        return _planar_build(outline, h, triangles, seed,
+                             lambda P: (np.abs(P[:, 0]) < ax - 0.5 * h) & (np.abs(P[:, 1]) < ay - 0.5 * h), box)
 
     return _check(_cached(spec, build, _fast(triangles)), "plane", 1, 1, triangles)
 
 
-def _planar_build(outline, h, triangles, seed, inside):
-    """Planar domain in [-1, 1]²: uniform outline + seeded random interior points -> _build."""
+_MAX_ASPECT = 20.0
+
+
+def _aspect(text) -> float:
+    """Width / height from "W:H" or one number; a MeshError unless it is between 1/20 and 20."""
+    raw = str(text).strip()
+    w, colon, h = raw.partition(":")
+    try:
+        r = float(w) / float(h) if colon else float(raw)
+    except (ValueError, ZeroDivisionError):
+        raise MeshError(f"option 'aspect' of builtin:plane must be W:H with positive numbers (e.g. 3:2), got {raw!r}") from None
+    if colon and not (float(w) > 0 and float(h) > 0):
+        raise MeshError(f"option 'aspect' of builtin:plane needs positive W and H, got {raw!r}")
+    if not (math.isfinite(r) and 1.0 / _MAX_ASPECT <= r <= _MAX_ASPECT):
+        raise MeshError(f"option 'aspect' of builtin:plane must be between 1:{_MAX_ASPECT:g} and {_MAX_ASPECT:g}:1, got {raw!r}")
+    return r
+
+
+def _planar_build(outline, h, triangles, seed, inside, box=None):
+    """Planar domain in [-1, 1]² (or [-bx, bx] × [-by, by]): uniform outline + seeded random
+    interior points -> _build."""
     rng = np.random.default_rng(seed)
     B = len(outline)
     target = triangles - ((triangles - B) % 2)  # faces = 2V - B - 2 has the parity of B
@@ -1582,6 +1612,8 @@ def _planar_build(outline, h, triangles, seed, inside):
     pts = []
     while sum(len(p) for p in pts) < n_interior:
         P = rng.uniform(-1.0, 1.0, size=(2 * n_interior, 2))
+        if box is not None:
+            P = P * np.asarray(box)
         pts.append(P[inside(P)])
     inner = np.concatenate(pts)[:n_interior]
     P2 = np.vstack([outline, inner])
