@@ -107,3 +107,17 @@ def test_vertex_normals_sum_as_per_component_bincounts():
         want[:, c] = np.bincount(idx, weights=np.tile(fn[:, c], 3), minlength=len(V))
     want /= np.maximum(np.linalg.norm(want, axis=1, keepdims=True), 1e-300)
     assert np.array_equal(vertex_normals(V, F).view(np.int64), want.view(np.int64))
+
+
+def test_sizings_mean_edge_is_the_norms_mean():
+    """sim.scale.mean_edge (the pattern's sizing reads it, summary.json records it): the mean of
+    np.linalg.norm over the faces' edges, bit for bit."""
+    from crackle.sim.scale import mean_edge
+
+    rng = np.random.default_rng(11)
+    for _ in range(20):
+        V = rng.standard_normal((300, 3)) * 10.0 ** rng.uniform(-3, 3, (300, 1))
+        F = rng.integers(0, 300, (int(rng.integers(1, 5000)), 3))
+        want = float(np.linalg.norm(V[F[:, [1, 2, 0]]] - V[F], axis=2).mean())
+        assert mean_edge(V, F) == want
+        assert mean_edge(V, F.astype(np.uint32)) == want

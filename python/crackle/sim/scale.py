@@ -64,8 +64,15 @@ class Sizing:
 
 
 def mean_edge(V: np.ndarray, F: np.ndarray) -> float:
-    e = V[F[:, [1, 2, 0]]] - V[F]
-    return float(np.linalg.norm(e, axis=2).mean())
+    """The mean length of the faces' edges (each face's three, so interior edges count twice):
+    ``np.linalg.norm(V[F[:, [1, 2, 0]]] - V[F], axis=2).mean()`` bit for bit (the same squares
+    summed in the same order, the same (m, 3) array averaged), from coordinate columns (2x)."""
+    V = np.asarray(V, dtype=np.float64)
+    F = np.ascontiguousarray(F)
+    G = np.ascontiguousarray(F[:, [1, 2, 0]])  # C order, so that the mean adds as norm's result did
+    x, y, z = np.ascontiguousarray(V.T)
+    dx, dy, dz = x[G] - x[F], y[G] - y[F], z[G] - z[F]
+    return float(np.sqrt(dx * dx + dy * dy + dz * dz).mean())
 
 
 def sizing(mesh: meshes.Mesh, config: Mapping[str, Any], preview: bool = False, keep_mesh: bool = False) -> Sizing:
