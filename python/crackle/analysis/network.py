@@ -8,11 +8,14 @@ geologists use for real crack networks, computed by one code path for a simulate
 Definitions (the parameters used are echoed in the result's `params`):
 
 * Directions at a node are measured in its tangent plane (the node normal), from the node to the
-  centroid of the segment's points within arc length `dir_len` (default 5 median edge lengths;
-  for images 2 x merge_px, at least 8 px), never further than the segment's other end: a crack is
-  jagged at the mesh (or pixel) scale, and its first edge says little about its direction. On
-  images the directions start at arc `dir_skip` = merge_px / 2 (the crack width) from the node:
-  the skeleton within a crack width of a junction bends towards the other branches.
+  centroid of the segment's points within arc length `dir_len`, never further than the segment's
+  other end: a crack is jagged at the mesh (or pixel) scale, and its first edge says little about
+  its direction. `dir_len` defaults to `DIR_SPACING` (0.3) x the network's own spacing (2 area /
+  crack length, below), at least `DIR_RES` (2) x its resolution (a mesh's median edge length, a
+  picture's crack width): the same length, relative to the pattern, on a mesh and on its
+  photograph (docs/junctions.md). On images the directions start at arc `dir_skip` = the crack
+  width from the node (the skeleton's junction blob), and the node itself is first moved onto
+  its branches' meeting point (`crackle.analysis.image._refine_junctions`).
 * Nodes of degree 2 are interior points of segments, not junctions. A node on the outline (within
   `border_tol`) is a **border junction** whatever its degree: a crack ending on the surface's
   boundary makes a junction with the boundary, not a free end; border junctions are reported apart
@@ -20,8 +23,8 @@ Definitions (the parameters used are echoed in the result's `params`):
   not a crack). Free ends are degree-1 nodes not on the outline.
 * T: degree 3 with one angle >= `t_angle` (160 deg); Y: degree 3, all angles < 160; X: degree >= 4.
 * Segments run between junctions, free ends and border junctions. Their lengths are measured on
-  the polyline simplified (Douglas-Peucker) with tolerance `dir_len` / 5 (one edge length by
-  default), so zig-zag at the mesh scale and the pixel staircase do not count as crack length
+  the polyline simplified (Douglas-Peucker) with the resolution as tolerance (one edge length;
+  on images 0.8 crack widths, at least 1.6 px), so zig-zag at the mesh scale and the pixel staircase do not count as crack length
   while real bends do (`segments.length_raw_total` keeps the unsimplified length); tortuosity =
   that length over the chord (closed loops are left out).
 * Cells (planar inputs only; the network is in the plane z = const): the faces that the network
