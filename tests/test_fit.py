@@ -87,35 +87,112 @@ def test_bad_input(tmp_path, cli):
     assert r.exit_code == 2 and _one_line(r) and [p.name for p in full.iterdir()] == ["mine.txt"]
 
 
-def _target_photo(path, preset="glaze", spacing=0.35, seed=0, aspect=1.0):
+def _target_photo(path, preset="glaze", spacing=0.18, seeds=(0, 1, 2), width=1600):
     """A crackle-rendered target with known parameters: the preset at `spacing` (model units, on
-    the fit's own patch of area 4) photographed; (path, the network's own summary)."""
+    the fit's own patch of area 4; 45-70 cells) photographed as the round trip does (120 px per
+    spacing, tests/test_roundtrip.py); (path, the network's own summary for each seed, seed 0's
+    photographed)."""
     import crackle
     from crackle.analysis.image import photograph
     from crackle.analysis.network import analyze_network
     from crackle.outputs.records import cracks_dict
 
-    v, f = F.patch(aspect, triangles=4000)
-    cr = cracks_dict(crackle.preview((v, f), preset, seed, spacing=spacing, units="spacing"))
-    Image.fromarray(photograph(cr, 480, seed=seed + 1)).save(path)
-    return path, F.summary(analyze_network(cr))
+    v, f = F.patch("1:1")
+    own = []
+    for seed in seeds:
+        cr = cracks_dict(crackle.preview((v, f), preset, seed, spacing=spacing, units="spacing"))
+        own.append(F.summary(analyze_network(cr)))
+        if seed == seeds[0]:
+            Image.fromarray(photograph(cr, width, seed=seed + 1)).save(path)
+    return path, own
 
 
 @needs_core
-@pytest.mark.xfail(reason="the photograph of a clean glaze network reads T 0.81 against 0.98 (image analysis reads "
-                          "close T pairs as X; known gap, #14)", strict=False)
 def test_fit_recovers_a_rendered_target(tmp_path):
     photo, own = _target_photo(tmp_path / "target.png")
-    r = F.fit(photo, "glaze", tmp_path / "fit", budget=8, vary="spacing,propagation", workers=2, progress=False)
+    mean = {k: float(np.mean([o[k] for o in own])) for k in ("T", "Y", "corners", "spacing")}
+    r = F.fit(photo, "glaze", tmp_path / "fit", budget=8, vary="spacing", workers=2, progress=False)
     t, b = r["target"], r["best"]["stats"]
-    # the photo's statistics are the network's own (the round trip), the fit's best is near them
-    assert t["T"] == pytest.approx(own["T"], abs=0.1) and t["spacing"] == pytest.approx(own["spacing"], rel=0.1)
-    # ... and the fit's best pattern is near the known network's own statistics
-    assert b["T"] == pytest.approx(own["T"], abs=0.1) and b["Y"] == pytest.approx(own["Y"], abs=0.1)
-    assert b["spacing"] == pytest.approx(own["spacing"], rel=0.25)
-    assert r["best"]["distance"] <= r["default"]["distance"]
-    assert len(r["evaluations"]) == 8
-    for name in ("params.toml", "fit.json", "side-by-side.png", "patch.ply"):
+    # the photo's statistics are the network's own (the round trip) ...
+    assert t["T"] == pytest.approx(own[0]["T"], abs=0.1) and t["spacing"] == pytest.approx(own[0]["spacing"], rel=0.1)
+    # ... and the fit's best pattern is near the known network's own statistics: fractions within
+    # 0.1, corners within 0.6, spacing within 15% (the seed scatter is smaller: see the note)
+    assert b["T"] == pytest.approx(mean["T"], abs=0.1) and b["Y"] == pytest.approx(mean["Y"], abs=0.1)
+    assert b["corners"] == pytest.approx(mean["corners"], abs=0.6)
+    assert b["spacing"] == pytest.approx(mean["spacing"], rel=0.15)
+    assert r["best"]["distance"] < r["default"]["distance"]
+    assert len(r["evaluations"]) == 8 and r["evaluations"][0]["params"] == {}
+    for name in ("params.toml", "fit.json", "side-by-side.png"):
         assert (tmp_path / "fit" / name).is_file()
+    assert not (tmp_path / "fit" / "patch.ply").exists()
     saved = json.loads((tmp_path / "fit" / "fit.json").read_text())
     assert set(saved) >= {"target", "default", "best", "evaluations"}
+    # params.toml names the patch as a built-in: `crackle run --params` needs no other argument
+    import tomllib
+
+    toml = tomllib.loads((tmp_path / "fit" / "params.toml").read_text())
+    assert toml["mesh"] == "builtin:plane?aspect=1:1&triangles=8000"
+    assert toml["spacing"] == pytest.approx(r["best"]["params"]["spacing"])
+
+
+@needs_core
+def test_params_toml_reruns_the_fit(tmp_path):
+    """`crackle run --params DIR/params.toml --out X` with no other argument: the fitted material
+    on the photo's rectangle (builtin:plane?aspect=W:H)."""
+    from typer.testing import CliRunner
+
+    from crackle.cli.main import app
+    from crackle.outputs.records import params_toml
+
+    config = F.trial_config("glaze", {"spacing": 0.3, "propagation": 0.6})
+    spec = F.patch_spec(300, 200, triangles=2000)
+    assert spec == "builtin:plane?aspect=3:2&triangles=2000"
+    (tmp_path / "params.toml").write_text(params_toml(config, 0, spec))
+    r = CliRunner().invoke(app, ["run", "--params", str(tmp_path / "params.toml"), "--out", str(tmp_path / "x")])
+    assert r.exit_code == 0, r.output
+    cr = json.loads((tmp_path / "x" / "cracks.json").read_text())
+    xy = np.asarray([p for loop in cr["outline"] for p in loop], float)
+    w, h = np.ptp(xy[:, 0]), np.ptp(xy[:, 1])
+    assert w / h == pytest.approx(1.5, rel=0.01) and w * h == pytest.approx(4.0, rel=0.01)
+    assert len(cr["edges"]) > 50
+
+
+def test_plane_aspect():
+    """builtin:plane?aspect=W:H: the rectangle of that width to height, area 4, the same triangles
+    as the square; a bad aspect is a one-line MeshError."""
+    from crackle.base.errors import MeshError
+    from crackle.mesh.meshes import from_spec
+
+    def quality(m):
+        V, Fc = np.asarray(m.vertices), np.asarray(m.faces)
+        P = V[Fc]
+        e = np.stack([np.linalg.norm(P[:, (k + 1) % 3] - P[:, (k + 2) % 3], axis=1) for k in range(3)], axis=1)
+        area = 0.5 * np.abs(np.cross(P[:, 1] - P[:, 0], P[:, 2] - P[:, 0])[:, 2])
+        # 4 sqrt(3) area / (sum of squared edges): 1 for an equilateral triangle
+        q = 4 * np.sqrt(3) * area / (e**2).sum(axis=1)
+        return len(Fc), float(area.sum()), np.ptp(V[:, 0]) / np.ptp(V[:, 1]), np.percentile(q, 5), np.median(q)
+
+    n0, a0, r0, q5, q50 = quality(from_spec("builtin:plane?triangles=4000"))
+    for spec, ratio in (("builtin:plane?aspect=3:2&triangles=4000", 1.5), ("builtin:plane?aspect=1:4&triangles=4000", 0.25),
+                        ("builtin:plane?aspect=0.5&triangles=4000", 0.5)):
+        n, a, r, p5, p50 = quality(from_spec(spec))
+        assert n == n0 and a == pytest.approx(4.0) and r == pytest.approx(ratio, rel=1e-9)
+        assert p5 >= q5 - 0.05 and p50 >= q50 - 0.02, (spec, p5, q5, p50, q50)
+    m = from_spec("builtin:plane?aspect=3:2&triangles=4000")
+    assert from_spec(m.source).faces.shape == m.faces.shape  # the recorded source builds it again
+    assert r0 == pytest.approx(1.0) and from_spec("builtin:plane?aspect=1:1&triangles=4000").source == \
+        from_spec("builtin:plane?triangles=4000").source
+    for bad in ("0:1", "-3:2", "2:0", "abc", "1:100", "nan", "inf:1", "3:"):
+        with pytest.raises(MeshError) as e:
+            from_spec(f"builtin:plane?aspect={bad}")
+        assert "\n" not in str(e.value) and "aspect" in str(e.value)
+
+
+def test_plane_aspect_cli_error(tmp_path):
+    from typer.testing import CliRunner
+
+    from crackle.cli.main import app
+
+    r = CliRunner().invoke(app, ["run", "builtin:plane?aspect=0:1", "--out", str(tmp_path / "x")])
+    assert r.exit_code == 2 and _one_line(r) and "aspect" in r.output, r.output
+    assert not (tmp_path / "x").exists()

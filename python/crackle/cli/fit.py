@@ -2,11 +2,15 @@
 
 The photo's statistics (:mod:`crackle.analysis.network` on the extracted network) are the
 target; each evaluation simulates the preset, with trial parameters, on a flat patch with the
-photo's aspect ratio and measures the pattern the same way. The distance is a weighted sum of
-normalised differences (junction fractions, free-end share, corners per cell, cell-area CV,
-spacing relative to the picture, straightness, orientation order). Optuna's TPE sampler proposes
-trials, a batch at a time, as many as there are Dask workers (local cluster or ``--scheduler``);
-the preset's defaults are scored first, as the baseline.
+photo's aspect ratio (``builtin:plane?aspect=W:H``, area 4), on `SEEDS` seeds, and measures the
+mean pattern the same way. The distance is a weighted sum of normalised differences (`TERMS`:
+junction fractions, corners per cell and spacing relative to the picture first; free-end share,
+cell-area CV, straightness and orientation order less). Optuna's TPE sampler proposes trials, as
+many at a time as there are Dask workers (local cluster or ``--scheduler``). The preset's
+defaults are scored first, as the baseline and as the spacing's calibration: the search's
+spacing is a factor on the guess that scales the defaults' measured spacing to the photo's, the
+guess (with the preset's other values) is the first trial and one secant step on the spacing the
+next.
 """
 
 from __future__ import annotations
@@ -21,9 +25,10 @@ import numpy as np
 
 from crackle.base.errors import InputError, ParamError
 
-#: what the fit can vary: name -> (low, high, log); spacing is relative to the photo's
+#: what the fit can vary: name -> (low, high, log); spacing is a factor on the calibrated first
+#: guess (the preset's spacing scaled by target / its defaults' measured spacing, see `fit`)
 SPACES = {
-    "spacing": (0.5, 3.0, True),
+    "spacing": (1 / 1.6, 1.6, True),
     "toughness": (0.02, 0.4, True),
     "stress_noise": (0.0, 0.2, False),
     "propagation": (0.2, 1.0, False),
@@ -32,10 +37,19 @@ SPACES = {
     "initial_shrinkage": (0.05, 0.6, False),
 }
 DEFAULT_VARY = ("spacing", "toughness", "stress_noise", "propagation", "residual_boost")
+#: seeds averaged per evaluation
+SEEDS = 2
+#: the largest spacing (model units) the patch of area 4 holds a pattern of (crackle.sim.scale)
+MAX_SPACING = 0.9
 
-#: statistic -> (weight, scale of a unit difference)
-TERMS = {"T": (1.0, 0.1), "Y": (1.0, 0.1), "X": (0.5, 0.1), "free_share": (0.5, 0.1),
-         "corners": (1.0, 0.6), "area_cv": (0.3, 0.5), "spacing": (1.0, 0.25), "tortuosity": (0.3, 0.05),
+#: statistic -> (weight, scale of a unit difference). The scales are the targets' tolerances (T/Y
+#: 0.1, corners 0.6, spacing 25%: log 1.25); the weights favour what a photograph measures as the
+#: network's own (the round trip, tests/test_roundtrip.py: fractions, corners, spacing); the
+#: free-end share and the cell-area CV of a photograph are not (a tip a crack width from a crack
+#: touches it in the picture: glaze's own 0.45 free ends read 0.36, its area CV 0.85 reads 1.1),
+#: so they only break ties.
+TERMS = {"T": (1.0, 0.1), "Y": (1.0, 0.1), "X": (0.5, 0.1), "free_share": (0.15, 0.1),
+         "corners": (1.0, 0.6), "area_cv": (0.1, 0.5), "spacing": (2.0, math.log(1.25)), "tortuosity": (0.3, 0.05),
          "order": (0.3, 0.2)}
 
 
@@ -67,45 +81,56 @@ def distance(target: dict, got: dict) -> float:
     return float(d)
 
 
-def patch(aspect: float, triangles: int = 8000):
-    """(vertices, faces) of a flat rectangle of the given width/height, area 4 (the built-in plane
-    stretched; the simulation remeshes it at the pattern's resolution)."""
+def patch_spec(width: int, height: int, triangles: int = 8000) -> str:
+    """The built-in mesh a fit simulates on: a flat rectangle with the photo's aspect ratio
+    (``builtin:plane?aspect=W:H``, area 4), named in the fit's params.toml."""
+    g = math.gcd(int(width), int(height)) or 1
+    return f"builtin:plane?aspect={int(width) // g}:{int(height) // g}&triangles={int(triangles)}"
+
+
+def patch(aspect, triangles: int = 8000):
+    """(vertices, faces) of a flat rectangle of the given width/height ("W:H" or a number), area 4
+    (``builtin:plane?aspect=...``; the simulation remeshes it at the pattern's resolution)."""
     from crackle.mesh.meshes import plane
 
-    m = plane(triangles=triangles)
-    v = np.array(m.vertices, dtype=np.float64)
-    v[:, 0] *= math.sqrt(aspect)
-    v[:, 1] /= math.sqrt(aspect)
-    return v, np.asarray(m.faces, dtype=np.int64)
+    m = plane(triangles=triangles, aspect=aspect if isinstance(aspect, str) else repr(float(aspect)))
+    return np.asarray(m.vertices, dtype=np.float64), np.asarray(m.faces, dtype=np.int64)
 
 
-def trial_config(preset: str, params: dict, target_spacing: float):
-    """The preset's configuration with a trial's parameters (spacing relative -> model units, area 4)."""
+def trial_config(preset: str, params: dict):
+    """The preset's configuration with a trial's parameters (``spacing`` in model units on the
+    patch of area 4; without it, the preset's own spacing, the defaults' baseline)."""
     from crackle.config import params as P
 
     config = P.resolve(preset=preset)
     over = {k: v for k, v in params.items() if k != "spacing"}
     top = {"params": P.check_params(over, "fit")}
-    if "spacing" in params:  # without it, the preset's own spacing (the defaults' baseline)
-        top.update(spacing=float(params["spacing"] * target_spacing * 2.0), units="spacing")  # sqrt(area) = 2
+    if "spacing" in params:
+        top.update(spacing=float(params["spacing"]), units="spacing")
     config = P.finish(P.merge(config, top))
     config.pop("mesh", None)
     return config
 
 
-def evaluate(preset: str, params: dict, target_spacing: float, mesh, seed: int = 0) -> dict:
-    """One evaluation (runs on a Dask worker): the pattern's statistics' summary, or {"error"}."""
+def evaluate(preset: str, params: dict, mesh, seeds=(0,)) -> dict:
+    """One evaluation (runs on a Dask worker): the summary of the pattern's statistics averaged
+    over `seeds` (the seed scatter of one pattern is as large as a step of the search), or {"error"}."""
     try:
-        return _evaluate(preset, params, target_spacing, mesh, seed)
+        runs = [_evaluate(preset, params, mesh, s) for s in seeds]
     except Exception as exc:
         return {"error": f"{type(exc).__name__}: {' '.join(str(exc).split())}"}
+    out = {}
+    for k in runs[0]:
+        vals = [r[k] for r in runs]
+        out[k] = None if any(v is None for v in vals) else float(np.mean(vals))
+    return out
 
 
-def _evaluate(preset, params, target_spacing, mesh, seed):
+def _evaluate(preset, params, mesh, seed):
     from crackle.analysis.network import analyze_network
     from crackle.api.simulation import Simulation
 
-    config = trial_config(preset, params, target_spacing)
+    config = trial_config(preset, params)
     sim = Simulation(mesh, config, seed=seed, preview=True)
     sim.run(progress=False)
     if config.get("finish"):
@@ -129,7 +154,7 @@ def _check_vary(preset: str, vary):
 
 def fit(photo, preset: str, out, budget: int = 64, scheduler=None, vary=None, seed: int = 0, workers=None,
         progress=True) -> dict:
-    """Fit and write DIR/params.toml, DIR/fit.json, DIR/side-by-side.png, DIR/patch.ply; the fit dict."""
+    """Fit and write DIR/params.toml, DIR/fit.json, DIR/side-by-side.png; the fit dict."""
     import optuna
 
     from crackle.analysis.network import measure
@@ -149,38 +174,53 @@ def fit(photo, preset: str, out, budget: int = 64, scheduler=None, vary=None, se
     if not target["spacing"]:
         raise InputError(f"{photo}: no crack network to fit")
     H, W = stats["image"]["height"], stats["image"]["width"]
-    mesh = patch(W / H)
+    spec = patch_spec(W, H)
+    mesh = patch(f"{W}:{H}")
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     sampler = optuna.samplers.TPESampler(seed=seed, multivariate=True, n_startup_trials=min(16, budget // 3))
     study = optuna.create_study(sampler=sampler, direction="minimize")
-    space = dict(SPACES)
-    # the patch (area 4) holds a pattern of spacing up to about 1 model unit (crackle.sim.scale)
-    lo, hi, lg = space["spacing"]
-    space["spacing"] = (min(lo, 0.9 * 0.45 / target["spacing"]), min(hi, 0.45 / target["spacing"]), lg)
-    dist = {n: optuna.distributions.FloatDistribution(space[n][0], space[n][1], log=space[n][2]) for n in names}
+    seeds = tuple(range(seed, seed + SEEDS))
     evals = []
     from rich.progress import Progress
 
     with client(scheduler, workers) as c, Progress(disable=not progress, transient=True) as bar:
         task = bar.add_task("fitting", total=budget)
         mesh_f = c.scatter(mesh, broadcast=True)
-        default_params = {}
-        fut0 = c.submit(evaluate, preset, default_params, target["spacing"], mesh_f, seed, pure=False)
+        # the defaults first: the baseline, and the calibration of the spacing (measured spacing is
+        # near proportional to the configured one, with a preset's own factor)
+        s0 = c.submit(evaluate, preset, {}, mesh_f, seeds, pure=False).result()
+        d0 = float("inf") if "error" in s0 else distance(target, s0)
+        default = {"params": {}, "stats": s0, "distance": d0}
+        evals.append(default)
+        bar.update(task, completed=1)
+        own = 2.0 * float(base.get("spacing_fraction") or 0.05)  # the preset's spacing on the patch (sqrt(area) = 2)
+        ratio = s0["spacing"] / (own / 2.0) if s0.get("spacing") else 1.0
+        guess = target["spacing"] * 2.0 / ratio
+        space = dict(SPACES)
+        lo, hi, lg = space["spacing"]
+        space["spacing"] = (min(lo, 0.9 * MAX_SPACING / guess), min(hi, MAX_SPACING / guess), lg)
+        dist = {n: optuna.distributions.FloatDistribution(space[n][0], space[n][1], log=space[n][2]) for n in names}
+        first = {n: 1.0 if n == "spacing" else float(base["params"][n]) for n in names}
+        calibrating = all(dist[n].low <= v <= dist[n].high for n, v in first.items())
+        if calibrating:
+            study.enqueue_trial(first)  # the calibrated guess with the preset's values
+
+        def model(params):
+            return {k: (v * guess if k == "spacing" else v) for k, v in params.items()}
+
         batch = max(1, n_workers(c))
         pending = {}
-        done_n = 0
         from distributed import as_completed
 
-        ac = as_completed([fut0])
-        pending[fut0] = (None, default_params)
+        ac = as_completed()
         asked = 1
         while asked < budget and len(pending) < batch:
             tr = study.ask(dist)
-            f = c.submit(evaluate, preset, dict(tr.params), target["spacing"], mesh_f, seed, pure=False)
-            pending[f] = (tr, dict(tr.params))
+            f = c.submit(evaluate, preset, model(tr.params), mesh_f, seeds, pure=False)
+            pending[f] = (tr, model(tr.params))
             ac.add(f)
             asked += 1
-        default = None
+        done_n = 1
         for f in ac:
             tr, params = pending.pop(f)
             try:
@@ -188,17 +228,20 @@ def fit(photo, preset: str, out, budget: int = 64, scheduler=None, vary=None, se
                 d = float("inf") if "error" in s else distance(target, s)
             except Exception as exc:  # a failed evaluation scores as bad, the fit goes on
                 s, d = {"error": f"{type(exc).__name__}: {exc}"}, float("inf")
-            if tr is None:
-                default = {"params": params, "stats": s, "distance": d}
-            else:
-                study.tell(tr, d if math.isfinite(d) else 1e9)
+            study.tell(tr, d if math.isfinite(d) else 1e9)
             evals.append({"params": params, "stats": s, "distance": d})
+            if calibrating and tr.params == first and s.get("spacing") and "spacing" in names:
+                # one secant step on the spacing alone: the guess measured s["spacing"]
+                step = dict(first, spacing=float(np.clip(target["spacing"] / s["spacing"], dist["spacing"].low,
+                                                         dist["spacing"].high)))
+                study.enqueue_trial(step)
+                calibrating = False
             done_n += 1
             bar.update(task, completed=done_n)
             if asked < budget:
                 tr = study.ask(dist)
-                nf = c.submit(evaluate, preset, dict(tr.params), target["spacing"], mesh_f, seed, pure=False)
-                pending[nf] = (tr, dict(tr.params))
+                nf = c.submit(evaluate, preset, model(tr.params), mesh_f, seeds, pure=False)
+                pending[nf] = (tr, model(tr.params))
                 ac.add(nf)
                 asked += 1
     best = min(evals, key=lambda e: e["distance"])
@@ -208,26 +251,26 @@ def fit(photo, preset: str, out, budget: int = 64, scheduler=None, vary=None, se
     report = {"photo": str(photo), "preset": preset, "vary": names, "target": target, "default": default,
               "best": best, "evaluations": evals, "budget": budget, "seconds": seconds,
               "workers": batch, "scheduler": scheduler or "local"}
-    _write(out, report, preset, mesh, stats, geom, seed)
+    report["mesh"] = spec
+    _write(out, report, preset, mesh, spec, geom, seed)
     return report
 
 
-def _write(out: Path, report: dict, preset: str, mesh, stats, geom, seed: int):
-    """All files into a temporary sibling folder, then renamed: nothing half-written."""
+def _write(out: Path, report: dict, preset: str, mesh, spec: str, geom, seed: int):
+    """All files into a temporary sibling folder, then renamed: nothing half-written. The
+    params.toml names the patch as the built-in `spec`, so `crackle run --params` redoes the fit's
+    best pattern with no other argument."""
     import shutil
     import tempfile
-
-    import trimesh
 
     from crackle.outputs.records import params_toml
 
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=out.parent))
     try:
-        trimesh.Trimesh(mesh[0], mesh[1], process=False).export(tmp / "patch.ply")
-        config = trial_config(preset, report["best"]["params"], report["target"]["spacing"])
-        config["mesh"] = str((out / "patch.ply").resolve())
-        (tmp / "params.toml").write_text(params_toml(config, seed, config["mesh"]))
+        config = trial_config(preset, report["best"]["params"])
+        config["mesh"] = spec
+        (tmp / "params.toml").write_text(params_toml(config, seed, spec))
         from crackle.analysis.network import _jsonable
 
         (tmp / "fit.json").write_text(json.dumps(_jsonable(report), indent=2) + "\n")
