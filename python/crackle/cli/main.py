@@ -287,7 +287,8 @@ def render(
 @clean_errors
 def textures(
     folder: Annotated[Path, typer.Argument(help="An output folder of crackle run.")],
-    size: Annotated[int, typer.Option("--size", help="Texture size in pixels (square).")] = 1024,
+    size: Annotated[int, typer.Option("--size", help="Texture size in pixels (square; on a non-square tile "
+                                                     "the longer side).")] = 1024,
     bits: Annotated[int, typer.Option("--bits", help="8 or 16 bits per channel.")] = 8,
     out: Annotated[Optional[Path], typer.Option("--out", "-o", help="Folder for the maps (default: FOLDER).")] = None,
     normal_convention: Annotated[str, typer.Option("--normal-convention",
@@ -310,7 +311,11 @@ def textures(
     paths = _textures.bake(folder, size=size, bits=bits, out_dir=out, normal_convention=normal_convention,
                            material=material)
     add_to_manifest(out if out is not None else folder, paths.values())
-    typer.echo(f"{size}x{size}, {bits}-bit: " + " ".join(str(p) for p in paths.values()))
+    import json
+
+    meta = json.loads(paths["textures.json"].read_text()) if "textures.json" in paths else {}
+    typer.echo(f"{meta.get('width', size)}x{meta.get('height_px', size)}, {bits}-bit: "
+               + " ".join(str(p) for p in paths.values()))
 
 
 @app.command()
