@@ -63,3 +63,44 @@ def test_photograph_is_a_photograph():
     assert not is_two_level(img / 255.0)
     assert img[100, 100] < np.median(img) - 40  # the crossing is dark
     assert np.std(img[5:40, 80:120]) > 3  # grain on the ground
+
+
+def rendered_round_trip(preset, spacing, seed, width, tmp, spp=4):
+    """The same round trip with the photograph path-traced (Mitsuba, `crackle.outputs.render`, the
+    preset's look) from straight above, then the camera's grain, uneven light, blur and JPEG
+    (`crackle.analysis.image.camera_effects`): (network summary, photo summary, the photo)."""
+    import crackle
+    from PIL import Image
+
+    from crackle.analysis.image import camera_effects
+    from crackle.analysis.network import analyze, analyze_network
+    from crackle.cli.fit import summary
+    from crackle.outputs.records import cracks_dict
+    from crackle.outputs.render import Camera, render
+
+    res = crackle.preview(_patch(), preset, seed, spacing=spacing, units="spacing")
+    res.save(tmp)
+    D = 40.0  # far above the patch [-1, 1]^2 with a narrow field: nearly orthographic, the patch fills it
+    cam = Camera(np.array([0.0, 0.0, D]), np.zeros(3), np.array([0.0, 1.0, 0.0]),
+                 float(np.degrees(2 * np.arctan(1.0 / D))), width, width)
+    info = render(tmp, tmp / "render.png", size=(width, width), spp=spp, cam=cam, progress=False)
+    with Image.open(info["path"]) as im:
+        grey = np.asarray(im.convert("L"), float) / 255.0
+    photo = camera_effects(grey, np.random.default_rng(seed + 1))
+    return summary(analyze_network(cracks_dict(res))), summary(analyze(photo)), photo
+
+
+@pytest.mark.xfail(reason="glaze's Mitsuba render (1600 px, spp 4, from above) reads T 0.85 / Y 0.14 against the "
+                          "network's 0.97 / 0.03: the look draws each crack as a dim fuzzy band (the glaze falloff) "
+                          "around a thin core, whose junction blobs read T's as Y's; corners (+2.5%) and spacing "
+                          "(-4%) are within 10% (known gap, #14)", strict=False)
+@pytest.mark.parametrize("preset,spacing,width,seed", [("glaze", 0.18, 1600, 0)])
+def test_rendered_round_trip(preset, spacing, width, seed, tmp_path):
+    """Slow (a path-traced 1600 x 1600 picture, about a minute and a half): the round trip through
+    a Mitsuba render of the glaze look instead of the drawing."""
+    pytest.importorskip("mitsuba")
+    net, img, _ = rendered_round_trip(preset, spacing, seed, width, tmp_path)
+    for k in ("T", "Y", "X"):
+        assert img[k] == pytest.approx(net[k], abs=0.10), (k, net, img)
+    assert img["corners"] == pytest.approx(net["corners"], rel=0.10), (net, img)
+    assert img["spacing"] == pytest.approx(net["spacing"], rel=0.10), (net, img)

@@ -643,9 +643,6 @@ def photograph(cracks: dict, width: int = 640, seed: int = 0, crack_px=(2.0, 4.0
     `quality`. `box` (x0, y0, x1, y1) is the part of the plane in the picture (default: the
     network's outline, else its nodes' bounds); the height follows its aspect ratio.
     """
-    import io
-
-    from PIL import Image
     from scipy import ndimage
 
     P = np.asarray(cracks["nodes"], float)[:, :2]
@@ -691,7 +688,24 @@ def photograph(cracks: dict, width: int = 640, seed: int = 0, crack_px=(2.0, 4.0
     ink = ink.reshape(H, ss, W, ss).mean(axis=(1, 3))
     ground = 0.82 + grain * (rng.standard_normal((H, W))
                              + 1.5 * ndimage.gaussian_filter(rng.standard_normal((H, W)), 3.0) * 3.0)
-    img = ground * (1.0 - ink)
+    return camera_effects(ground * (1.0 - ink), rng, grain=0.0, light=light, blur=blur, quality=quality)
+
+
+def camera_effects(img: np.ndarray, rng, grain: float = 0.06, light: float = 0.35, blur: float = 0.8,
+                   quality: int = 75) -> np.ndarray:
+    """What a camera adds to a picture (grey in [0, 1], H x W): grain (fine noise plus a coarser
+    mottle, `grain` of the grey range, multiplied in), light falling off across the picture (a
+    linear ramp in a random direction and a vignette, `light` from brightest to dimmest), a
+    Gaussian blur of `blur` px and JPEG at `quality`; uint8."""
+    import io
+
+    from PIL import Image
+    from scipy import ndimage
+
+    H, W = img.shape
+    if grain > 0:
+        img = img * (1.0 + grain * (rng.standard_normal((H, W))
+                                    + 4.5 * ndimage.gaussian_filter(rng.standard_normal((H, W)), 3.0)))
     yy, xx = np.mgrid[0:H, 0:W]
     th = rng.uniform(0, 2 * np.pi)
     ramp = ((xx / W - 0.5) * math.cos(th) + (yy / H - 0.5) * math.sin(th))
