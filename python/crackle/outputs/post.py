@@ -97,8 +97,10 @@ def shade_split(result: Mapping[str, Any]) -> dict[str, Any]:
     crack_keys = np.sort(np.minimum(sides[:, 0], sides[:, 1]) * nv + np.maximum(sides[:, 0], sides[:, 1]))
     a, b = f, f[:, [1, 2, 0]]  # edge j of a face runs from corner j to corner j+1
     key = np.minimum(a, b) * nv + np.maximum(a, b)
-    on_crack = in_sorted(crack_keys, key)
-    split = is_crack[a] & is_crack[b] & ~on_crack
+    both = is_crack[a] & is_crack[b]  # only these can be crack edges (a side's ends are crack vertices)
+    on_crack = np.zeros(f.shape, dtype=bool)
+    on_crack[both] = in_sorted(crack_keys, key[both])
+    split = both & ~on_crack
     centre = on_crack.all(axis=1)
     if not split.any() and not centre.any():
         return out
