@@ -284,8 +284,8 @@ def untangle(v: np.ndarray, f: np.ndarray, offset: np.ndarray, rounds: int = 50)
                      (v[fc[:, 2]] + off[fc[:, 2]]) - (v[fc[:, 0]] + off[fc[:, 0]]))
         return cand[np.einsum("ij,ij->i", n0[cand], n1) <= 0]
 
-    def touching(moved: np.ndarray) -> np.ndarray:
-        return np.flatnonzero(moved[f].any(axis=1))
+    def touching(moved: np.ndarray) -> np.ndarray:  # faces with a moved corner (= moved[f].any(axis=1))
+        return np.flatnonzero(moved[f[:, 0]] | moved[f[:, 1]] | moved[f[:, 2]])
 
     cand = np.arange(len(f))
     for _ in range(rounds):
