@@ -32,7 +32,7 @@ def register(app) -> None:
         center: Optional[str] = typer.Option(None, "--center", help="centre x,y,z for radial alignment"),
         invert: Optional[bool] = typer.Option(None, "--invert/--no-invert",
                                               help="images: cracks lighter / darker than the ground (default: detected)"),
-        merge: Optional[float] = typer.Option(None, "--merge", help="images: merge junctions closer than PX"),
+        merge: Optional[float] = typer.Option(None, "--merge", help="images: merge junctions closer than PX (default: the crack width)"),
         threshold: Optional[float] = typer.Option(None, "--threshold",
                                                   help="images: grey threshold 0-1 (or 0-255); default Otsu"),
         debug: Optional[Path] = typer.Option(None, "--debug", metavar="DIR",
@@ -74,7 +74,7 @@ def register(app) -> None:
         axis: Optional[str] = typer.Option(None, "--axis", help="orientation axis x,y,z for both"),
         invert: Optional[bool] = typer.Option(None, "--invert/--no-invert",
                                               help="images: cracks lighter / darker than the ground (default: detected)"),
-        merge: Optional[float] = typer.Option(None, "--merge", help="images: merge junctions closer than PX"),
+        merge: Optional[float] = typer.Option(None, "--merge", help="images: merge junctions closer than PX (default: the crack width)"),
         threshold: Optional[float] = typer.Option(None, "--threshold", help="images: grey threshold"),
     ):
         """Two patterns' (or a pattern's and a photo's) statistics side by side, with differences."""
