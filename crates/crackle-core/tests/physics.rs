@@ -360,3 +360,89 @@ fn a_sliding_outline_moves_along_itself_only_and_holds_its_corners() {
         .fold(0.0, f64::max);
     assert!(across > 0.1 * scale, "{across} vs {scale}");
 }
+
+/// The packed relaxation (`Relaxer::run`: AVX2 or portable face pass, fused node pass, any
+/// thread count) gives the scalar gather formulation's stress and widening displacement bit
+/// for bit, with fixed and sliding nodes, a padded last block, and runs split into calls.
+#[test]
+fn packed_relaxation_matches_the_scalar_gather_bit_for_bit() {
+    use crackle_core::physics::relax::{apply_strain, gather_constrained};
+    // 2·23² = 1058 faces: not a multiple of the block width, several tiles and parts.
+    let (v, f) = testing::grid_plane(23, 0.35, 7);
+    let mut p = Params::default();
+    p.initial_shrinkage = 0.5;
+    p.shrinkage_noise = 0.1;
+    p.stress_noise = 0.05;
+    p.iterations = 0;
+    let s = Simulation::new(&v, &f, p, 3, None, 1).unwrap();
+    let mesh = &s.mesh;
+    let csr = Csr::build(mesh.face_vertices(), mesh.n_vertices());
+    let fv = mesh.face_vertices();
+    let nv = mesh.n_vertices();
+    let fixed: Vec<bool> = (0..nv).map(|i| i % 37 == 5).collect();
+    let slide: Vec<[[f64; 3]; 2]> = (0..nv as u32)
+        .map(|v| crackle_core::mesh::outline_constraint(mesh, v))
+        .collect();
+    assert!(slide.iter().any(|m| m[0] != [0.0; 3]), "some nodes slide");
+    let (dt, gamma, steps) = (0.05, 0.7, 70u32);
+    let (mut s_ref, mut d_ref) = (s.at.sigma.clone(), vec![[0.01, -0.02, 0.0]; nv]);
+    let mut dp = vec![[0.0; 3]; nv];
+    for _ in 0..steps {
+        gather_constrained(
+            &csr,
+            &s.at.el,
+            &s_ref,
+            &fixed,
+            &slide,
+            dt,
+            gamma,
+            &mut dp,
+            Some(&mut d_ref),
+        );
+        apply_strain(&s.at.el, fv, &dp, &mut s_ref);
+    }
+    let bits = |a: &[[f64; 3]]| a.iter().flatten().map(|x| x.to_bits()).collect::<Vec<_>>();
+    for (threads, simd, per) in [(1, true, steps), (2, true, 7), (2, false, 64), (3, true, 1)] {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap();
+        let mut r = Relaxer::default();
+        r.simd = simd;
+        r.set_slide(slide.clone());
+        let (mut sg, mut d) = (s.at.sigma.clone(), vec![[0.01, -0.02, 0.0]; nv]);
+        let mut done = 0;
+        while done < steps {
+            let n = per.min(steps - done);
+            pool.install(|| {
+                r.run(
+                    n,
+                    &csr,
+                    &s.at.el,
+                    fv,
+                    &fixed,
+                    dt,
+                    gamma,
+                    &mut sg,
+                    Some(&mut d),
+                    1e9,
+                )
+            })
+            .unwrap();
+            done += n;
+        }
+        assert!(
+            bits(&sg) == bits(&s_ref),
+            "σ differs: {threads} threads, simd {simd}, {per} per call"
+        );
+        assert!(
+            bits(&d) == bits(&d_ref),
+            "D differs: {threads} threads, simd {simd}, {per} per call"
+        );
+    }
+    // and the stress did move
+    assert!(s_ref
+        .iter()
+        .zip(&s.at.sigma)
+        .any(|(a, b)| (a[0] - b[0]).abs() > 1e-3));
+}

@@ -255,6 +255,9 @@ pub fn outline_constraint(mesh: &Mesh, v: u32) -> [[f64; 3]; 2] {
     if !mesh.is_crack(last) {
         sides.push(normalize(&mesh.edge_vector(last)));
     }
+    if sides.is_empty() {
+        return none; // both sides are crack edges
+    }
     let n = vertex_normal(mesh, v);
     let across = |t: &[f64; 3]| normalize(&cross(t, &n));
     match sides.as_slice() {

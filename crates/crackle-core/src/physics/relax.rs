@@ -190,13 +190,359 @@ pub fn max_abs(sigma: &[Sym2]) -> f64 {
         )
 }
 
+/// Faces per block of the packed layout: the lanes the face pass computes side by side (one
+/// 256-bit vector of doubles).
+pub const LANES: usize = 4;
+const L: usize = LANES;
+/// Blocks per tile (256 faces): a sweep computes a tile's corner forces, then sums the
+/// forces of the nodes whose last face is in the tile while those forces are still in L1.
+const TILE: usize = 64;
+/// Blocks per parallel task of packing and unpacking.
+const BLOCK_CHUNK: usize = 256;
+
+/// `LANES` faces' elements and stress, component by component (structure of arrays within
+/// the block), with their corner vertices and the CSR slots of their corners: all the face
+/// pass reads and writes of a face but the displacements it gathers.
+#[derive(Clone, Copy, Default)]
+#[repr(C, align(64))]
+struct Block {
+    u: [[f64; L]; 3],
+    v: [[f64; L]; 3],
+    area: [f64; L],
+    /// b[j][l][lane]
+    b: [[[f64; L]; 2]; 3],
+    /// σ[k][lane]
+    s: [[f64; L]; 3],
+    /// fv[j][lane]: corner j's vertex.
+    fv: [[u32; L]; 3],
+    /// slot[j][lane]: corner j's place in its node's CSR list (padding: one past the end).
+    slot: [[u32; L]; 3],
+}
+
+/// The corner forces in CSR order ([x, y, z, 0] each), written by the face pass at each
+/// corner's own slot.
+#[derive(Clone, Copy)]
+struct ForceSlots(*mut [f64; 4]);
+// SAFETY: every corner has its own slot (the CSR is a permutation of the corners; padding
+// lanes share one slot past the end, all in the last block, which one task handles), so
+// concurrent tasks never write the same place, and nothing reads the slots while the face
+// pass runs.
+unsafe impl Send for ForceSlots {}
+unsafe impl Sync for ForceSlots {}
+
+/// Where the node pass writes: Δp (`Relaxer::dp_next`) and the widening displacement D.
+#[derive(Clone, Copy)]
+struct NodeOut(*mut [f64; 4], Option<*mut [f64; 3]>);
+// SAFETY: each node is summed by exactly one task (`Relaxer::schedule`), which alone writes
+// its two entries; nothing else reads them during the sweep.
+unsafe impl Send for NodeOut {}
+unsafe impl Sync for NodeOut {}
+
+impl NodeOut {
+    /// (A method, so that closures capture the whole `Sync` wrapper, not its raw fields.)
+    fn get(self) -> (*mut [f64; 4], Option<*mut [f64; 3]>) {
+        (self.0, self.1)
+    }
+}
+
+impl ForceSlots {
+    fn get(self) -> *mut [f64; 4] {
+        self.0
+    }
+}
+
+/// The face pass over one task's blocks, portable code: σ += ½(L + Lᵀ) from Δp (when
+/// `strain`), then the corner forces f_j = −A E σ b_j of the new σ (when `forces`). Per lane
+/// the operations and their order are exactly those of `apply_strain` and
+/// `stress::corner_force`.
+fn face_blocks_portable(
+    blocks: &mut [Block],
+    fc: ForceSlots,
+    dp: &[[f64; 4]],
+    strain: bool,
+    forces: bool,
+) {
+    for e in blocks.iter_mut() {
+        for l in 0..L {
+            if strain {
+                let (mut lxx, mut lxy, mut lyx, mut lyy) = (0.0, 0.0, 0.0, 0.0);
+                for j in 0..3 {
+                    let d = dp[e.fv[j][l] as usize];
+                    let qx = e.u[0][l] * d[0] + e.u[1][l] * d[1] + e.u[2][l] * d[2];
+                    let qy = e.v[0][l] * d[0] + e.v[1][l] * d[1] + e.v[2][l] * d[2];
+                    let (b0, b1) = (e.b[j][0][l], e.b[j][1][l]);
+                    lxx += qx * b0;
+                    lxy += qx * b1;
+                    lyx += qy * b0;
+                    lyy += qy * b1;
+                }
+                e.s[0][l] += lxx;
+                e.s[1][l] += 0.5 * (lxy + lyx);
+                e.s[2][l] += lyy;
+            }
+            if forces {
+                let a = -(e.area[l]);
+                let (s0, s1, s2) = (e.s[0][l], e.s[1][l], e.s[2][l]);
+                for j in 0..3 {
+                    let (b0, b1) = (e.b[j][0][l], e.b[j][1][l]);
+                    let x = a * (s0 * b0 + s1 * b1);
+                    let y = a * (s1 * b0 + s2 * b1);
+                    let f = [
+                        e.u[0][l] * x + e.v[0][l] * y,
+                        e.u[1][l] * x + e.v[1][l] * y,
+                        e.u[2][l] * x + e.v[2][l] * y,
+                        0.0,
+                    ];
+                    // SAFETY: `pack` bounds every slot by the buffer; slots are disjoint
+                    // between corners (`ForceSlots`).
+                    unsafe { *fc.0.add(e.slot[j][l] as usize) = f };
+                }
+            }
+        }
+    }
+}
+
+/// `face_blocks_portable` in AVX2 intrinsics, one block per 256-bit vector: the same IEEE
+/// operations in the same order per lane (multiplies and adds, no FMA, which would round once
+/// where the portable code rounds twice), so the same results bit for bit.
+///
+/// # Safety
+/// The CPU must have AVX2; `dp` must hold every vertex the blocks name, `fc` every slot.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn face_blocks_avx2(
+    blocks: &mut [Block],
+    fc: ForceSlots,
+    dp: &[[f64; 4]],
+    strain: bool,
+    forces: bool,
+) {
+    use std::arch::x86_64::*;
+    let ld = |x: &[f64; L]| _mm256_loadu_pd(x.as_ptr());
+    let half = _mm256_set1_pd(0.5);
+    let zero = _mm256_setzero_pd();
+    let sign = _mm256_set1_pd(-0.0);
+    let dpp = dp.as_ptr();
+    for e in blocks.iter_mut() {
+        let (u0, u1, u2) = (ld(&e.u[0]), ld(&e.u[1]), ld(&e.u[2]));
+        let (v0, v1, v2) = (ld(&e.v[0]), ld(&e.v[1]), ld(&e.v[2]));
+        let (mut s0, mut s1, mut s2) = (ld(&e.s[0]), ld(&e.s[1]), ld(&e.s[2]));
+        if strain {
+            let (mut lxx, mut lxy, mut lyx, mut lyy) = (zero, zero, zero, zero);
+            for j in 0..3 {
+                // rows [x, y, z, 0] of the corner's four vertices, transposed to x, y, z
+                let fv = &e.fv[j];
+                let r0 = _mm256_loadu_pd(dpp.add(fv[0] as usize) as *const f64);
+                let r1 = _mm256_loadu_pd(dpp.add(fv[1] as usize) as *const f64);
+                let r2 = _mm256_loadu_pd(dpp.add(fv[2] as usize) as *const f64);
+                let r3 = _mm256_loadu_pd(dpp.add(fv[3] as usize) as *const f64);
+                let t0 = _mm256_unpacklo_pd(r0, r1);
+                let t1 = _mm256_unpackhi_pd(r0, r1);
+                let t2 = _mm256_unpacklo_pd(r2, r3);
+                let t3 = _mm256_unpackhi_pd(r2, r3);
+                let dx = _mm256_permute2f128_pd(t0, t2, 0x20);
+                let dy = _mm256_permute2f128_pd(t1, t3, 0x20);
+                let dz = _mm256_permute2f128_pd(t0, t2, 0x31);
+                let qx = _mm256_add_pd(
+                    _mm256_add_pd(_mm256_mul_pd(u0, dx), _mm256_mul_pd(u1, dy)),
+                    _mm256_mul_pd(u2, dz),
+                );
+                let qy = _mm256_add_pd(
+                    _mm256_add_pd(_mm256_mul_pd(v0, dx), _mm256_mul_pd(v1, dy)),
+                    _mm256_mul_pd(v2, dz),
+                );
+                let (b0, b1) = (ld(&e.b[j][0]), ld(&e.b[j][1]));
+                lxx = _mm256_add_pd(lxx, _mm256_mul_pd(qx, b0));
+                lxy = _mm256_add_pd(lxy, _mm256_mul_pd(qx, b1));
+                lyx = _mm256_add_pd(lyx, _mm256_mul_pd(qy, b0));
+                lyy = _mm256_add_pd(lyy, _mm256_mul_pd(qy, b1));
+            }
+            s0 = _mm256_add_pd(s0, lxx);
+            s1 = _mm256_add_pd(s1, _mm256_mul_pd(half, _mm256_add_pd(lxy, lyx)));
+            s2 = _mm256_add_pd(s2, lyy);
+            _mm256_storeu_pd(e.s[0].as_mut_ptr(), s0);
+            _mm256_storeu_pd(e.s[1].as_mut_ptr(), s1);
+            _mm256_storeu_pd(e.s[2].as_mut_ptr(), s2);
+        }
+        if forces {
+            let a = _mm256_xor_pd(ld(&e.area), sign);
+            for j in 0..3 {
+                let (b0, b1) = (ld(&e.b[j][0]), ld(&e.b[j][1]));
+                let x = _mm256_mul_pd(
+                    a,
+                    _mm256_add_pd(_mm256_mul_pd(s0, b0), _mm256_mul_pd(s1, b1)),
+                );
+                let y = _mm256_mul_pd(
+                    a,
+                    _mm256_add_pd(_mm256_mul_pd(s1, b0), _mm256_mul_pd(s2, b1)),
+                );
+                let fx = _mm256_add_pd(_mm256_mul_pd(u0, x), _mm256_mul_pd(v0, y));
+                let fy = _mm256_add_pd(_mm256_mul_pd(u1, x), _mm256_mul_pd(v1, y));
+                let fz = _mm256_add_pd(_mm256_mul_pd(u2, x), _mm256_mul_pd(v2, y));
+                // transpose to one [x, y, z, 0] row per lane
+                let t0 = _mm256_unpacklo_pd(fx, fy);
+                let t1 = _mm256_unpackhi_pd(fx, fy);
+                let t2 = _mm256_unpacklo_pd(fz, zero);
+                let t3 = _mm256_unpackhi_pd(fz, zero);
+                let slot = &e.slot[j];
+                let out = |k: usize| fc.0.add(slot[k] as usize) as *mut f64;
+                _mm256_storeu_pd(out(0), _mm256_permute2f128_pd(t0, t2, 0x20));
+                _mm256_storeu_pd(out(1), _mm256_permute2f128_pd(t1, t3, 0x20));
+                _mm256_storeu_pd(out(2), _mm256_permute2f128_pd(t0, t2, 0x31));
+                _mm256_storeu_pd(out(3), _mm256_permute2f128_pd(t1, t3, 0x31));
+            }
+        }
+    }
+}
+
+/// Runs the face pass on one task's blocks with AVX2 where the CPU has it (checked at run
+/// time: the same binary runs anywhere, with the same results).
+fn face_blocks(
+    blocks: &mut [Block],
+    fc: ForceSlots,
+    dp: &[[f64; 4]],
+    strain: bool,
+    forces: bool,
+    simd: bool,
+) {
+    #[cfg(target_arch = "x86_64")]
+    if simd && std::is_x86_feature_detected!("avx2") {
+        // SAFETY: the CPU has AVX2 (checked just above); `pack` checked the vertices and
+        // slots against `dp` and `fc`.
+        return unsafe { face_blocks_avx2(blocks, fc, dp, strain, forces) };
+    }
+    let _ = simd;
+    face_blocks_portable(blocks, fc, dp, strain, forces)
+}
+
+/// A sweep's order (`Relaxer::run`, and the separation refresh): faces in parts of whole
+/// blocks, one per thread, each cut into tiles of `TILE` blocks (`TILE_FACES` faces); per
+/// tile the nodes summed right after its faces, those whose last face (CSR corners ascend)
+/// is in the tile and whose first face is in the same part; the nodes whose faces lie in two
+/// parts are summed after the parts. No result depends on the cut: every node sums the same
+/// corner terms in the same order wherever it is summed.
+#[derive(Clone, Debug, Default)]
+pub struct Schedule {
+    part_blocks: usize,
+    tiles_per_part: usize,
+    /// `tile_nodes[tile_start[t]..tile_start[t + 1]]`: tile t's nodes; the last range: the
+    /// nodes spanning two parts.
+    tile_start: Vec<u32>,
+    tile_nodes: Vec<u32>,
+    key: Vec<u32>,
+}
+
+/// Faces per tile.
+pub const TILE_FACES: usize = TILE * L;
+
+impl Schedule {
+    /// The schedule of `nf` faces on the CSR's nodes for `parts` threads.
+    pub fn build(&mut self, csr: &Csr, nf: usize, parts: usize) {
+        let nb = nf.div_ceil(L);
+        let parts = parts.clamp(1, nb.max(1));
+        let pb = nb.div_ceil(parts).max(1);
+        let tpp = pb.div_ceil(TILE);
+        let nparts = nb.div_ceil(pb);
+        let ntiles = nparts * tpp;
+        let tile_of = |f: usize| {
+            let blk = f / L;
+            (blk / pb) * tpp + (blk % pb) / TILE
+        };
+        let nv = csr.n_vertices();
+        let mut key = std::mem::take(&mut self.key);
+        key.clear();
+        key.resize(nv, ntiles as u32);
+        for (v, k) in key.iter_mut().enumerate() {
+            let (a, b) = (csr.start[v] as usize, csr.start[v + 1] as usize);
+            if a < b {
+                let first = (csr.corners[a] / 3) as usize;
+                let last = (csr.corners[b - 1] / 3) as usize;
+                if first / L / pb == last / L / pb {
+                    *k = tile_of(last) as u32;
+                }
+            }
+        }
+        self.tile_start.clear();
+        self.tile_start.resize(ntiles + 2, 0);
+        for &k in &key {
+            self.tile_start[k as usize + 1] += 1;
+        }
+        for t in 0..=ntiles {
+            self.tile_start[t + 1] += self.tile_start[t];
+        }
+        self.tile_nodes.resize(nv, 0);
+        for (v, &k) in key.iter().enumerate() {
+            let at = &mut self.tile_start[k as usize];
+            self.tile_nodes[*at as usize] = v as u32;
+            *at += 1;
+        }
+        // each start moved on to the next one's: shift back
+        self.tile_start.copy_within(0..=ntiles, 1);
+        self.tile_start[0] = 0;
+        self.key = key;
+        self.part_blocks = pb;
+        self.tiles_per_part = tpp;
+    }
+
+    /// Faces per part (the last part may have fewer).
+    pub fn part_faces(&self) -> usize {
+        self.part_blocks * L
+    }
+
+    /// The tile number of part p's i-th tile.
+    pub fn tile(&self, p: usize, i: usize) -> usize {
+        p * self.tiles_per_part + i
+    }
+
+    /// The nodes tile t sums.
+    pub fn tile_nodes(&self, t: usize) -> &[u32] {
+        &self.tile_nodes[self.tile_start[t] as usize..self.tile_start[t + 1] as usize]
+    }
+
+    /// The "tile" of the nodes spanning two parts (`tile_nodes(spanning())`).
+    pub fn spanning(&self) -> usize {
+        self.tile_start.len() - 2
+    }
+}
+
 /// Scratch buffers for relaxation, and the sliding nodes' constraints.
-#[derive(Default)]
 pub struct Relaxer {
-    pub dp: Vec<[f64; 3]>,
     /// Per node, up to two unit normals its displacement must not have a component along
-    /// (`gather_constrained`); empty: no node slides.
-    pub slide: Vec<[[f64; 3]; 2]>,
+    /// (`gather_constrained`); empty: no node slides. Set by `set_slide`.
+    slide: Vec<[[f64; 3]; 2]>,
+    /// Use the AVX2 face pass where the CPU has it (the default; false: the portable code,
+    /// for tests that both give the same bits).
+    pub simd: bool,
+    /// The packed copies `run` works on: elements with their stress, the corner forces in
+    /// CSR order (one more slot for the padding), Δp per node ([x, y, z, 0]), and per node
+    /// the index of its normals in `normals` (`NO_SLIDE`: none).
+    blocks: Vec<Block>,
+    fc: Vec<[f64; 4]>,
+    dp: Vec<[f64; 4]>,
+    /// Δp of the step being summed (swapped with `dp` after each node pass).
+    dp_next: Vec<[f64; 4]>,
+    slide_of: Vec<u32>,
+    normals: Vec<[[f64; 3]; 2]>,
+    /// The sweep's schedule.
+    sched: Schedule,
+}
+
+const NO_SLIDE: u32 = u32::MAX;
+
+impl Default for Relaxer {
+    fn default() -> Relaxer {
+        Relaxer {
+            slide: Vec::new(),
+            simd: true,
+            blocks: Vec::new(),
+            fc: Vec::new(),
+            dp: Vec::new(),
+            dp_next: Vec::new(),
+            slide_of: Vec::new(),
+            normals: Vec::new(),
+            sched: Schedule::default(),
+        }
+    }
 }
 
 impl Relaxer {
@@ -227,9 +573,224 @@ impl Relaxer {
         );
     }
 
+    /// Packs the elements, stress and corner vertices into blocks of `LANES` faces (the last
+    /// padded with empty faces: zero area and gradients, vertex 0), gives each corner its
+    /// CSR slot, and indexes the sliding nodes' normals (nodes whose normals are zero share
+    /// one entry: the same arithmetic as `gather_constrained`, 4 bytes a node).
+    fn pack(&mut self, csr: &Csr, el: &[Element], face_vertices: &[u32], sigma: &[Sym2]) {
+        let nf = el.len();
+        let nb = nf.div_ceil(L);
+        let nc = csr.corners.len();
+        let nv = csr.n_vertices();
+        assert!(
+            nc == 3 * nf
+                && face_vertices.len() >= 3 * nf
+                && sigma.len() == nf
+                && face_vertices[..3 * nf].iter().all(|&v| (v as usize) < nv),
+            "the CSR, the faces and the stress do not match"
+        );
+        // Every entry is written below before it is read: resizing needs no clearing.
+        self.blocks.resize(nb, Block::default());
+        self.fc.resize(nc + 1, [0.0; 4]);
+        self.dp.resize(nv, [0.0; 4]);
+        self.dp_next.resize(nv, [0.0; 4]);
+        self.blocks
+            .par_chunks_mut(BLOCK_CHUNK)
+            .enumerate()
+            .for_each(|(ci, bc)| {
+                for (k, b) in bc.iter_mut().enumerate() {
+                    let f0 = (ci * BLOCK_CHUNK + k) * L;
+                    if f0 + L > nf {
+                        *b = Block::default(); // the padded last block
+                        for j in 0..3 {
+                            b.slot[j] = [nc as u32; L];
+                        }
+                    }
+                    for l in 0..L.min(nf - f0) {
+                        let f = f0 + l;
+                        let e = &el[f];
+                        for i in 0..3 {
+                            b.u[i][l] = e.u[i];
+                            b.v[i][l] = e.v[i];
+                            b.fv[i][l] = face_vertices[3 * f + i];
+                            b.s[i][l] = sigma[f][i];
+                        }
+                        b.area[l] = e.area;
+                        for j in 0..3 {
+                            b.b[j][0][l] = e.b[j][0];
+                            b.b[j][1][l] = e.b[j][1];
+                        }
+                    }
+                }
+            });
+        for (k, &c) in csr.corners.iter().enumerate() {
+            let f = (c / 3) as usize;
+            self.blocks[f / L].slot[(c % 3) as usize][f % L] = k as u32;
+        }
+        self.sched.build(csr, nf, rayon::current_num_threads());
+    }
+
+    /// Sets the sliding nodes' normals (see `slide`) and indexes them: nodes whose normals are
+    /// zero share one entry (the same arithmetic as `gather_constrained`, 4 bytes a node).
+    pub fn set_slide(&mut self, slide: Vec<[[f64; 3]; 2]>) {
+        self.normals.clear();
+        self.slide_of.clear();
+        if !slide.is_empty() {
+            self.normals.push([[0.0; 3]; 2]);
+            for m in &slide {
+                self.slide_of.push(if *m == [[0.0; 3]; 2] {
+                    0
+                } else {
+                    self.normals.push(*m);
+                    (self.normals.len() - 1) as u32
+                });
+            }
+        }
+        self.slide = slide;
+    }
+
+    /// Per node, up to two unit normals its displacement must not have a component along
+    /// (`gather_constrained`); empty: no node slides.
+    pub fn slide(&self) -> &[[[f64; 3]; 2]] {
+        &self.slide
+    }
+
+    /// Writes the packed stress back.
+    fn unpack(&self, sigma: &mut [Sym2]) {
+        sigma
+            .par_chunks_mut(BLOCK_CHUNK * L)
+            .enumerate()
+            .for_each(|(ci, chunk)| {
+                for (k, s) in chunk.iter_mut().enumerate() {
+                    let f = ci * BLOCK_CHUNK * L + k;
+                    let b = &self.blocks[f / L];
+                    *s = [b.s[0][f % L], b.s[1][f % L], b.s[2][f % L]];
+                }
+            });
+    }
+
+    /// One sweep: per part in parallel, tile by tile, the face pass (σ += strain of Δp when
+    /// `strain`, then the corner forces when `forces`) and, when `nodes`, the node pass of the
+    /// tile's nodes (F_n = Σ of the node's corner forces in CSR order, as `gather` sums
+    /// them; the sliding constraint; Δp_n = Δt F_n into `dp_next`; D_n += γ F_n); then the
+    /// nodes that span two parts.
+    #[allow(clippy::too_many_arguments)]
+    fn sweep(
+        &mut self,
+        csr: &Csr,
+        fixed: &[bool],
+        dt: f64,
+        gamma: f64,
+        disp: Option<&mut [[f64; 3]]>,
+        strain: bool,
+        forces: bool,
+        nodes: bool,
+    ) {
+        let nv = csr.n_vertices();
+        assert!(fixed.len() >= nv && disp.as_ref().is_none_or(|d| d.len() >= nv));
+        let (dp, simd, sched) = (&self.dp, self.simd, &self.sched);
+        let (pb, tpp) = (sched.part_blocks, sched.tiles_per_part);
+        let (slide_of, normals) = (&self.slide_of, &self.normals);
+        let fc = ForceSlots(self.fc.as_mut_ptr());
+        let out = NodeOut(self.dp_next.as_mut_ptr(), disp.map(|d| d.as_mut_ptr()));
+        let node = move |v: usize| {
+            let mut f = [0.0; 3];
+            if !fixed[v] {
+                for k in csr.start[v] as usize..csr.start[v + 1] as usize {
+                    // SAFETY: k < corners.len() < fc.len(); this node's slots were written
+                    // before this read (its faces are in this or earlier tiles of the part,
+                    // or in a finished part) and nobody writes them during it.
+                    let x = unsafe { *fc.get().add(k) };
+                    f[0] += x[0];
+                    f[1] += x[1];
+                    f[2] += x[2];
+                }
+                if let Some(&k) = slide_of.get(v) {
+                    // Zero normals (entry 0) leave a finite force as it is, exactly (f is
+                    // never −0: its sum starts at +0), so only a non-finite one is projected.
+                    let finite = f.iter().all(|x| x.is_finite());
+                    if k != NO_SLIDE && (k != 0 || !finite) {
+                        for m in &normals[k as usize] {
+                            let d = f[0] * m[0] + f[1] * m[1] + f[2] * m[2];
+                            f[0] -= d * m[0];
+                            f[1] -= d * m[1];
+                            f[2] -= d * m[2];
+                        }
+                    }
+                }
+            }
+            // SAFETY: v < nv (checked above for both buffers); each node is in exactly one
+            // list, so no two tasks write the same node.
+            unsafe {
+                let (dpn, dsp) = out.get();
+                *dpn.add(v) = [dt * f[0], dt * f[1], dt * f[2], 0.0];
+                if let Some(p) = dsp {
+                    let p = &mut *p.add(v);
+                    for i in 0..3 {
+                        p[i] += gamma * f[i];
+                    }
+                }
+            }
+        };
+        let run_tiles = |t: usize| {
+            for &v in sched.tile_nodes(t) {
+                node(v as usize);
+            }
+        };
+        self.blocks
+            .par_chunks_mut(pb)
+            .enumerate()
+            .for_each(|(p, part)| {
+                for (i, tile) in part.chunks_mut(TILE).enumerate() {
+                    face_blocks(tile, fc, dp, strain, forces, simd);
+                    if nodes {
+                        run_tiles(p * tpp + i);
+                    }
+                }
+            });
+        if nodes {
+            run_tiles(sched.spanning());
+            std::mem::swap(&mut self.dp, &mut self.dp_next);
+        }
+    }
+
+    /// The largest |component| of the packed stress of the first `nf` faces (as `max_abs`).
+    fn packed_max_abs(&self, nf: usize) -> f64 {
+        let nan_max = |a: f64, b: f64| {
+            if a.is_nan() || b.is_nan() {
+                f64::NAN
+            } else {
+                a.max(b)
+            }
+        };
+        self.blocks
+            .par_chunks(BLOCK_CHUNK)
+            .enumerate()
+            .map(|(ci, bc)| {
+                let mut m = 0.0f64;
+                for (k, b) in bc.iter().enumerate() {
+                    let first = (ci * BLOCK_CHUNK + k) * L;
+                    for l in 0..L.min(nf - first) {
+                        let a = b.s[0][l].abs().max(b.s[1][l].abs()).max(b.s[2][l].abs());
+                        m = nan_max(m, a);
+                    }
+                }
+                m
+            })
+            .reduce(|| 0.0, nan_max)
+    }
+
     /// `steps` explicit relaxation steps (a node pass and a face pass each). Stops early on a
     /// stop request (checked every step) or when max |σ| exceeds `bound` or is not finite
     /// (checked every 64 steps and at the end; `bound` = ∞ checks nothing).
+    ///
+    /// The stress works in a packed copy (blocks of `LANES` faces, component by component,
+    /// with their elements): the face pass updates σ from Δp and computes the next step's
+    /// corner forces for a whole block at once, in vector registers, writing each force at
+    /// its corner's place in the CSR; the node pass sums each node's forces from one
+    /// contiguous run, in the CSR order `gather` uses. The arithmetic is that of
+    /// `gather_constrained` and `apply_strain` operation for operation, so the results are
+    /// the same bit for bit, and independent of the thread count (no sum crosses a task).
     #[allow(clippy::too_many_arguments)]
     pub fn run(
         &mut self,
@@ -244,38 +805,70 @@ impl Relaxer {
         mut disp: Option<&mut [[f64; 3]]>,
         bound: f64,
     ) -> Result<(), RelaxStop> {
-        if steps == 0 {
+        if steps == 0 || el.is_empty() {
             return Ok(());
         }
         let check = bound.is_finite();
-        self.dp.resize(csr.n_vertices(), [0.0; 3]);
+        self.pack(csr, el, face_vertices, sigma);
+        self.sweep(
+            csr,
+            fixed,
+            dt,
+            gamma,
+            disp.as_deref_mut(),
+            false,
+            true,
+            true,
+        );
+        let mut outcome = Ok(());
         for k in 0..steps {
-            gather_constrained(
+            // Step k's strain, then (fused) step k+1's forces and node pass — unless the run
+            // stops after step k: a stop request (seen before the sweep; one seen during it
+            // stops the run a step later) or a divergence check, after which the node pass
+            // runs on its own if the run goes on. So D holds the forces of the steps done.
+            let last = k + 1 == steps;
+            let stop = crate::error::stop_requested();
+            let check_now = check && ((k + 1) % CHECK_EVERY == 0 || last);
+            let fused = !last && !stop && !check_now;
+            self.sweep(
                 csr,
-                el,
-                sigma,
                 fixed,
-                &self.slide,
                 dt,
                 gamma,
-                &mut self.dp,
                 disp.as_deref_mut(),
+                true,
+                !last,
+                fused,
             );
-            apply_strain(el, face_vertices, &self.dp, sigma);
-            if crate::error::stop_requested() {
-                return Err(RelaxStop::Interrupted);
+            if stop {
+                outcome = Err(RelaxStop::Interrupted);
+                break;
             }
-            if check && ((k + 1) % CHECK_EVERY == 0 || k + 1 == steps) {
-                let m = max_abs(sigma);
+            if check_now {
+                let m = self.packed_max_abs(el.len());
                 if !(m <= bound) {
-                    return Err(RelaxStop::Diverged {
+                    outcome = Err(RelaxStop::Diverged {
                         step: k + 1,
                         max_abs: m,
                     });
+                    break;
+                }
+                if !last {
+                    self.sweep(
+                        csr,
+                        fixed,
+                        dt,
+                        gamma,
+                        disp.as_deref_mut(),
+                        false,
+                        false,
+                        true,
+                    );
                 }
             }
         }
-        Ok(())
+        self.unpack(sigma);
+        outcome
     }
 
     /// λ_max of the relaxation operator (σ ↦ −(strain of the displacement its forces

@@ -290,13 +290,13 @@ impl Simulation {
         if self.at.cache.csr_stale {
             self.csr = Csr::build(self.mesh.face_vertices(), self.mesh.n_vertices());
             self.at.cache.csr_stale = false;
-            self.relaxer.slide = if self.params.slide_outline == 1 {
+            self.relaxer.set_slide(if self.params.slide_outline == 1 {
                 (0..self.mesh.n_vertices() as u32)
                     .map(|v| crate::mesh::outline_constraint(&self.mesh, v))
                     .collect()
             } else {
                 Vec::new()
-            };
+            });
         }
     }
 

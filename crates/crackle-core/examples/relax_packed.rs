@@ -1,0 +1,169 @@
+//! A/B timing of the relaxation kernel (not part of the crate): `Relaxer::run` (the packed,
+//! vectorised passes) against the scalar gather formulation it replaced (`gather_constrained` +
+//! `apply_strain`, still in `physics::relax` as the reference), alternated in one process on grid
+//! planes, results compared bit for bit (stress and widening displacement, with fixed and
+//! sliding nodes), on 1 and 2 threads.
+//! `cargo run --release --example relax_packed -- [n ...]` (n: grid side; 2n² triangles).
+
+use crackle_core::math::Sym2;
+use crackle_core::physics::element::Element;
+use crackle_core::physics::relax::{apply_strain, gather_constrained, Csr, Relaxer};
+use crackle_core::{testing, Params, Simulation};
+
+#[allow(clippy::too_many_arguments)]
+fn reference(
+    steps: u32,
+    csr: &Csr,
+    el: &[Element],
+    fv: &[u32],
+    fixed: &[bool],
+    slide: &[[[f64; 3]; 2]],
+    dt: f64,
+    gamma: f64,
+    sigma: &mut [Sym2],
+    disp: &mut [[f64; 3]],
+    dp: &mut Vec<[f64; 3]>,
+) {
+    dp.resize(csr.n_vertices(), [0.0; 3]);
+    for _ in 0..steps {
+        gather_constrained(
+            csr,
+            el,
+            sigma,
+            fixed,
+            slide,
+            dt,
+            gamma,
+            dp,
+            Some(&mut *disp),
+        );
+        apply_strain(el, fv, dp, sigma);
+    }
+}
+
+/// CPU seconds of all this process's threads (/proc/self/task/*/schedstat, Linux): on a machine
+/// shared with other work, CPU time does not count the time the kernel ran others.
+fn cpu_seconds() -> f64 {
+    let Ok(dir) = std::fs::read_dir("/proc/self/task") else {
+        return f64::NAN;
+    };
+    dir.filter_map(|t| std::fs::read_to_string(t.ok()?.path().join("schedstat")).ok())
+        .filter_map(|s| s.split_whitespace().next()?.parse::<f64>().ok())
+        .sum::<f64>()
+        * 1e-9
+}
+
+/// CPU seconds on one thread (a machine shared with other work), wall seconds on more (CPU
+/// time would count the pool's idle spinning).
+fn clock(threads: usize) -> f64 {
+    if threads == 1 {
+        cpu_seconds()
+    } else {
+        std::time::UNIX_EPOCH.elapsed().unwrap().as_secs_f64()
+    }
+}
+
+fn bits_equal(a: &[[f64; 3]], b: &[[f64; 3]]) -> bool {
+    a.len() == b.len()
+        && a.iter()
+            .zip(b)
+            .all(|(x, y)| x.iter().zip(y).all(|(p, q)| p.to_bits() == q.to_bits()))
+}
+
+fn main() {
+    let sides: Vec<usize> = std::env::args()
+        .skip(1)
+        .filter_map(|a| a.parse().ok())
+        .collect();
+    let sides = if sides.is_empty() {
+        vec![100, 224, 707]
+    } else {
+        sides
+    };
+    let bw = crackle_core::bench::triad_bandwidth(1 << 24, 5, 0);
+    println!("triad {bw:.2} GB/s");
+    for n in sides {
+        let (v, f) = testing::grid_plane(n, 0.4, 1);
+        let mut p = Params::default();
+        p.initial_shrinkage = 0.5;
+        p.stress_noise = 0.05;
+        p.shrinkage_noise = 0.1;
+        p.iterations = 0;
+        let s = Simulation::new(&v, &f, p, 1, None, 1).unwrap();
+        let csr = Csr::build(s.mesh.face_vertices(), s.mesh.n_vertices());
+        let fv = s.mesh.face_vertices().to_vec();
+        let nv = s.mesh.n_vertices();
+        // Some fixed nodes and a sliding outline, as runs have them.
+        let fixed: Vec<bool> = (0..nv).map(|i| i % 97 == 0).collect();
+        let slide: Vec<[[f64; 3]; 2]> = (0..nv as u32)
+            .map(|v| crackle_core::mesh::outline_constraint(&s.mesh, v))
+            .collect();
+        let nf = s.mesh.n_faces();
+        let steps = ((4e7 / nf as f64) as u32).clamp(7, 400);
+        // steps per `run` call (a run's relax_steps; the thesis scene's 7): each call packs
+        let per: u32 = std::env::var("PER")
+            .ok()
+            .and_then(|s| s.parse().ok())
+            .unwrap_or(steps);
+        for threads in std::env::var("THREADS")
+            .map(|t| vec![t.parse().unwrap()])
+            .unwrap_or(vec![1usize, 2])
+        {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap();
+            let (mut sa, mut sb) = (s.at.sigma.clone(), s.at.sigma.clone());
+            let (mut da, mut db) = (s.at.disp.clone(), s.at.disp.clone());
+            let mut r = Relaxer::default();
+            r.set_slide(slide.clone());
+            let mut dp = Vec::new();
+            let (mut ta, mut tb) = (f64::INFINITY, f64::INFINITY);
+            let only = std::env::var("ONLY").unwrap_or_default();
+            for _ in 0..5 {
+                let t0 = clock(threads);
+                if only != "packed" {
+                    pool.install(|| {
+                        reference(
+                            steps, &csr, &s.at.el, &fv, &fixed, &slide, 0.05, 1.0, &mut sb,
+                            &mut db, &mut dp,
+                        )
+                    });
+                }
+                tb = tb.min(clock(threads) - t0);
+                let t0 = clock(threads);
+                if only != "ref" {
+                    pool.install(|| {
+                        (0..steps.div_ceil(per)).try_for_each(|i| {
+                            r.run(
+                                per.min(steps - i * per),
+                                &csr,
+                                &s.at.el,
+                                &fv,
+                                &fixed,
+                                0.05,
+                                1.0,
+                                &mut sa,
+                                Some(&mut da),
+                                f64::INFINITY,
+                            )
+                        })
+                    })
+                    .unwrap();
+                }
+                ta = ta.min(clock(threads) - t0);
+            }
+            let same = bits_equal(&sa, &sb) && bits_equal(&da, &db);
+            let (ra, rb) = (
+                nf as f64 * steps as f64 / ta / 1e6,
+                nf as f64 * steps as f64 / tb / 1e6,
+            );
+            println!(
+                "{nf:>8} tris, {threads} thr, {steps} steps ({per} per call): packed {ra:7.1} Mtri-steps/s (CPU s on 1 thread, wall on 2) ({:.2}/GB/s), scalar gather {rb:7.1} ({:.2}/GB/s): {:.2}x, bitwise same: {same}",
+                ra / bw,
+                rb / bw,
+                ra / rb
+            );
+        }
+    }
+}
