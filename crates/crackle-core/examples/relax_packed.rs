@@ -89,7 +89,41 @@ fn main() {
         p.stress_noise = 0.05;
         p.shrinkage_noise = 0.1;
         p.iterations = 0;
-        let s = Simulation::new(&v, &f, p, 1, None, 1).unwrap();
+        // CRACK=k: run k iterations first (thesis-like: τ 0.05, 3 cracks and 7 steps per
+        // iteration), so that the mesh has the appended faces and nodes cracks leave
+        let crack: u32 = std::env::var("CRACK")
+            .ok()
+            .and_then(|s| s.parse().ok())
+            .unwrap_or(0);
+        if crack > 0 {
+            p.iterations = crack;
+            p.toughness = 0.05;
+            p.cracks_per_iteration = 3;
+            p.relax_steps = 7;
+            p.relax_rate = 0.005;
+            p.shrinkage_rate = 0.01;
+        }
+        let mut s = Simulation::new(&v, &f, p, 1, None, 1).unwrap();
+        if crack > 0 {
+            s.run(|_, _| {}).unwrap();
+            let nv = s.mesh.n_vertices() as u32;
+            let t: Vec<_> = (0..nv).map(|v| s.effective_tensor(v)).collect();
+            let over = |x: f64| {
+                t.iter()
+                    .filter(|t| crackle_core::math::max_eigenvalue(t) > x)
+                    .count()
+            };
+            let bound = t
+                .iter()
+                .filter(|t| crackle_core::math::eigenvalue_bound(t) > 0.05)
+                .count();
+            println!(
+                "after {crack} iterations: {} faces, {nv} nodes; v+ > tau: {} nodes, Gershgorin bound > tau: {bound}, v+ > 2 tau: {}",
+                s.mesh.n_faces(),
+                over(0.05),
+                over(0.1)
+            );
+        }
         let csr = Csr::build(s.mesh.face_vertices(), s.mesh.n_vertices());
         let fv = s.mesh.face_vertices().to_vec();
         let nv = s.mesh.n_vertices();

@@ -749,7 +749,12 @@ impl Relaxer {
                 }
             });
         if nodes {
-            run_tiles(sched.spanning());
+            // cracks append faces and nodes: a crack's nodes often span two parts
+            sched
+                .tile_nodes(sched.spanning())
+                .par_iter()
+                .with_min_len(256)
+                .for_each(|&v| node(v as usize));
             std::mem::swap(&mut self.dp, &mut self.dp_next);
         }
     }
