@@ -505,6 +505,70 @@ impl Schedule {
     }
 }
 
+/// What the first sweep of a run packs into the blocks, tile by tile (the tile is then in
+/// cache for its face pass).
+#[derive(Clone, Copy)]
+struct Fill<'a> {
+    el: &'a [Element],
+    face_vertices: &'a [u32],
+    sigma: &'a [Sym2],
+    slot_of: &'a [u32],
+}
+
+impl Fill<'_> {
+    /// Block `blk`: the faces' elements, stress, vertices and CSR slots; a padded last block
+    /// gets empty faces (zero area and gradients, vertex 0, the slot past the end).
+    #[inline]
+    fn block(&self, b: &mut Block, blk: usize) {
+        let nf = self.el.len();
+        let f0 = blk * L;
+        if f0 + L > nf {
+            *b = Block::default();
+            for j in 0..3 {
+                b.slot[j] = [3 * nf as u32; L];
+            }
+        }
+        for l in 0..L.min(nf - f0) {
+            let f = f0 + l;
+            let e = &self.el[f];
+            for i in 0..3 {
+                b.u[i][l] = e.u[i];
+                b.v[i][l] = e.v[i];
+                b.fv[i][l] = self.face_vertices[3 * f + i];
+                b.s[i][l] = self.sigma[f][i];
+                b.slot[i][l] = self.slot_of[3 * f + i];
+            }
+            b.area[l] = e.area;
+            for j in 0..3 {
+                b.b[j][0][l] = e.b[j][0];
+                b.b[j][1][l] = e.b[j][1];
+            }
+        }
+    }
+}
+
+/// The caller's stress, written back by the last sweep of a run, face by face.
+#[derive(Clone, Copy)]
+struct StressOut(*mut Sym2, usize);
+// SAFETY: each face is written by the one task whose part holds it.
+unsafe impl Send for StressOut {}
+unsafe impl Sync for StressOut {}
+impl StressOut {
+    /// Writes back the first faces of `blocks`, block `blk0` on (faces past the end skipped).
+    fn write(self, blocks: &[Block], blk0: usize) {
+        let (ptr, nf) = (self.0, self.1);
+        for (k, b) in blocks.iter().enumerate() {
+            for l in 0..L {
+                let f = (blk0 + k) * L + l;
+                if f < nf {
+                    // SAFETY: f < nf = the slice's length; faces are disjoint between tasks.
+                    unsafe { *ptr.add(f) = [b.s[0][l], b.s[1][l], b.s[2][l]] };
+                }
+            }
+        }
+    }
+}
+
 /// Scratch buffers for relaxation, and the sliding nodes' constraints.
 pub struct Relaxer {
     /// Per node, up to two unit normals its displacement must not have a component along
@@ -523,8 +587,9 @@ pub struct Relaxer {
     dp_next: Vec<[f64; 4]>,
     slide_of: Vec<u32>,
     normals: Vec<[[f64; 3]; 2]>,
-    /// The sweep's schedule.
+    /// The sweep's schedule, and each corner's CSR slot.
     sched: Schedule,
+    slot_of: Vec<u32>,
 }
 
 const NO_SLIDE: u32 = u32::MAX;
@@ -541,6 +606,7 @@ impl Default for Relaxer {
             slide_of: Vec::new(),
             normals: Vec::new(),
             sched: Schedule::default(),
+            slot_of: Vec::new(),
         }
     }
 }
@@ -589,43 +655,15 @@ impl Relaxer {
                 && face_vertices[..3 * nf].iter().all(|&v| (v as usize) < nv),
             "the CSR, the faces and the stress do not match"
         );
-        // Every entry is written below before it is read: resizing needs no clearing.
+        // Every entry is written before it is read: resizing needs no clearing. The blocks
+        // are filled by the first sweep (`Fill`), tile by tile.
         self.blocks.resize(nb, Block::default());
         self.fc.resize(nc + 1, [0.0; 4]);
         self.dp.resize(nv, [0.0; 4]);
         self.dp_next.resize(nv, [0.0; 4]);
-        self.blocks
-            .par_chunks_mut(BLOCK_CHUNK)
-            .enumerate()
-            .for_each(|(ci, bc)| {
-                for (k, b) in bc.iter_mut().enumerate() {
-                    let f0 = (ci * BLOCK_CHUNK + k) * L;
-                    if f0 + L > nf {
-                        *b = Block::default(); // the padded last block
-                        for j in 0..3 {
-                            b.slot[j] = [nc as u32; L];
-                        }
-                    }
-                    for l in 0..L.min(nf - f0) {
-                        let f = f0 + l;
-                        let e = &el[f];
-                        for i in 0..3 {
-                            b.u[i][l] = e.u[i];
-                            b.v[i][l] = e.v[i];
-                            b.fv[i][l] = face_vertices[3 * f + i];
-                            b.s[i][l] = sigma[f][i];
-                        }
-                        b.area[l] = e.area;
-                        for j in 0..3 {
-                            b.b[j][0][l] = e.b[j][0];
-                            b.b[j][1][l] = e.b[j][1];
-                        }
-                    }
-                }
-            });
+        self.slot_of.resize(nc, 0);
         for (k, &c) in csr.corners.iter().enumerate() {
-            let f = (c / 3) as usize;
-            self.blocks[f / L].slot[(c % 3) as usize][f % L] = k as u32;
+            self.slot_of[c as usize] = k as u32;
         }
         self.sched.build(csr, nf, rayon::current_num_threads());
     }
@@ -685,6 +723,8 @@ impl Relaxer {
         strain: bool,
         forces: bool,
         nodes: bool,
+        fill: Option<Fill<'_>>,
+        write_back: Option<StressOut>,
     ) {
         let nv = csr.n_vertices();
         assert!(fixed.len() >= nv && disp.as_ref().is_none_or(|d| d.len() >= nv));
@@ -742,9 +782,18 @@ impl Relaxer {
             .enumerate()
             .for_each(|(p, part)| {
                 for (i, tile) in part.chunks_mut(TILE).enumerate() {
+                    let blk0 = p * pb + i * TILE;
+                    if let Some(fill) = &fill {
+                        for (k, b) in tile.iter_mut().enumerate() {
+                            fill.block(b, blk0 + k);
+                        }
+                    }
                     face_blocks(tile, fc, dp, strain, forces, simd);
                     if nodes {
                         run_tiles(p * tpp + i);
+                    }
+                    if let Some(out) = write_back {
+                        out.write(tile, blk0);
                     }
                 }
             });
@@ -815,36 +864,31 @@ impl Relaxer {
         }
         let check = bound.is_finite();
         self.pack(csr, el, face_vertices, sigma);
-        self.sweep(
-            csr,
-            fixed,
-            dt,
-            gamma,
-            disp.as_deref_mut(),
-            false,
-            true,
-            true,
-        );
+        let slot_of = std::mem::take(&mut self.slot_of);
+        let fill = Fill {
+            el,
+            face_vertices,
+            sigma,
+            slot_of: &slot_of,
+        };
+        self.sweep(csr, fixed, dt, gamma, disp.as_deref_mut(), false, true, true, Some(fill), None);
+        self.slot_of = slot_of;
+        let out = StressOut(sigma.as_mut_ptr(), sigma.len());
         let mut outcome = Ok(());
+        let mut written = false;
         for k in 0..steps {
             // Step k's strain, then (fused) step k+1's forces and node pass — unless the run
             // stops after step k: a stop request (seen before the sweep; one seen during it
             // stops the run a step later) or a divergence check, after which the node pass
             // runs on its own if the run goes on. So D holds the forces of the steps done.
+            // The last step writes σ back as it goes.
             let last = k + 1 == steps;
             let stop = crate::error::stop_requested();
             let check_now = check && ((k + 1) % CHECK_EVERY == 0 || last);
             let fused = !last && !stop && !check_now;
-            self.sweep(
-                csr,
-                fixed,
-                dt,
-                gamma,
-                disp.as_deref_mut(),
-                true,
-                !last,
-                fused,
-            );
+            let back = (last || stop).then_some(out);
+            written = back.is_some();
+            self.sweep(csr, fixed, dt, gamma, disp.as_deref_mut(), true, !last, fused, None, back);
             if stop {
                 outcome = Err(RelaxStop::Interrupted);
                 break;
@@ -859,20 +903,13 @@ impl Relaxer {
                     break;
                 }
                 if !last {
-                    self.sweep(
-                        csr,
-                        fixed,
-                        dt,
-                        gamma,
-                        disp.as_deref_mut(),
-                        false,
-                        false,
-                        true,
-                    );
+                    self.sweep(csr, fixed, dt, gamma, disp.as_deref_mut(), false, false, true, None, None);
                 }
             }
         }
-        self.unpack(sigma);
+        if !written {
+            self.unpack(sigma);
+        }
         outcome
     }
 
