@@ -151,6 +151,7 @@ fn main() {
             let (mut da, mut db) = (s.at.disp.clone(), s.at.disp.clone());
             let mut r = Relaxer::default();
             r.set_slide(slide.clone());
+            r.packed_from = 0; // the packed passes at any steps per call
             let mut dp = Vec::new();
             let (mut ta, mut tb) = (f64::INFINITY, f64::INFINITY);
             let only = std::env::var("ONLY").unwrap_or_default();

@@ -2,7 +2,7 @@
 
 use crackle_core::math::{max_eigenpair, Sym2};
 use crackle_core::physics::element::{self, Element};
-use crackle_core::physics::relax::{Csr, Relaxer};
+use crackle_core::physics::relax::{Csr, Relaxer, PACKED_FROM};
 use crackle_core::physics::stress::{corner_force, SeparationAcc};
 use crackle_core::{testing, Mesh, Params, Simulation};
 
@@ -402,13 +402,22 @@ fn packed_relaxation_matches_the_scalar_gather_bit_for_bit() {
         apply_strain(&s.at.el, fv, &dp, &mut s_ref);
     }
     let bits = |a: &[[f64; 3]]| a.iter().flatten().map(|x| x.to_bits()).collect::<Vec<_>>();
-    for (threads, simd, per) in [(1, true, steps), (2, true, 7), (2, false, 64), (3, true, 1)] {
+    // (threads, AVX2, steps per call, Relaxer::packed_from): packed passes, and the scalar path
+    // that runs of fewer than `packed_from` steps take
+    for (threads, simd, per, from) in [
+        (1, true, steps, 0),
+        (2, true, 7, 0),
+        (2, false, 64, 0),
+        (3, true, 1, 0),
+        (2, true, 3, PACKED_FROM),
+    ] {
         let pool = rayon::ThreadPoolBuilder::new()
             .num_threads(threads)
             .build()
             .unwrap();
         let mut r = Relaxer::default();
         r.simd = simd;
+        r.packed_from = from;
         r.set_slide(slide.clone());
         let (mut sg, mut d) = (s.at.sigma.clone(), vec![[0.01, -0.02, 0.0]; nv]);
         let mut done = 0;

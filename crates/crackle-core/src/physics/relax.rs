@@ -577,6 +577,13 @@ pub struct Relaxer {
     /// Use the AVX2 face pass where the CPU has it (the default; false: the portable code,
     /// for tests that both give the same bits).
     pub simd: bool,
+    /// Runs of fewer steps than this use the scalar gather (`gather_constrained` and
+    /// `apply_strain`: the same bits): packing costs about a step, so the packed passes only
+    /// gain from 5 steps a call on (measured on a cracked 23k-face mesh: 3 steps 0.98×, 4
+    /// 1.03×, 5 1.10×, 7 1.1–1.2×; most presets relax 3 steps an iteration).
+    pub packed_from: u32,
+    /// Δp of the scalar path.
+    gdp: Vec<[f64; 3]>,
     /// The packed copies `run` works on: elements with their stress, the corner forces in
     /// CSR order (one more slot for the padding), Δp per node ([x, y, z, 0]), and per node
     /// the index of its normals in `normals` (`NO_SLIDE`: none).
@@ -594,11 +601,16 @@ pub struct Relaxer {
 
 const NO_SLIDE: u32 = u32::MAX;
 
+/// The default `Relaxer::packed_from`.
+pub const PACKED_FROM: u32 = 5;
+
 impl Default for Relaxer {
     fn default() -> Relaxer {
         Relaxer {
             slide: Vec::new(),
             simd: true,
+            packed_from: PACKED_FROM,
+            gdp: Vec::new(),
             blocks: Vec::new(),
             fc: Vec::new(),
             dp: Vec::new(),
@@ -863,6 +875,37 @@ impl Relaxer {
             return Ok(());
         }
         let check = bound.is_finite();
+        if steps < self.packed_from {
+            self.gdp.resize(csr.n_vertices(), [0.0; 3]);
+            for k in 0..steps {
+                let (slide, dp) = (&self.slide, &mut self.gdp);
+                gather_constrained(
+                    csr,
+                    el,
+                    sigma,
+                    fixed,
+                    slide,
+                    dt,
+                    gamma,
+                    dp,
+                    disp.as_deref_mut(),
+                );
+                apply_strain(el, face_vertices, &self.gdp, sigma);
+                if crate::error::stop_requested() {
+                    return Err(RelaxStop::Interrupted);
+                }
+                if check && ((k + 1) % CHECK_EVERY == 0 || k + 1 == steps) {
+                    let m = max_abs(sigma);
+                    if !(m <= bound) {
+                        return Err(RelaxStop::Diverged {
+                            step: k + 1,
+                            max_abs: m,
+                        });
+                    }
+                }
+            }
+            return Ok(());
+        }
         self.pack(csr, el, face_vertices, sigma);
         let slot_of = std::mem::take(&mut self.slot_of);
         let fill = Fill {
@@ -871,7 +914,18 @@ impl Relaxer {
             sigma,
             slot_of: &slot_of,
         };
-        self.sweep(csr, fixed, dt, gamma, disp.as_deref_mut(), false, true, true, Some(fill), None);
+        self.sweep(
+            csr,
+            fixed,
+            dt,
+            gamma,
+            disp.as_deref_mut(),
+            false,
+            true,
+            true,
+            Some(fill),
+            None,
+        );
         self.slot_of = slot_of;
         let out = StressOut(sigma.as_mut_ptr(), sigma.len());
         let mut outcome = Ok(());
@@ -888,7 +942,18 @@ impl Relaxer {
             let fused = !last && !stop && !check_now;
             let back = (last || stop).then_some(out);
             written = back.is_some();
-            self.sweep(csr, fixed, dt, gamma, disp.as_deref_mut(), true, !last, fused, None, back);
+            self.sweep(
+                csr,
+                fixed,
+                dt,
+                gamma,
+                disp.as_deref_mut(),
+                true,
+                !last,
+                fused,
+                None,
+                back,
+            );
             if stop {
                 outcome = Err(RelaxStop::Interrupted);
                 break;
@@ -903,7 +968,18 @@ impl Relaxer {
                     break;
                 }
                 if !last {
-                    self.sweep(csr, fixed, dt, gamma, disp.as_deref_mut(), false, false, true, None, None);
+                    self.sweep(
+                        csr,
+                        fixed,
+                        dt,
+                        gamma,
+                        disp.as_deref_mut(),
+                        false,
+                        false,
+                        true,
+                        None,
+                        None,
+                    );
                 }
             }
         }
