@@ -123,6 +123,10 @@ pub trait MeshObserver {
     fn edge_split(&mut self, _a: u32, _b: u32, _t: f64, _new: u32) {}
     /// Vertex `copy` was split off `src` (same origin and position).
     fn vertex_copied(&mut self, _src: u32, _copy: u32) {}
+    /// Vertex v's fan is about to be rewritten by `split_vertex_by_fans` (its corners may go
+    /// to copies, its outgoing half-edge and boundary status change), whether or not copies
+    /// are made.
+    fn fan_changed(&mut self, _v: u32) {}
     /// The edge between faces `h / 3` and `g / 3` was flipped (`Mesh::flip_edge`): h's face
     /// is now (d, c, a) with corner positions `p1`, g's face (c, d, b) with `p2`. Corner
     /// slots h, next h, prev h took the corners of d (from prev g), c (prev h), a (h); slots

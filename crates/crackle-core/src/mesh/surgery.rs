@@ -329,7 +329,8 @@ impl Mesh {
     /// copies are appended; no face is added and half-edge numbering is unchanged; nothing
     /// happens if v has no separator (returns no copies).
     ///
-    /// Observer: `vertex_copied(v, copy)` for each copy, before its corners are rewritten.
+    /// Observer: `fan_changed(v)` once (unless nothing happens), then `vertex_copied(v, copy)`
+    /// for each copy, before its corners are rewritten.
     pub fn split_vertex_by_fans(&mut self, v: u32, obs: &mut dyn MeshObserver) -> Vec<u32> {
         let mut ring: Vec<u32> = self.outgoing(v).collect();
         // Separator before ring[i]: the edge of ring[i] itself is shared with the previous
@@ -344,6 +345,7 @@ impl Mesh {
                 return Vec::new();
             }
         }
+        obs.fan_changed(v);
         let mut copies = Vec::new();
         let mut current = v;
         self.out[v as usize] = ring[0];

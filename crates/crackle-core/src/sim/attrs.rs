@@ -6,8 +6,9 @@
 //! of the mutation, so no array is ever shorter than the mesh.
 
 use crate::math::{bilinear, cross, dot, lerp, norm, normalize, sub, Sym2, Sym3};
-use crate::mesh::{next, prev, MeshObserver};
+use crate::mesh::{next, prev, Mesh, MeshObserver};
 use crate::physics::element::Element;
+use crate::physics::relax::Csr;
 
 /// Per-face and per-vertex simulation data; grows with the mesh through `MeshObserver`.
 #[derive(Clone, Debug, Default)]
@@ -58,6 +59,15 @@ pub(crate) struct Caches {
     pub changed: Vec<bool>,
     /// The vertex → corner index (CSR) no longer matches the mesh.
     pub csr_stale: bool,
+    /// The index (and the sliding constraints) must be built from scratch, not patched: a
+    /// fresh mesh, a renumbering, a change of `slide_outline`.
+    pub csr_rebuild: bool,
+    /// Faces whose corners changed since the index was last brought up to date (split,
+    /// flipped), and vertices whose fans changed (split by fans, copied, inserted): the
+    /// vertices of the one and the other are the only ones whose corner lists or outline
+    /// constraints can differ (`changed_vertices`).
+    pub csr_faces: Vec<u32>,
+    pub csr_verts: Vec<u32>,
 }
 
 impl Caches {
@@ -70,6 +80,9 @@ impl Caches {
             split: vec![([0.0; 3], [0.0; 3]); faces],
             changed: vec![true; faces],
             csr_stale: true,
+            csr_rebuild: true,
+            csr_faces: Vec::new(),
+            csr_verts: Vec::new(),
         }
     }
 
@@ -81,6 +94,19 @@ impl Caches {
         self.dormant = vec![f64::NEG_INFINITY; nv];
         self.sigma_snap.iter_mut().for_each(|s| *s = None);
         self.csr_stale = true;
+        self.csr_rebuild = true;
+    }
+
+    /// The vertices whose corner lists or fans changed since the index was last brought up
+    /// to date (sorted, each once), and the record of them cleared.
+    pub fn changed_vertices(&mut self, mesh: &Mesh) -> Vec<u32> {
+        let mut out = std::mem::take(&mut self.csr_verts);
+        for f in self.csr_faces.drain(..) {
+            out.extend(mesh.face(f));
+        }
+        out.sort_unstable();
+        out.dedup();
+        out
     }
 
     fn reserve(&mut self, faces: usize, vertices: usize) {
@@ -91,10 +117,53 @@ impl Caches {
         self.changed.reserve(faces);
     }
 
-    fn push_vertex(&mut self) {
+    fn push_vertex(&mut self, v: u32) {
         self.vplus.push(0.0);
         self.dormant.push(f64::NEG_INFINITY);
         self.csr_stale = true;
+        self.csr_verts.push(v);
+    }
+}
+
+/// `old`, the vertex → corner index of the mesh before some mutations, brought up to date
+/// into `out`: the corner lists of the vertices in `changed` (sorted) and of every vertex
+/// past `old`'s end are read from their fans, the others copied. Each list is in ascending
+/// corner order, as `Csr::build` makes it, so the result is `Csr::build`'s bit for bit (the
+/// relaxation and separation gathers sum in this order) at a copy's cost instead of a
+/// scatter over every corner.
+pub(crate) fn patch_csr(old: &Csr, mesh: &Mesh, changed: &[u32], out: &mut Csr) {
+    let nv = mesh.n_vertices();
+    let old_nv = old.n_vertices().min(nv);
+    out.start.clear();
+    out.corners.clear();
+    out.start.reserve(nv + 1);
+    out.corners.reserve(mesh.n_halfedges());
+    out.start.push(0);
+    let mut fan: Vec<u32> = Vec::new();
+    let mut v = 0usize;
+    let mut pending = changed.iter().map(|&c| c as usize).peekable();
+    while v < nv {
+        // The run of unchanged vertices v..e is copied, its offsets shifted.
+        let e = pending.peek().map_or(old_nv, |&c| c.min(old_nv)).max(v);
+        if e > v {
+            let (s0, s1) = (old.start[v] as usize, old.start[e] as usize);
+            let base = out.corners.len() as u32;
+            out.corners.extend_from_slice(&old.corners[s0..s1]);
+            let s0 = s0 as u32;
+            out.start
+                .extend(old.start[v + 1..=e].iter().map(|&s| s - s0 + base));
+            v = e;
+            continue;
+        }
+        if pending.peek() == Some(&v) {
+            pending.next();
+        }
+        fan.clear();
+        fan.extend(mesh.outgoing(v as u32));
+        fan.sort_unstable();
+        out.corners.extend_from_slice(&fan);
+        out.start.push(out.corners.len() as u32);
+        v += 1;
     }
 }
 
@@ -141,6 +210,8 @@ impl MeshObserver for Attrs {
         c.split.push(c.split[parent as usize]);
         c.changed.push(true);
         c.csr_stale = true;
+        c.csr_faces.push(parent);
+        c.csr_faces.push(child);
     }
     fn edge_split(&mut self, a: u32, b: u32, t: f64, new: u32) {
         debug_assert_eq!(new as usize, self.rho.len());
@@ -151,7 +222,7 @@ impl MeshObserver for Attrs {
         self.sep_scale
             .push(self.sep_scale[a] + t * (self.sep_scale[b] - self.sep_scale[a]));
         self.touched.push(new);
-        self.cache.push_vertex();
+        self.cache.push_vertex(new);
     }
     fn corner_split(&mut self, h: u32, t: f64, child: u32) {
         if self.corner_disp.is_empty() {
@@ -181,6 +252,7 @@ impl MeshObserver for Attrs {
         c.vplus = gather(&c.vplus, kept);
         c.dormant = gather(&c.dormant, kept);
         c.csr_stale = true;
+        c.csr_rebuild = true;
     }
     /// The two faces of a flipped edge share the area-weighted mean of their old stresses
     /// (taken to world space through the old frames); each keeps its frame, turned into its
@@ -236,6 +308,7 @@ impl MeshObserver for Attrs {
             self.dirty.push(f as u32);
             self.cache.sigma_snap[f] = None;
             self.cache.changed[f] = true;
+            self.cache.csr_faces.push(f as u32);
         }
         self.cache.csr_stale = true;
         if !self.corner_disp.is_empty() {
@@ -265,6 +338,95 @@ impl MeshObserver for Attrs {
         self.sep_scale.push(self.sep_scale[s]);
         self.touched.push(src);
         self.touched.push(copy);
-        self.cache.push_vertex();
+        self.cache.csr_verts.push(src);
+        self.cache.push_vertex(copy);
+    }
+    fn fan_changed(&mut self, v: u32) {
+        self.cache.csr_verts.push(v);
+        self.cache.csr_stale = true;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::super::Simulation;
+    use crate::mesh::{outline_constraint, CrackTag};
+    use crate::physics::relax::Csr;
+    use crate::{testing, Params};
+    use rand::{Rng, SeedableRng};
+
+    /// The patched index and sliding constraints equal the ones built from scratch.
+    fn assert_index_fresh(s: &mut Simulation, when: &str) {
+        s.ensure_csr();
+        s.mesh.validate().unwrap();
+        let full = Csr::build(s.mesh.face_vertices(), s.mesh.n_vertices());
+        assert_eq!(s.csr.start, full.start, "CSR offsets differ {when}");
+        assert_eq!(s.csr.corners, full.corners, "CSR corners differ {when}");
+        if s.params.slide_outline == 1 {
+            let slide: Vec<_> = (0..s.mesh.n_vertices() as u32)
+                .map(|v| outline_constraint(&s.mesh, v))
+                .collect();
+            assert_eq!(s.relaxer.slide, slide, "sliding constraints differ {when}");
+        }
+    }
+
+    fn mud(iterations: u32) -> Params {
+        let mut p = Params::default();
+        p.toughness = 0.12;
+        p.iterations = iterations;
+        p.cracks_per_iteration = 12;
+        p.relax_steps = 3;
+        p.relax_rate = 0.075;
+        p.initial_shrinkage = 0.5;
+        p.propagation = 0.85;
+        p.stress_noise = 0.03;
+        p.slide_outline = 1;
+        p
+    }
+
+    /// Crack events (splits, flips, cracks reaching the outline and each other), finishing
+    /// and a merge of the sets: after each, the index brought up to date by `patch_csr` is
+    /// `Csr::build`'s of the mesh, and the outline constraints are those of every vertex.
+    #[test]
+    fn patched_index_equals_a_rebuild() {
+        let (v, f) = testing::grid_plane(24, 0.4, 3);
+        let mut s = Simulation::new(&v, &f, mud(40), 2, None, 1).unwrap();
+        let mut events = 0;
+        while s.step().unwrap() {
+            events = s.crack_events;
+            let when = format!("after iteration {}", s.iteration);
+            assert_index_fresh(&mut s, &when);
+        }
+        assert!(events > 50, "the run cracked only {events} times");
+        // Events at random nodes: cracks from the outline, across cracks, with flips.
+        let mut rng = rand_pcg::Pcg64::seed_from_u64(5);
+        let tag = CrackTag {
+            set: 0,
+            iteration: s.iteration,
+        };
+        for k in 0..200 {
+            let v = rng.gen_range(0..s.mesh.n_vertices() as u32);
+            s.crack_vertex(v, tag);
+            if k % 10 == 0 {
+                assert_index_fresh(&mut s, &format!("after random event {k}"));
+            }
+        }
+        assert_index_fresh(&mut s, "after the random events");
+        // Flips on their own (a crack event flips before it splits, Fig. 5.1 right).
+        let mut flips = 0;
+        for _ in 0..400 {
+            let h = rng.gen_range(0..s.mesh.n_halfedges() as u32);
+            if s.mesh.can_flip_edge(h, 1e-3) {
+                s.mesh.flip_edge(h, &mut s.at);
+                flips += 1;
+            }
+        }
+        assert!(flips > 20, "only {flips} flips");
+        s.refresh_local();
+        assert_index_fresh(&mut s, "after flips");
+        s.finish(50).unwrap();
+        assert_index_fresh(&mut s, "after finishing");
+        s.merge_sets();
+        assert_index_fresh(&mut s, "after merging");
     }
 }

@@ -71,7 +71,9 @@ impl Simulation {
     pub fn set_params(&mut self, params: Params) -> Result<(), Error> {
         params.validate()?;
         if params.slide_outline != self.params.slide_outline {
-            self.at.cache.csr_stale = true; // the sliding constraints are rebuilt with it
+            // the sliding constraints are rebuilt with it
+            self.at.cache.csr_stale = true;
+            self.at.cache.csr_rebuild = true;
         }
         self.params = params;
         if self.params.relax_rate > self.relax_dt() {

@@ -100,8 +100,10 @@ pub struct Simulation {
     pub warnings: Vec<String>,
     pub timings: Timings,
     rng: rand_pcg::Pcg64,
-    /// Vertex → corner index of the current mesh (rebuilt when `at.cache.csr_stale`).
+    /// Vertex → corner index of the current mesh (brought up to date when
+    /// `at.cache.csr_stale`), and the buffer the next update is written into.
     csr: Csr,
+    csr_spare: Csr,
     relaxer: Relaxer,
     /// Failing nodes, most stressed first.
     queue: queue::Queue,
@@ -207,6 +209,7 @@ impl Simulation {
             timings: Timings::default(),
             rng: rand_pcg::Pcg64::seed_from_u64(seed),
             csr: Csr::default(),
+            csr_spare: Csr::default(),
             relaxer: Relaxer::default(),
             queue: queue::Queue::default(),
             quiet: 0,
@@ -284,20 +287,43 @@ impl Simulation {
         }
     }
 
-    /// Rebuilds the vertex → corner index if a mutation made it stale, and with it the
-    /// sliding outline's constraints (`slide_outline`, §4.1).
+    /// Brings the vertex → corner index up to date if a mutation made it stale, and with it
+    /// the sliding outline's constraints (`slide_outline`, §4.1). After crack events only the
+    /// vertices whose fans changed are read again (`attrs::patch_csr`): the rest is copied, so
+    /// an iteration's events cost no scatter over the whole mesh. A fresh mesh or a
+    /// renumbering builds both from scratch.
     fn ensure_csr(&mut self) {
-        if self.at.cache.csr_stale {
-            self.csr = Csr::build(self.mesh.face_vertices(), self.mesh.n_vertices());
-            self.at.cache.csr_stale = false;
-            self.relaxer.slide = if self.params.slide_outline == 1 {
-                (0..self.mesh.n_vertices() as u32)
+        let c = &mut self.at.cache;
+        if !c.csr_stale {
+            return;
+        }
+        let slide = self.params.slide_outline == 1;
+        let nv = self.mesh.n_vertices();
+        if c.csr_rebuild || self.csr.start.is_empty() {
+            c.csr_faces.clear();
+            c.csr_verts.clear();
+            self.csr = Csr::build(self.mesh.face_vertices(), nv);
+            self.relaxer.slide = if slide {
+                (0..nv as u32)
                     .map(|v| crate::mesh::outline_constraint(&self.mesh, v))
                     .collect()
             } else {
                 Vec::new()
             };
+        } else {
+            let changed = c.changed_vertices(&self.mesh);
+            attrs::patch_csr(&self.csr, &self.mesh, &changed, &mut self.csr_spare);
+            std::mem::swap(&mut self.csr, &mut self.csr_spare);
+            if slide {
+                self.relaxer.slide.resize(nv, [[0.0; 3]; 2]);
+                for &v in &changed {
+                    self.relaxer.slide[v as usize] = crate::mesh::outline_constraint(&self.mesh, v);
+                }
+            }
         }
+        let c = &mut self.at.cache;
+        c.csr_stale = false;
+        c.csr_rebuild = false;
     }
 
     /// R explicit relaxation steps (eqs. 4.1–4.7), accumulating D (eq. 6.2). Stops with

@@ -1,0 +1,69 @@
+//! What a crack event costs at 20k, 100k and 1M triangles, and the whole-mesh work of an
+//! iteration beside it (diagnostic, performance issue #16):
+//! `cargo run --release --example event_scale [-- 20000 100000 1000000]`.
+//!
+//! Mud on a jittered plane, η scaled with the triangle count like `crackle bench`'s mud
+//! scenes (22 per 19,602 triangles), 1 thread. Per size: µs per crack event of the crack
+//! phase (pops, surgery, local refresh, queue rebuilds), and per iteration the relaxation,
+//! separation refresh and the vertex → corner index (CSR) rebuild, in ns per face.
+use crackle_core::physics::relax::Csr;
+use crackle_core::{testing, Params, Simulation};
+use std::time::Instant;
+
+fn main() {
+    let sizes: Vec<usize> = std::env::args()
+        .skip(1)
+        .map(|a| a.parse().expect("a triangle count"))
+        .collect();
+    let sizes = if sizes.is_empty() {
+        vec![20_000, 100_000, 1_000_000]
+    } else {
+        sizes
+    };
+    for tris in sizes {
+        let n = ((tris / 2) as f64).sqrt().round() as usize;
+        let (v, f) = testing::grid_plane(n, 0.4, 1);
+        let mut p = Params::default();
+        p.toughness = 0.12;
+        p.relax_steps = 3;
+        p.relax_rate = 0.075;
+        p.initial_shrinkage = 0.5;
+        p.propagation = 0.85;
+        p.stress_noise = 0.03;
+        p.slide_outline = 1;
+        p.cracks_per_iteration = ((22 * f.len()) as f64 / 19602.0).round().max(1.0) as u32;
+        let iterations = if tris >= 500_000 { 30 } else { 100 };
+        p.iterations = iterations;
+        let t0 = Instant::now();
+        let mut s = Simulation::new(&v, &f, p, 1, None, 1).unwrap();
+        let setup = t0.elapsed().as_secs_f64();
+        let t0 = Instant::now();
+        while s.step().unwrap() {}
+        let wall = t0.elapsed().as_secs_f64();
+        let t = &s.timings;
+        let it = s.iteration.max(1) as f64;
+        let nf = s.mesh.n_faces() as f64;
+        let t0 = Instant::now();
+        let reps = 5;
+        for _ in 0..reps {
+            std::hint::black_box(Csr::build(s.mesh.face_vertices(), s.mesh.n_vertices()));
+        }
+        let csr = t0.elapsed().as_secs_f64() / reps as f64;
+        println!(
+            "{:>8} tris, η {:>4}: {} events in {} iterations; crack {:.1} µs/event; per iteration: \
+             relax {:.0} ns/face, separation {:.0} ns/face, CSR build {:.1} ns/face; setup {:.3} s, \
+             run {:.3} s, events/s {:.0}",
+            f.len(),
+            s.params.cracks_per_iteration,
+            s.crack_events,
+            s.iteration,
+            1e6 * t.crack / s.crack_events.max(1) as f64,
+            1e9 * t.relax / it / nf,
+            1e9 * t.separation / it / nf,
+            1e9 * csr / nf,
+            setup,
+            wall,
+            s.crack_events as f64 / (setup + wall),
+        );
+    }
+}
