@@ -10,6 +10,20 @@ use crackle_core::physics::relax::Csr;
 use crackle_core::{testing, Params, Simulation};
 use std::time::Instant;
 
+/// CPU seconds of this process so far, all threads (Linux; 0 elsewhere): on a shared machine
+/// wall clocks mostly measure the neighbours.
+fn cpu_seconds() -> f64 {
+    let stat = std::fs::read_to_string("/proc/self/stat").unwrap_or_default();
+    let after = stat.rsplit(')').next().unwrap_or("");
+    let f: Vec<f64> = after
+        .split_whitespace()
+        .skip(11)
+        .take(2)
+        .filter_map(|x| x.parse().ok())
+        .collect();
+    f.iter().sum::<f64>() / 100.0
+}
+
 fn main() {
     let sizes: Vec<usize> = std::env::args()
         .skip(1)
@@ -34,12 +48,14 @@ fn main() {
         p.cracks_per_iteration = ((22 * f.len()) as f64 / 19602.0).round().max(1.0) as u32;
         let iterations = if tris >= 500_000 { 30 } else { 100 };
         p.iterations = iterations;
+        let c0 = cpu_seconds();
         let t0 = Instant::now();
         let mut s = Simulation::new(&v, &f, p, 1, None, 1).unwrap();
         let setup = t0.elapsed().as_secs_f64();
         let t0 = Instant::now();
         while s.step().unwrap() {}
         let wall = t0.elapsed().as_secs_f64();
+        let cpu = cpu_seconds() - c0;
         let t = &s.timings;
         let it = s.iteration.max(1) as f64;
         let nf = s.mesh.n_faces() as f64;
@@ -52,7 +68,7 @@ fn main() {
         println!(
             "{:>8} tris, η {:>4}: {} events in {} iterations; crack {:.1} µs/event; per iteration: \
              relax {:.0} ns/face, separation {:.0} ns/face, CSR build {:.1} ns/face; setup {:.3} s, \
-             run {:.3} s, events/s {:.0}",
+             run {:.3} s, events/s {:.0}; CPU {:.2} s, events per CPU s {:.0}",
             f.len(),
             s.params.cracks_per_iteration,
             s.crack_events,
@@ -64,6 +80,8 @@ fn main() {
             setup,
             wall,
             s.crack_events as f64 / (setup + wall),
+            cpu,
+            s.crack_events as f64 / cpu,
         );
     }
 }
