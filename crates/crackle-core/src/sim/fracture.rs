@@ -23,6 +23,7 @@ use crate::math::{
 };
 use crate::mesh::{altitude_and_normal, next, prev, vertex_normal, CrackTag, Mesh, NONE};
 use crate::params::Params;
+use std::collections::{HashMap, HashSet};
 use std::time::Instant;
 
 /// Angles and factors of a crack event.
@@ -315,6 +316,99 @@ pub fn crack_node_towards(
     Event::Cracked { tips, junctions }
 }
 
+/// The nodes cracked so far in one batch, hashed into cells at least the relief radius wide,
+/// so that `near` reads the 27 cells around a node instead of every node of the batch (η
+/// grows with the mesh: a scan would make each event cost O(η)). Distances are the nearest
+/// image's on a periodic domain (`Mesh::delta_between`), the same test as a scan makes.
+struct Relief {
+    r2: f64,
+    /// Cell size per axis, and on a periodic axis the number of cells per period (0: not
+    /// periodic; 1: the period is under three cells, every node in one cell along it).
+    size: [f64; 3],
+    wrap: [i64; 2],
+    period: [f64; 2],
+    cells: HashMap<[i64; 3], Vec<[f64; 3]>>,
+}
+
+impl Relief {
+    fn new(mesh: &Mesh, r: f64) -> Relief {
+        let period = mesh.period();
+        let (mut size, mut wrap) = ([r.max(f64::MIN_POSITIVE); 3], [0i64; 2]);
+        for i in 0..2 {
+            if period[i] > 0.0 {
+                let n = (period[i] / size[i]).floor() as i64;
+                wrap[i] = if n >= 3 { n } else { 1 };
+                size[i] = period[i] / wrap[i] as f64;
+            }
+        }
+        Relief {
+            r2: r * r,
+            size,
+            wrap,
+            period,
+            cells: HashMap::new(),
+        }
+    }
+
+    fn cell(&self, p: &[f64; 3]) -> [i64; 3] {
+        let mut c = [0i64; 3];
+        for i in 0..3 {
+            c[i] = if i < 2 && self.wrap[i] > 0 {
+                let x = p[i].rem_euclid(self.period[i]);
+                ((x / self.size[i]).floor() as i64).clamp(0, self.wrap[i] - 1)
+            } else {
+                (p[i] / self.size[i]).floor() as i64
+            };
+        }
+        c
+    }
+
+    fn insert(&mut self, p: [f64; 3]) {
+        let c = self.cell(&p);
+        self.cells.entry(c).or_default().push(p);
+    }
+
+    /// True if a node of the batch lies within the relief radius of p.
+    fn near(&self, mesh: &Mesh, p: &[f64; 3]) -> bool {
+        if self.cells.is_empty() {
+            return false;
+        }
+        let c = self.cell(p);
+        let steps = |i: usize| -> &'static [i64] {
+            if i < 2 && self.wrap[i] == 1 {
+                &[0]
+            } else {
+                &[-1, 0, 1]
+            }
+        };
+        let axis = |i: usize, d: i64| {
+            if i < 2 && self.wrap[i] > 0 {
+                (c[i] + d).rem_euclid(self.wrap[i])
+            } else {
+                c[i] + d
+            }
+        };
+        for &dx in steps(0) {
+            for &dy in steps(1) {
+                for dz in [-1, 0, 1] {
+                    let key = [axis(0, dx), axis(1, dy), c[2] + dz];
+                    let Some(list) = self.cells.get(&key) else {
+                        continue;
+                    };
+                    let hit = list.iter().any(|q| {
+                        let e = mesh.delta_between(p, q);
+                        e[0] * e[0] + e[1] * e[1] + e[2] * e[2] < self.r2
+                    });
+                    if hit {
+                        return true;
+                    }
+                }
+            }
+        }
+        false
+    }
+}
+
 impl Simulation {
     pub(super) fn settings(&self) -> CrackSettings {
         CrackSettings::from(&self.params)
@@ -338,10 +432,9 @@ impl Simulation {
             set: self.set,
             iteration: self.iteration,
         };
-        let r2 = (self.params.relief_radius * super::SIM_MEAN_EDGE).powi(2);
         // Nodes cracked in this batch, and the tips the batch made.
-        let mut cracked: Vec<[f64; 3]> = Vec::new();
-        let mut own: Vec<u32> = Vec::new();
+        let mut cracked = Relief::new(&self.mesh, self.params.relief_radius * super::SIM_MEAN_EDGE);
+        let mut own: HashSet<u32> = HashSet::new();
         let mut waited = 0;
         let (mut events, mut attempts) = (0, 0);
         while events < eta && attempts < cap && waited <= 4 * cap {
@@ -362,18 +455,14 @@ impl Simulation {
             }
             let p = self.mesh.pos[v as usize];
             // By the shortest way round a periodic domain (nearest image).
-            let near = |q: &[f64; 3]| {
-                let e = self.mesh.delta_between(&p, q);
-                e[0] * e[0] + e[1] * e[1] + e[2] * e[2] < r2
-            };
-            if !own.contains(&v) && cracked.iter().any(near) {
+            if !own.contains(&v) && cracked.near(&self.mesh, &p) {
                 waited += 1;
                 continue; // relief has not reached it yet
             }
             attempts += 1;
             if let Event::Cracked { tips, .. } = self.crack_vertex(v, tag) {
                 events += 1;
-                cracked.push(p);
+                cracked.insert(p);
                 own.extend(tips);
             }
         }
@@ -405,5 +494,80 @@ impl Simulation {
             }
         }
         ev
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::Relief;
+    use crate::mesh::Mesh;
+    use crate::testing;
+    use rand::{Rng, SeedableRng};
+
+    /// `Relief::near` answers as a scan over every node of the batch does, on a plane and on
+    /// periodic domains (several cells per period, and fewer than three), for radii from a
+    /// fraction of an edge to more than the domain.
+    #[test]
+    fn relief_cells_answer_as_a_scan() {
+        let (v, f) = testing::grid_plane(12, 0.4, 1);
+        let plane = Mesh::from_triangles(&v, &f).unwrap().0;
+        let (pv, pf, off, period) = testing::periodic_grid(12, 0.4, 1);
+        let tile = Mesh::from_periodic_triangles(&pv, &pf, &off, period)
+            .unwrap()
+            .0;
+        let mut rng = rand_pcg::Pcg64::seed_from_u64(7);
+        let (mut hits, mut misses) = (0, 0);
+        for mesh in [&plane, &tile] {
+            for r in [0.05, 0.2, 0.5, 0.8, 1.5, 5.0] {
+                let mut relief = Relief::new(mesh, r);
+                let mut batch: Vec<[f64; 3]> = Vec::new();
+                for k in 0..300 {
+                    // Points inside and outside the square, on the tile past its seams too.
+                    let p = [
+                        rng.gen_range(-1.6..1.6),
+                        rng.gen_range(-1.6..1.6),
+                        rng.gen_range(-0.1..0.1),
+                    ];
+                    let scan = batch.iter().any(|q| {
+                        let e = mesh.delta_between(&p, q);
+                        e[0] * e[0] + e[1] * e[1] + e[2] * e[2] < r * r
+                    });
+                    assert_eq!(relief.near(mesh, &p), scan, "r {r}, point {k} {p:?}");
+                    if scan {
+                        hits += 1;
+                    } else {
+                        misses += 1;
+                    }
+                    if k % 3 == 0 {
+                        relief.insert(p);
+                        batch.push(p);
+                    }
+                }
+            }
+        }
+        // One node at a time near p, across the seams and cell edges: no other node hides a
+        // miss.
+        for mesh in [&plane, &tile] {
+            for r in [0.05, 0.3, 0.8] {
+                for k in 0..2000 {
+                    let p = [rng.gen_range(-1.2..1.2), rng.gen_range(-1.2..1.2), 0.0];
+                    let shift = [-2.0, 0.0, 2.0][k % 3];
+                    let q = [
+                        p[0] + rng.gen_range(-1.5 * r..1.5 * r) + shift,
+                        p[1] + rng.gen_range(-1.5 * r..1.5 * r),
+                        rng.gen_range(-r..r),
+                    ];
+                    let mut relief = Relief::new(mesh, r);
+                    relief.insert(q);
+                    let e = mesh.delta_between(&p, &q);
+                    let scan = e[0] * e[0] + e[1] * e[1] + e[2] * e[2] < r * r;
+                    assert_eq!(relief.near(mesh, &p), scan, "r {r}, {p:?} against {q:?}");
+                    if scan {
+                        hits += 1;
+                    }
+                }
+            }
+        }
+        assert!(hits > 2500 && misses > 500, "{hits} hits, {misses} misses");
     }
 }
