@@ -95,6 +95,20 @@ def test_image_lookup_planar_projection_and_uvs():
         crackle.sim.images.load_image("no/such/image.png")
 
 
+def test_builtin_images_are_drawn_once_and_shared_read_only():
+    """A preview re-run (a slider) reuses the built-in image its first run drew and blurred;
+    nobody can write into the shared array."""
+    plane = meshes.plane(triangles=200)
+    cfg = {"params": {}, "stress": [{"kind": "image", "image": "builtin:letters?blur=3", "amount": 1.0}]}
+    drivers = [crackle.sim.driver.Driver(crackle.sim.driver.plan(params.simulation_params(cfg)), plane, cfg)
+               for _ in range(2)]
+    a, b = (d.image("builtin:letters?blur=3") for d in drivers)
+    assert a is b and not a.flags.writeable
+    assert np.array_equal(a, crackle.sim.images.load_image("builtin:letters?blur=3"))
+    with pytest.raises(ValueError):
+        a[0, 0] = 1.0
+
+
 def test_normal_cycle_tensor_of_a_fold_by_hand():
     """Two triangles folded along the x axis by a dihedral angle beta (convex). The region of each
     face is both faces; one interior edge of length 2 along x: H = beta * 2 * x x^T / (A1 + A2);

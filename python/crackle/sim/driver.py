@@ -25,6 +25,21 @@ from crackle.base.geometry import unit_vector
 from crackle.sim.stress import (concentric, curvature_stress, direction, image_stress, impact,
                                 separation_scale, shrinkage)
 
+#: built-in images (``builtin:letters?...``) by spec, drawn and blurred once per process and
+#: shared read-only by every run: a preview re-run for a slider does not redo them (a file's
+#: image is read again by each run: the file may have changed)
+_BUILTIN_IMAGES: dict[str, np.ndarray] = {}
+
+
+def _builtin_image(spec: str) -> np.ndarray:
+    img = _BUILTIN_IMAGES.get(spec)
+    if img is None:
+        img = load_image(spec)
+        img.setflags(write=False)
+        _BUILTIN_IMAGES[spec] = img
+    return img
+
+
 @dataclass
 class Plan:
     """The heuristics of a configuration, checked, and what applying them needs."""
@@ -90,7 +105,7 @@ class Driver:
 
     def image(self, spec: str) -> np.ndarray:
         if spec not in self._images:
-            self._images[spec] = load_image(spec)
+            self._images[spec] = _builtin_image(spec) if spec.startswith("builtin:") else load_image(spec)
         return self._images[spec]
 
     def darkness(self, spec: str | None, face: np.ndarray, bary: np.ndarray, projection: str = "auto") -> np.ndarray:
