@@ -83,5 +83,23 @@ fn main() {
             cpu,
             s.crack_events as f64 / cpu,
         );
+        // Relaxation on the cracked mesh (crack faces and vertices appended at the arrays'
+        // ends) against a fresh one of the same input: locality lost to cracking.
+        let relax_ns = |s: &mut Simulation| {
+            s.params.cracks_per_iteration = 0;
+            s.done = false;
+            s.params.iterations = s.iteration + 10;
+            let (r0, n0) = (s.timings.relax, s.timings.relax_tri_steps);
+            while s.step().unwrap() {}
+            1e9 * (s.timings.relax - r0) / (s.timings.relax_tri_steps - n0) as f64
+        };
+        let mut fresh = Simulation::new(&v, &f, s.params.clone(), 1, None, 1).unwrap();
+        let (cracked_ns, fresh_ns) = (relax_ns(&mut s), relax_ns(&mut fresh));
+        println!(
+            "{:>8} tris: relaxation {cracked_ns:.1} ns per triangle-step on the cracked mesh, \
+             {fresh_ns:.1} on the uncracked one ({:.2}x)",
+            f.len(),
+            cracked_ns / fresh_ns
+        );
     }
 }

@@ -3,6 +3,50 @@
 use super::{next, CrackTag, JointMark, Mesh, MeshError, NONE};
 use crate::math::{norm2, sub, tri_area};
 use std::collections::HashMap;
+use std::hash::{BuildHasherDefault, Hasher};
+
+/// A hasher for the integer keys of mesh construction (vertex ids, coordinate bits): each word
+/// is mixed in by a multiply and the state finished by a 64-bit avalanche (MurmurHash3's
+/// fmix64). The default SipHash guards against chosen keys, which a mesh's ids are not, at
+/// several times the cost; the maps' contents do not depend on the hasher.
+#[derive(Default)]
+struct IdHasher(u64);
+
+impl Hasher for IdHasher {
+    fn write(&mut self, bytes: &[u8]) {
+        for chunk in bytes.chunks(8) {
+            let mut w = [0u8; 8];
+            w[..chunk.len()].copy_from_slice(chunk);
+            self.write_u64(u64::from_le_bytes(w));
+        }
+    }
+    fn write_u32(&mut self, x: u32) {
+        self.write_u64(u64::from(x));
+    }
+    fn write_i64(&mut self, x: i64) {
+        self.write_u64(x as u64);
+    }
+    fn write_usize(&mut self, x: usize) {
+        self.write_u64(x as u64);
+    }
+    fn write_u64(&mut self, x: u64) {
+        self.0 = (self.0.rotate_left(23) ^ x).wrapping_mul(0x9e37_79b9_7f4a_7c15);
+    }
+    fn finish(&self) -> u64 {
+        let mut h = self.0;
+        h ^= h >> 33;
+        h = h.wrapping_mul(0xff51_afd7_ed55_8ccd);
+        h ^= h >> 33;
+        h = h.wrapping_mul(0xc4ce_b9fe_1a85_ec53);
+        h ^ (h >> 33)
+    }
+}
+
+type IdMap<K, V> = HashMap<K, V, BuildHasherDefault<IdHasher>>;
+
+fn id_map<K, V>(capacity: usize) -> IdMap<K, V> {
+    HashMap::with_capacity_and_hasher(capacity, BuildHasherDefault::default())
+}
 
 /// What `from_triangles` changed in the input.
 #[derive(Clone, Debug, Default)]
@@ -36,7 +80,7 @@ impl Mesh {
     ) -> Result<(Mesh, LoadReport), MeshError> {
         check_soup(positions, faces)?;
         const STEPS: f64 = 1e9; // images closer than 1e-9 periods are one point
-        let mut first: HashMap<(i64, i64, u64), usize> = HashMap::with_capacity(positions.len());
+        let mut first: IdMap<(i64, i64, u64), usize> = id_map(positions.len());
         let mut wrapped = Vec::with_capacity(positions.len());
         for (i, p) in positions.iter().enumerate() {
             let k = [0, 1].map(|a| (p[a] / period[a] + 0.5).floor());
@@ -176,7 +220,7 @@ fn check_soup(positions: &[[f64; 3]], faces: &[[i64; 3]]) -> Result<(), MeshErro
 fn merge_duplicates(positions: &[[f64; 3]], report: &mut LoadReport) -> Vec<usize> {
     let nv = positions.len();
     let key = |p: &[f64; 3]| p.map(|x| if x == 0.0 { 0u64 } else { x.to_bits() });
-    let mut first: HashMap<[u64; 3], usize> = HashMap::with_capacity(nv);
+    let mut first: IdMap<[u64; 3], usize> = id_map(nv);
     let mut canon = vec![0usize; nv];
     for (i, p) in positions.iter().enumerate() {
         let c = *first.entry(key(p)).or_insert(i);
@@ -259,30 +303,101 @@ fn corner_table(
 fn link_opposite_corners(vert: &[u32], input_id: &[usize]) -> Result<Vec<u32>, MeshError> {
     let nh = vert.len();
     let mut twin = vec![NONE; nh];
-    let mut directed: HashMap<(u32, u32), u32> = HashMap::with_capacity(nh);
-    let mut undirected: HashMap<(u32, u32), u32> = HashMap::with_capacity(nh);
+    // One map of directed edges: until the first error, an edge a–b has been seen at most once
+    // each way (a second a → b is the error), so the faces on it so far are this one plus
+    // one per direction already in the map.
+    let key = |a: u32, b: u32| u64::from(a) << 32 | u64::from(b);
+    let mut directed: IdMap<u64, u32> = id_map(nh);
     for h in 0..nh as u32 {
         let a = vert[h as usize];
         let b = vert[next(h) as usize];
-        let ia = input_id[a as usize];
-        let ib = input_id[b as usize];
-        let cnt = undirected.entry((a.min(b), a.max(b))).or_insert(0);
-        *cnt += 1;
-        if *cnt > 2 {
+        let (ia, ib) = (input_id[a as usize], input_id[b as usize]);
+        let same = directed.contains_key(&key(a, b));
+        if same && directed.contains_key(&key(b, a)) {
             return Err(MeshError::NonManifoldEdge {
                 a: ia,
                 b: ib,
-                faces: *cnt as usize,
+                faces: 3,
             });
         }
-        if directed.insert((a, b), h).is_some() {
+        if same {
             return Err(MeshError::InconsistentOrientation { a: ia, b: ib });
         }
+        directed.insert(key(a, b), h);
     }
-    for (&(a, b), &h) in directed.iter() {
-        if let Some(&g) = directed.get(&(b, a)) {
+    for h in 0..nh as u32 {
+        let (a, b) = (vert[h as usize], vert[next(h) as usize]);
+        if let Some(&g) = directed.get(&key(b, a)) {
             twin[h as usize] = g;
         }
     }
     Ok(twin)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::{link_opposite_corners, next, MeshError, NONE};
+    use rand::{Rng, SeedableRng};
+    use std::collections::HashMap;
+
+    /// The twin linking as it was with two SipHash maps (directed and undirected edges).
+    fn reference(vert: &[u32], input_id: &[usize]) -> Result<Vec<u32>, MeshError> {
+        let nh = vert.len();
+        let mut twin = vec![NONE; nh];
+        let mut directed: HashMap<(u32, u32), u32> = HashMap::new();
+        let mut undirected: HashMap<(u32, u32), u32> = HashMap::new();
+        for h in 0..nh as u32 {
+            let (a, b) = (vert[h as usize], vert[next(h) as usize]);
+            let (ia, ib) = (input_id[a as usize], input_id[b as usize]);
+            let cnt = undirected.entry((a.min(b), a.max(b))).or_insert(0);
+            *cnt += 1;
+            if *cnt > 2 {
+                return Err(MeshError::NonManifoldEdge {
+                    a: ia,
+                    b: ib,
+                    faces: *cnt as usize,
+                });
+            }
+            if directed.insert((a, b), h).is_some() {
+                return Err(MeshError::InconsistentOrientation { a: ia, b: ib });
+            }
+        }
+        for (&(a, b), &h) in directed.iter() {
+            if let Some(&g) = directed.get(&(b, a)) {
+                twin[h as usize] = g;
+            }
+        }
+        Ok(twin)
+    }
+
+    /// Random corner tables over few vertices (shared edges, flipped faces, edges of three
+    /// faces and more): the one-map linking gives the reference's twins or its first error.
+    #[test]
+    fn twins_and_errors_as_the_two_map_reference() {
+        let mut rng = rand_pcg::Pcg64::seed_from_u64(11);
+        let (mut ok, mut err) = (0, 0);
+        for _ in 0..3000 {
+            let nv = rng.gen_range(3..9u32);
+            let nf = rng.gen_range(1..8);
+            let mut vert = Vec::new();
+            for _ in 0..nf {
+                let a = rng.gen_range(0..nv);
+                let b = (a + rng.gen_range(1..nv)) % nv;
+                let mut c = rng.gen_range(0..nv);
+                while c == a || c == b {
+                    c = rng.gen_range(0..nv);
+                }
+                vert.extend_from_slice(&[a, b, c]);
+            }
+            let input_id: Vec<usize> = (0..nv as usize).map(|i| 10 + i).collect();
+            let got = link_opposite_corners(&vert, &input_id);
+            assert_eq!(got, reference(&vert, &input_id), "{vert:?}");
+            if got.is_ok() {
+                ok += 1;
+            } else {
+                err += 1;
+            }
+        }
+        assert!(ok > 300 && err > 300, "{ok} linked, {err} refused");
+    }
 }
