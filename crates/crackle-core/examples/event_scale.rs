@@ -52,6 +52,7 @@ fn main() {
         let t0 = Instant::now();
         let mut s = Simulation::new(&v, &f, p, 1, None, 1).unwrap();
         let setup = t0.elapsed().as_secs_f64();
+        let setup_cpu = cpu_seconds() - c0;
         let t0 = Instant::now();
         while s.step().unwrap() {}
         let wall = t0.elapsed().as_secs_f64();
@@ -68,7 +69,7 @@ fn main() {
         println!(
             "{:>8} tris, η {:>4}: {} events in {} iterations; crack {:.1} µs/event; per iteration: \
              relax {:.0} ns/face, separation {:.0} ns/face, CSR build {:.1} ns/face; setup {:.3} s, \
-             run {:.3} s, events/s {:.0}; CPU {:.2} s, events per CPU s {:.0}",
+             run {:.3} s, events/s {:.0}; CPU {:.2} s (setup {:.2}), events per CPU s {:.0}",
             f.len(),
             s.params.cracks_per_iteration,
             s.crack_events,
@@ -81,6 +82,7 @@ fn main() {
             wall,
             s.crack_events as f64 / (setup + wall),
             cpu,
+            setup_cpu,
             s.crack_events as f64 / cpu,
         );
         // Relaxation on the cracked mesh (crack faces and vertices appended at the arrays'

@@ -10,7 +10,7 @@ use std::hash::{BuildHasherDefault, Hasher};
 /// fmix64). The default SipHash guards against chosen keys, which a mesh's ids are not, at
 /// several times the cost; the maps' contents do not depend on the hasher.
 #[derive(Default)]
-struct IdHasher(u64);
+pub struct IdHasher(u64);
 
 impl Hasher for IdHasher {
     fn write(&mut self, bytes: &[u8]) {
@@ -42,9 +42,12 @@ impl Hasher for IdHasher {
     }
 }
 
-type IdMap<K, V> = HashMap<K, V, BuildHasherDefault<IdHasher>>;
+/// A hash map, and set, of integer keys by `IdHasher`.
+pub type IdMap<K, V> = HashMap<K, V, BuildHasherDefault<IdHasher>>;
+pub type IdHashSet<K> = std::collections::HashSet<K, BuildHasherDefault<IdHasher>>;
 
-fn id_map<K, V>(capacity: usize) -> IdMap<K, V> {
+/// An empty `IdMap` with room for `capacity` entries.
+pub fn id_map<K, V>(capacity: usize) -> IdMap<K, V> {
     HashMap::with_capacity_and_hasher(capacity, BuildHasherDefault::default())
 }
 

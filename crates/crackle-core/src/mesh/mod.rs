@@ -26,7 +26,7 @@ pub mod trace;
 mod validate;
 
 pub use crate::error::MeshError;
-pub use build::LoadReport;
+pub use build::{id_map, IdHashSet, IdHasher, IdMap, LoadReport};
 pub use geometry::{mean_edge_length, outline_constraint, vertex_normal, Degenerate};
 pub use surgery::altitude_and_normal;
 

@@ -21,9 +21,10 @@ use super::{Attrs, Simulation};
 use crate::math::{
     add3, cross, dot, lerp, max_eigenpair, max_eigenvalue, norm, normalize, outer, scale, sub,
 };
-use crate::mesh::{altitude_and_normal, next, prev, vertex_normal, CrackTag, Mesh, NONE};
+use crate::mesh::{
+    altitude_and_normal, id_map, next, prev, vertex_normal, CrackTag, IdHashSet, IdMap, Mesh, NONE,
+};
 use crate::params::Params;
-use std::collections::{HashMap, HashSet};
 use std::time::Instant;
 
 /// Angles and factors of a crack event.
@@ -316,24 +317,29 @@ pub fn crack_node_towards(
     Event::Cracked { tips, junctions }
 }
 
-/// The nodes cracked so far in one batch, hashed into cells at least the relief radius wide,
-/// so that `near` reads the 27 cells around a node instead of every node of the batch (η
-/// grows with the mesh: a scan would make each event cost O(η)). Distances are the nearest
-/// image's on a periodic domain (`Mesh::delta_between`), the same test as a scan makes.
+/// The nodes cracked so far in one batch, for the relief test (`near`). A small batch is
+/// scanned; past `RELIEF_SCAN` nodes they are hashed into cells (x, y) at least the relief
+/// radius wide and `near` reads the 9 cells around a node instead of every node of the batch
+/// (η grows with the mesh: a scan would make each event cost O(η)). Distances are the nearest
+/// image's on a periodic domain (`Mesh::delta_between`), the same test either way.
 struct Relief {
     r2: f64,
-    /// Cell size per axis, and on a periodic axis the number of cells per period (0: not
+    points: Vec<[f64; 3]>,
+    /// Cell size in x and y, and on a periodic axis the number of cells per period (0: not
     /// periodic; 1: the period is under three cells, every node in one cell along it).
-    size: [f64; 3],
+    size: [f64; 2],
     wrap: [i64; 2],
     period: [f64; 2],
-    cells: HashMap<[i64; 3], Vec<[f64; 3]>>,
+    cells: IdMap<[i64; 2], Vec<u32>>,
 }
+
+/// Batches up to this many cracked nodes are scanned (cheaper than 9 cell look-ups).
+const RELIEF_SCAN: usize = 64;
 
 impl Relief {
     fn new(mesh: &Mesh, r: f64) -> Relief {
         let period = mesh.period();
-        let (mut size, mut wrap) = ([r.max(f64::MIN_POSITIVE); 3], [0i64; 2]);
+        let (mut size, mut wrap) = ([r.max(f64::MIN_POSITIVE); 2], [0i64; 2]);
         for i in 0..2 {
             if period[i] > 0.0 {
                 let n = (period[i] / size[i]).floor() as i64;
@@ -343,17 +349,18 @@ impl Relief {
         }
         Relief {
             r2: r * r,
+            points: Vec::new(),
             size,
             wrap,
             period,
-            cells: HashMap::new(),
+            cells: id_map(0),
         }
     }
 
-    fn cell(&self, p: &[f64; 3]) -> [i64; 3] {
-        let mut c = [0i64; 3];
-        for i in 0..3 {
-            c[i] = if i < 2 && self.wrap[i] > 0 {
+    fn cell(&self, p: &[f64; 3]) -> [i64; 2] {
+        let mut c = [0i64; 2];
+        for i in 0..2 {
+            c[i] = if self.wrap[i] > 0 {
                 let x = p[i].rem_euclid(self.period[i]);
                 ((x / self.size[i]).floor() as i64).clamp(0, self.wrap[i] - 1)
             } else {
@@ -364,48 +371,54 @@ impl Relief {
     }
 
     fn insert(&mut self, p: [f64; 3]) {
-        let c = self.cell(&p);
-        self.cells.entry(c).or_default().push(p);
+        self.points.push(p);
+        if self.points.len() == RELIEF_SCAN + 1 {
+            for k in 0..self.points.len() {
+                let c = self.cell(&self.points[k]);
+                self.cells.entry(c).or_default().push(k as u32);
+            }
+        } else if self.points.len() > RELIEF_SCAN + 1 {
+            let c = self.cell(&p);
+            let k = self.points.len() as u32 - 1;
+            self.cells.entry(c).or_default().push(k);
+        }
+    }
+
+    fn within(&self, mesh: &Mesh, p: &[f64; 3], q: &[f64; 3]) -> bool {
+        let e = mesh.delta_between(p, q);
+        e[0] * e[0] + e[1] * e[1] + e[2] * e[2] < self.r2
     }
 
     /// True if a node of the batch lies within the relief radius of p.
     fn near(&self, mesh: &Mesh, p: &[f64; 3]) -> bool {
-        if self.cells.is_empty() {
-            return false;
+        if self.points.len() <= RELIEF_SCAN {
+            return self.points.iter().any(|q| self.within(mesh, p, q));
         }
         let c = self.cell(p);
         let steps = |i: usize| -> &'static [i64] {
-            if i < 2 && self.wrap[i] == 1 {
+            if self.wrap[i] == 1 {
                 &[0]
             } else {
                 &[-1, 0, 1]
             }
         };
         let axis = |i: usize, d: i64| {
-            if i < 2 && self.wrap[i] > 0 {
+            if self.wrap[i] > 0 {
                 (c[i] + d).rem_euclid(self.wrap[i])
             } else {
                 c[i] + d
             }
         };
-        for &dx in steps(0) {
-            for &dy in steps(1) {
-                for dz in [-1, 0, 1] {
-                    let key = [axis(0, dx), axis(1, dy), c[2] + dz];
-                    let Some(list) = self.cells.get(&key) else {
-                        continue;
-                    };
-                    let hit = list.iter().any(|q| {
-                        let e = mesh.delta_between(p, q);
-                        e[0] * e[0] + e[1] * e[1] + e[2] * e[2] < self.r2
-                    });
-                    if hit {
-                        return true;
-                    }
-                }
-            }
-        }
-        false
+        steps(0).iter().any(|&dx| {
+            steps(1).iter().any(|&dy| {
+                self.cells
+                    .get(&[axis(0, dx), axis(1, dy)])
+                    .is_some_and(|ks| {
+                        ks.iter()
+                            .any(|&k| self.within(mesh, p, &self.points[k as usize]))
+                    })
+            })
+        })
     }
 }
 
@@ -434,7 +447,7 @@ impl Simulation {
         };
         // Nodes cracked in this batch, and the tips the batch made.
         let mut cracked = Relief::new(&self.mesh, self.params.relief_radius * super::SIM_MEAN_EDGE);
-        let mut own: HashSet<u32> = HashSet::new();
+        let mut own: IdHashSet<u32> = IdHashSet::default();
         let mut waited = 0;
         let (mut events, mut attempts) = (0, 0);
         while events < eta && attempts < cap && waited <= 4 * cap {
@@ -499,12 +512,13 @@ impl Simulation {
 
 #[cfg(test)]
 mod tests {
-    use super::Relief;
+    use super::{Relief, RELIEF_SCAN};
     use crate::mesh::Mesh;
     use crate::testing;
     use rand::{Rng, SeedableRng};
 
-    /// `Relief::near` answers as a scan over every node of the batch does, on a plane and on
+    /// `Relief::near` answers as a scan over every node of the batch does (below and above
+    /// the scan size), on a plane and on
     /// periodic domains (several cells per period, and fewer than three), for radii from a
     /// fraction of an edge to more than the domain.
     #[test]
@@ -558,6 +572,11 @@ mod tests {
                         rng.gen_range(-r..r),
                     ];
                     let mut relief = Relief::new(mesh, r);
+                    // Far off the plane (never within r): the batch is past the scan size,
+                    // so the cells answer.
+                    for k in 0..=RELIEF_SCAN {
+                        relief.insert([0.1 * k as f64 - 3.0, 0.05 * k as f64, 1e6]);
+                    }
                     relief.insert(q);
                     let e = mesh.delta_between(&p, &q);
                     let scan = e[0] * e[0] + e[1] * e[1] + e[2] * e[2] < r * r;
