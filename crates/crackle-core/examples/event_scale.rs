@@ -10,6 +10,25 @@ use crackle_core::physics::relax::Csr;
 use crackle_core::{testing, Params, Simulation};
 use std::time::Instant;
 
+#[repr(C)]
+struct Timespec {
+    sec: i64,
+    nsec: i64,
+}
+extern "C" {
+    fn clock_gettime(clock: i32, tp: *mut Timespec) -> i32;
+}
+
+/// CPU seconds of the calling thread (Linux's CLOCK_THREAD_CPUTIME_ID). The main thread runs
+/// the crack phase and the index and queue upkeep; relaxation and the separation gathers run
+/// on the pool's thread.
+fn thread_cpu_seconds() -> f64 {
+    let mut t = Timespec { sec: 0, nsec: 0 };
+    // SAFETY: clock_gettime writes one timespec into the valid pointer it is given.
+    unsafe { clock_gettime(3, &mut t) };
+    t.sec as f64 + 1e-9 * t.nsec as f64
+}
+
 /// CPU seconds of this process so far, all threads (Linux; 0 elsewhere): on a shared machine
 /// wall clocks mostly measure the neighbours.
 fn cpu_seconds() -> f64 {
@@ -54,7 +73,9 @@ fn main() {
         let setup = t0.elapsed().as_secs_f64();
         let setup_cpu = cpu_seconds() - c0;
         let t0 = Instant::now();
+        let m0 = thread_cpu_seconds();
         while s.step().unwrap() {}
+        let main_cpu = thread_cpu_seconds() - m0;
         let wall = t0.elapsed().as_secs_f64();
         let cpu = cpu_seconds() - c0;
         let t = &s.timings;
@@ -69,7 +90,8 @@ fn main() {
         println!(
             "{:>8} tris, η {:>4}: {} events in {} iterations; crack {:.1} µs/event; per iteration: \
              relax {:.0} ns/face, separation {:.0} ns/face, CSR build {:.1} ns/face; setup {:.3} s, \
-             run {:.3} s, events/s {:.0}; CPU {:.2} s (setup {:.2}), events per CPU s {:.0}",
+             run {:.3} s, events/s {:.0}; CPU {:.2} s (setup {:.2}), events per CPU s {:.0}; \
+             main thread (events, index, queue) {:.1} µs CPU per event",
             f.len(),
             s.params.cracks_per_iteration,
             s.crack_events,
@@ -84,6 +106,7 @@ fn main() {
             cpu,
             setup_cpu,
             s.crack_events as f64 / cpu,
+            1e6 * main_cpu / s.crack_events.max(1) as f64,
         );
         // Relaxation on the cracked mesh (crack faces and vertices appended at the arrays'
         // ends) against a fresh one of the same input: locality lost to cracking.
