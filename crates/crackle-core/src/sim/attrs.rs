@@ -63,10 +63,10 @@ pub(crate) struct Caches {
     /// fresh mesh, a renumbering, a change of `slide_outline`.
     pub csr_rebuild: bool,
     /// Faces whose corners changed since the index was last brought up to date (split,
-    /// flipped), and vertices whose fans changed (split by fans, copied, inserted): the
-    /// vertices of the one and the other are the only ones whose corner lists or outline
-    /// constraints can differ (`changed_vertices`).
+    /// flipped): their vertices, with `csr_verts`, are the only ones whose corner lists or
+    /// outline constraints can differ (`changed_vertices`).
     pub csr_faces: Vec<u32>,
+    /// Vertices whose fans changed since then (split by fans, copied, inserted).
     pub csr_verts: Vec<u32>,
 }
 
