@@ -118,3 +118,296 @@ def test_material_round_trip(tile_folder, tmp_path):
     (tmp_path / "crack_normal.png").unlink()
     with pytest.raises(CrackleError, match="missing"):
         material.read(tmp_path)
+
+
+# ----------------------------------------------------------------------------- image stress, tiled
+
+
+def test_image_lookup_wraps_on_a_tile():
+    from crackle.sim.images import sample_image
+
+    img = np.zeros((4, 8))
+    img[:, 0] = 1.0  # the first column bright
+    same = sample_image(img, np.array([[0.03, 0.4], [1.03, 0.4], [-0.97, 1.4]]), wrap=True)
+    assert same == pytest.approx([same[0]] * 3) and same[0] > 0.5
+    # the seam u = 0 = 1 is the edge between the last column and the first: half of each
+    assert sample_image(img, np.array([[0.0, 0.5], [1.0, 0.5]]), wrap=True) == pytest.approx([0.5, 0.5])
+    # on the plane (clamped) u = 1 is the last column's centre, and beyond it stays there
+    assert sample_image(img, np.array([[1.0, 0.5], [1.03, 0.5]])) == pytest.approx([0.0, 0.0])
+
+
+def _tile_driver(cfg, spec):
+    import crackle
+    from crackle.sim import driver as _driver
+    from crackle.sim import scale as _scale
+
+    sim = crackle.Simulation(spec, cfg, seed=0)
+    rc = _scale.scaled_config(sim.config, sim.sizing)
+    return sim.sim_mesh, _driver.Driver(_driver.plan(rc), sim.sim_mesh, rc)
+
+
+def test_image_stress_is_periodic_on_a_tile(tmp_path):
+    """The image's grey at a face corner is the same at every image of that corner's vertex
+    (the corners a period apart across a seam): the stress the image defines has no seam."""
+    import crackle
+    from PIL import Image
+
+    noise = np.random.default_rng(3).uniform(0, 255, (48, 64)).astype(np.uint8)  # grey up to the edges
+    Image.fromarray(noise).save(tmp_path / "noise.png")
+    cfg = crackle.presets.load("image-stress")
+    cfg["stress"][0]["image"] = str(tmp_path / "noise.png")
+    cfg["stages"] = []
+    mesh, drv = _tile_driver(cfg, SMALL)
+    V, F = mesh.vertices, mesh.faces
+    px, py = mesh.period
+    corner = np.repeat(np.arange(len(F)), 3)
+    which = np.tile(np.arange(3), len(F))
+    dark = drv.darkness(str(tmp_path / "noise.png"), corner, np.eye(3)[which])
+    p = V[F.reshape(-1), :2]
+    wrapped = np.round(((p + [0.5 * px, 0.5 * py]) % [px, py]) * 1e6).astype(np.int64)
+    key = wrapped[:, 0] * 10**8 + wrapped[:, 1]
+    order = np.argsort(key, kind="stable")
+    k, d = key[order], dark[order]
+    split = np.flatnonzero(np.diff(k)) + 1
+    spread = np.maximum.reduceat(d, np.r_[0, split]) - np.minimum.reduceat(d, np.r_[0, split])
+    across = np.diff(np.r_[0, split, len(k)]) > 1
+    images = p[order]
+    seam = np.add.reduceat((np.abs(images[:, 0]) > 0.5 * px) | (np.abs(images[:, 1]) > 0.5 * py),
+                           np.r_[0, split]) > 0
+    assert (seam & across).sum() > 20, "no vertex has images across a seam"
+    assert spread.max() < 1e-9, f"a point reads {spread.max():.3f} apart in grey at its images across a seam"
+    assert dark.std() > 0.1  # the image is there
+
+
+def test_a_tileable_image_gives_a_seamless_pattern(tmp_path):
+    """A dark disc around the image's corners (a tileable image): its fine cracks gather in the
+    four corners of the tile (one disc across the seams), and the maps wrap."""
+    import crackle
+    from PIL import Image
+
+    from crackle.outputs import textures
+
+    n = 128
+    yy, xx = np.mgrid[0:n, 0:n] + 0.5
+    r = np.hypot((xx + n / 2) % n - n / 2, (yy + n / 2) % n - n / 2)  # from the nearest image corner
+    Image.fromarray(np.where(r < 0.3 * n, 0, 255).astype(np.uint8)).save(tmp_path / "disc.png")
+    cfg = crackle.presets.load("image-stress")
+    cfg["stress"][0]["image"] = str(tmp_path / "disc.png")
+    cfg["stages"] = []
+    cfg["spacing"] = 0.25
+    sim = crackle.Simulation("builtin:tile?triangles=4000", cfg, seed=1)
+    sim.run(progress=False)
+    sim.finish()
+    sim.validate()
+    out = tmp_path / "run"
+    sim.result().save(out)
+    d = json.loads((out / "cracks.json").read_text())
+    seg = network_segments_wrapped(d)
+    mid = 0.5 * (seg[:, 0] + seg[:, 1])
+    length = np.linalg.norm(seg[:, 1] - seg[:, 0], axis=1)
+    rc = np.hypot(1.0 - np.abs(mid[:, 0]), 1.0 - np.abs(mid[:, 1]))  # from the nearest tile corner
+    inside = rc < 0.6
+    disc_area = np.pi * 0.6**2
+    dens_in = length[inside].sum() / disc_area
+    dens_out = length[~inside].sum() / (4.0 - disc_area)
+    assert dens_in > 3 * dens_out, (dens_in, dens_out)
+    quarter = [length[inside & (np.sign(mid[:, 0]) == sx) & (np.sign(mid[:, 1]) == sy)].sum()
+               for sx in (-1, 1) for sy in (-1, 1)]
+    assert min(quarter) > 0.5 * max(quarter), quarter  # the disc whole across the seams, not one corner
+    textures.bake(out, size=256, out_dir=tmp_path / "maps")
+    for name in ("mask", "height", "normal", "distance", "cells"):
+        a = textures.read_png(tmp_path / "maps" / f"crack_{name}.png")
+        # the seams run through the disc's dense cracks: against the lines beside them (the
+        # whole map's mean is mostly the open ground's)
+        a = a[..., None] if a.ndim == 2 else a
+        seam = 0.5 * (np.abs(a[:, -1] - a[:, 0]).mean() + np.abs(a[-1] - a[0]).mean())
+        near = np.mean([np.abs(a[:, k + 1] - a[:, k]).mean() + np.abs(a[k + 1] - a[k]).mean()
+                        for k in (0, 1, 2, -4, -3, -2)]) / 2
+        assert seam <= 1.5 * near, (name, seam, near)
+
+
+def network_segments_wrapped(d):
+    """A periodic network's edges (true length) with their midpoints brought into the cell."""
+    from crackle.base.geometry import network_segments
+
+    seg = network_segments(d)[:, :, :2]
+    px, py = d["period"]
+    mid = 0.5 * (seg[:, 0] + seg[:, 1])
+    shift = np.floor((mid + [0.5 * px, 0.5 * py]) / [px, py]) * [px, py]
+    return seg - shift[:, None, :]
+
+
+# ----------------------------------------------------------------------------- frames, curl, joint sets
+
+
+def _longest_face_edge(mesh) -> float:
+    v = np.asarray(mesh["vertices"], dtype=np.float64)
+    f = np.asarray(mesh["faces"], dtype=np.int64)
+    return float(np.linalg.norm(v[f[:, [1, 2, 0]]] - v[f], axis=2).max())
+
+
+@pytest.fixture(scope="module")
+def framed_tile():
+    """rock-crosscut (two joint sets, the first merged while the second runs) on a small tile,
+    with frames."""
+    import crackle
+
+    cfg = crackle.presets.load("rock-crosscut")
+    cfg["spacing"] = 0.4
+    sim = crackle.Simulation("builtin:tile?triangles=3000", cfg, seed=2)
+    sim.run(progress=False, frames=25)
+    sim.finish()
+    sim.validate()
+    return sim, sim.result()
+
+
+def test_frames_on_a_tile_keep_the_seams(framed_tile):
+    """Each frame knows the tile's period: its widened faces and its crack lines (a merged joint
+    set is drawn as lines) keep their true size across a seam instead of spanning the period."""
+    from crackle.base.geometry import network_segments
+    from crackle.outputs import animation, post
+
+    sim, res = framed_tile
+    params = sim.config["params"]
+    assert len(res.frames) >= 3
+    merged_lines = 0
+    for _, st in res.frames:
+        assert tuple(st["period"]) == (2.0, 2.0)
+        seg = network_segments(st)
+        if len(seg):
+            assert np.linalg.norm(seg[:, 1] - seg[:, 0], axis=1).max() < 0.5
+        assert _longest_face_edge(post.widen(st, params)) < 0.5
+        merged_lines += int((~animation._open(np.asarray(st["edges"]).reshape(-1, 4), st)).sum())
+    assert merged_lines > 0, "no frame shows a merged joint set"
+    assert len(np.unique(np.asarray(res["edges"]).reshape(-1, 4)[:, 2])) == 2  # both joint sets cracked
+
+
+def test_curl_wraps_on_a_tile(framed_tile):
+    """The curl's one-ring smoothing (eqs. 6.4-6.5) runs over the periodic mesh: a vertex's
+    images across a seam curl alike (they differed by up to half the largest curl)."""
+    from crackle.outputs import post
+
+    sim, _ = framed_tile
+    r = sim._sim.result()
+    params = dict(sim.config["params"])
+    d = post.curl_displacement(r, post.widen(r, params)["offset"], params)
+    o = np.asarray(r["origin"])
+    plain = np.flatnonzero(~post.crack_vertex_mask(r))  # one copy per node: same origin, same copy
+    oo = o[plain]
+    order = np.argsort(oo, kind="stable")
+    oo, dz = oo[order], d[plain[order], 2]
+    split = np.r_[0, np.flatnonzero(np.diff(oo)) + 1]
+    images = np.diff(np.r_[split, len(oo)]) > 1
+    spread = (np.maximum.reduceat(dz, split) - np.minimum.reduceat(dz, split))[images]
+    assert images.sum() > 20 and np.abs(d[:, 2]).max() > 0
+    assert spread.max() < 1e-9 * max(1.0, np.abs(d).max())
+    curled, _ = post.curl(r, None, params)
+    assert _longest_face_edge(curled) < 0.5
+
+
+# ----------------------------------------------------------------------------- the same material as the plane
+
+
+#: seeds of the comparison, and the tolerances on the difference of their means: about 2.5x the
+#: seed scatter of that difference, measured on 6 seeds of each at spacing 0.15 (single-run
+#: standard deviations, tile / plane interior: T 0.009 / 0.010, corners 0.035 / 0.050, spacing
+#: 1.7% / 2.9%, area CV 0.035 / 0.067; the means differed by T 0.006, corners 0.02, spacing 3.6%
+#: (the tile denser: the plane's spacing is calibrated on the whole plane, its outline fringe
+#: included), area CV 0.03)
+MATERIAL_SEEDS = (1, 2, 3)
+MATERIAL_TOL = {"T": 0.03, "corners": 0.12, "spacing_rel": 0.06, "area_cv": 0.15}
+
+
+def _wrapped_length_points(d, step=0.002):
+    """Points every ``step`` along a periodic network's edges, wrapped into the cell, and the
+    crack length each stands for."""
+    from crackle.base.geometry import network_segments
+
+    seg = network_segments(d)[:, :, :2]
+    length = np.linalg.norm(seg[:, 1] - seg[:, 0], axis=1)
+    k = np.maximum(np.ceil(length / step).astype(int), 1)
+    idx = np.repeat(np.arange(len(seg)), k)
+    t = (np.arange(k.sum()) - np.repeat(np.cumsum(k) - k, k) + 0.5) / np.repeat(k, k)
+    p = seg[idx, 0] + t[:, None] * (seg[idx, 1] - seg[idx, 0])
+    px, py = d["period"]
+    return (p + [0.5 * px, 0.5 * py]) % [px, py] - [0.5 * px, 0.5 * py], (length / k)[idx]
+
+
+def test_mud_on_a_tile_is_the_plane_interiors_material(tmp_path):
+    """Mud on the tile against mud on the plane's interior (cells and junctions more than one
+    spacing inside the outline: ``analyze --interior 1``), over a few seeds: T fraction, corners
+    per cell, spacing and cell-area CV agree within the seed scatter; and the tile has no crack
+    density excess anywhere: no block of a 4 x 4 grid far above the mean, no excess along the
+    seams (where a cut patch has its outline)."""
+    import crackle
+    from crackle.analysis import network
+
+    figs = {"tile": [], "plane": []}
+    blocks, seams = [], []
+    for seed in MATERIAL_SEEDS:
+        for dom in ("tile", "plane"):
+            cfg = crackle.presets.load("mud")
+            cfg["spacing"] = 0.15
+            sim = crackle.Simulation(f"builtin:{dom}?triangles=20000", cfg, seed=seed)
+            sim.run(progress=False)
+            sim.finish()
+            out = tmp_path / f"{dom}{seed}"
+            sim.result().save(out)
+            d = json.loads((out / "cracks.json").read_text())
+            s = network.analyze_network(d, interior=1.0 if dom == "plane" else None)
+            figs[dom].append([s["fractions"]["T"], s["cells"]["corners_mean"], s["spacing_mean"],
+                              s["cells"]["area_cv"]])
+            if dom == "tile":
+                p, w = _wrapped_length_points(d)
+                mean = w.sum() / 4.0
+                h, _, _ = np.histogram2d(p[:, 0], p[:, 1], bins=4, range=[[-1, 1], [-1, 1]], weights=w)
+                blocks.append(h.max() / 0.25 / mean)
+                sp = s["spacing_mean"]
+                near = (np.abs(p) > 1.0 - 0.5 * sp).any(axis=1)  # within half a spacing of a seam
+                seams.append(w[near].sum() / (4.0 - (2.0 - sp) ** 2) / mean)
+    t, pl = np.mean(figs["tile"], axis=0), np.mean(figs["plane"], axis=0)
+    report = {"tile": t.round(4).tolist(), "plane interior": pl.round(4).tolist()}
+    assert abs(t[0] - pl[0]) <= MATERIAL_TOL["T"], report
+    assert abs(t[1] - pl[1]) <= MATERIAL_TOL["corners"], report
+    assert abs(t[2] / pl[2] - 1.0) <= MATERIAL_TOL["spacing_rel"], report
+    assert abs(t[3] - pl[3]) <= MATERIAL_TOL["area_cv"], report
+    # no excess: blocks measured 1.21 +- 0.05 x the mean (6 seeds); the seams 1.05 +- 0.06, as
+    # interior lines (0.99, 1.04, 0.98); the plane's outline, the same way, 1.1-1.3
+    assert max(blocks) <= 1.45, blocks
+    assert np.mean(seams) <= 1.15, seams
+
+
+def test_interior_network_clips_to_the_inset_outline():
+    """``analyze --interior``'s region: a grid of cracks (x, y = ±0.25, ±0.75) in the square
+    [-1, 1]² clipped 0.3 inside its outline keeps the nodes inside, ends the crossing edges on
+    the inset square and has the inset's area; the junctions, cells and crack length near the
+    old outline drop out of the statistics."""
+    from crackle.analysis import network
+
+    xs = np.linspace(-1.0, 1.0, 41)
+    lines = (5, 15, 25, 35)  # x = -0.75, -0.25, 0.25, 0.75
+    nodes, edges, index = [], [], {}
+    for i, x in enumerate(xs):
+        for j, y in enumerate(xs):
+            index[i, j] = len(nodes)
+            nodes.append([x, y, 0.0])
+    for i in range(41):
+        for j in range(40):
+            if i in lines:
+                edges.append([index[i, j], index[i, j + 1], 0, 0])
+                edges.append([index[j, i], index[j + 1, i], 0, 0])
+    box = [[-1, -1, 0], [1, -1, 0], [1, 1, 0], [-1, 1, 0]]
+    d = {"nodes": nodes, "edges": edges, "outline": [box]}
+    inner = network.interior_network(d, 0.3)
+    assert inner["area"] == pytest.approx(1.4**2)
+    P = np.asarray(inner["nodes"])[np.unique(np.asarray(inner["edges"])[:, :2])]
+    assert np.abs(P[:, :2]).max() == pytest.approx(0.7)
+    whole = network.analyze_network(d)
+    assert whole["junctions"]["X"] == 16 and whole["cells"]["count"] == 9
+    s = network.analyze_network(d, interior=0.3 / whole["spacing_mean"])
+    assert s["interior"]["margin"] == pytest.approx(0.3)
+    assert s["junctions"]["X"] == 4 and s["junctions"]["border"] == 8  # the lines at ±0.25 end on the inset
+    assert s["cells"]["count"] == 1 and s["cells"]["area_mean"] == pytest.approx(0.25)
+    assert s["spacing_mean"] == pytest.approx(2 * 1.4**2 / (4 * 1.4))
+    with pytest.raises(CrackleError, match="leaves nothing"):
+        network.analyze_network(d, interior=100.0)

@@ -12,6 +12,7 @@ Errors print one line on stderr and exit with status 2.
 
 from __future__ import annotations
 
+import os
 import re
 import sys
 import time
@@ -93,6 +94,7 @@ def run_job(mesh: Optional[str], preset: Optional[str], params_file: Optional[Pa
         typer.echo(f"crackle: warning: {text}" if not kind else f"crackle: note: {note}", err=True)
     for w in sim.warnings:
         typer.echo(f"crackle: warning: {w}", err=True)
+    _prefetch("PIL.Image", "PIL.ImageDraw", "tomli_w", "glob")  # what writing the folder imports
     sim.run(frames=frames)
     if finish or config.get("finish"):
         # recorded in params.toml, so that --params re-runs it
@@ -122,6 +124,24 @@ def run_job(mesh: Optional[str], preset: Optional[str], params_file: Optional[Pa
         typer.echo(f"spacing {pattern['spacing']:.4g} requested, {pattern['achieved_spacing']:.4g} achieved "
                    f"({how}; {pattern['simulation_triangles']} simulation triangles)")
     return result, out_dir
+
+
+def _prefetch(*modules: str) -> None:
+    """Imports ``modules`` in a thread while the core simulates (it releases the GIL), so that
+    writing the outputs finds them loaded (Pillow and tomli_w: 15-25 ms of CPU off the run's
+    critical path). A module that fails to import is left to fail where it is used."""
+    from crackle.base.threads import Beside
+
+    def work() -> None:
+        import importlib
+
+        for name in modules:
+            try:
+                importlib.import_module(name)
+            except Exception:
+                pass
+
+    Beside(work, name="crackle-prefetch")  # not waited for: the imports' own locks order them
 
 
 def load_mesh(spec: str, remesh: Optional[str] = None):
@@ -267,7 +287,8 @@ def render(
 @clean_errors
 def textures(
     folder: Annotated[Path, typer.Argument(help="An output folder of crackle run.")],
-    size: Annotated[int, typer.Option("--size", help="Texture size in pixels (square).")] = 1024,
+    size: Annotated[int, typer.Option("--size", help="Texture size in pixels (square; on a non-square tile "
+                                                     "the longer side).")] = 1024,
     bits: Annotated[int, typer.Option("--bits", help="8 or 16 bits per channel.")] = 8,
     out: Annotated[Optional[Path], typer.Option("--out", "-o", help="Folder for the maps (default: FOLDER).")] = None,
     normal_convention: Annotated[str, typer.Option("--normal-convention",
@@ -290,7 +311,11 @@ def textures(
     paths = _textures.bake(folder, size=size, bits=bits, out_dir=out, normal_convention=normal_convention,
                            material=material)
     add_to_manifest(out if out is not None else folder, paths.values())
-    typer.echo(f"{size}x{size}, {bits}-bit: " + " ".join(str(p) for p in paths.values()))
+    import json
+
+    meta = json.loads(paths["textures.json"].read_text()) if "textures.json" in paths else {}
+    typer.echo(f"{meta.get('width', size)}x{meta.get('height_px', size)}, {bits}-bit: "
+               + " ".join(str(p) for p in paths.values()))
 
 
 @app.command()
@@ -403,6 +428,23 @@ def _on_sigterm(signum, frame):  # pragma: no cover - exercised through subproce
     raise KeyboardInterrupt
 
 
+#: commands after whose success the ``crackle`` process ends at once, without the interpreter's
+#: teardown of every module and object (~30 ms of CPU, more wall on a loaded machine, of a
+#: 0.5 s run): when they return, their files are closed and renamed into place and their threads
+#: joined, and the only exit hooks a run registers (Pillow's cache, logging with no handlers)
+#: have nothing to do
+_EXIT_AT_ONCE = frozenset({"run", "presets"})
+
+
+def _exit_at_once(code: int = 0) -> None:  # pragma: no cover - exercised through subprocesses
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except (OSError, ValueError):  # a closed pipe: nothing more can be said there
+            pass
+    os._exit(code)
+
+
 def main() -> None:
     import signal
 
@@ -431,6 +473,8 @@ def main() -> None:
         sys.exit(2)
     if isinstance(rv, int) and rv:
         sys.exit(rv)
+    if _runs_own_command(sys.argv) and sys.argv[1] in _EXIT_AT_ONCE:
+        _exit_at_once(0)
 
 
 if __name__ == "__main__":  # pragma: no cover
