@@ -699,6 +699,45 @@ impl Relaxer {
         self.slide = slide;
     }
 
+    /// Updates the normals of the nodes `changed` (new nodes up to `nv` start unconstrained)
+    /// and their index entries, as `set_slide` of the whole updated table would index them:
+    /// after crack events only the vertices whose fans changed are read again.
+    pub fn patch_slide(
+        &mut self,
+        nv: usize,
+        changed: &[u32],
+        normals_of: impl Fn(u32) -> [[f64; 3]; 2],
+    ) {
+        if self.slide.is_empty() {
+            self.normals.clear();
+            self.normals.push([[0.0; 3]; 2]);
+        }
+        self.slide.resize(nv, [[0.0; 3]; 2]);
+        self.slide_of.resize(nv, 0);
+        for &v in changed {
+            let m = normals_of(v);
+            let v = v as usize;
+            self.slide[v] = m;
+            self.slide_of[v] = if m == [[0.0; 3]; 2] {
+                0
+            } else if self.slide_of[v] != 0 {
+                self.normals[self.slide_of[v] as usize] = m;
+                self.slide_of[v]
+            } else {
+                self.normals.push(m);
+                (self.normals.len() - 1) as u32
+            };
+        }
+    }
+
+    /// Node v's normals as the packed passes read them (through the index; zero: none).
+    pub fn indexed_slide(&self, v: usize) -> [[f64; 3]; 2] {
+        match self.slide_of.get(v) {
+            Some(&k) => self.normals[k as usize],
+            None => [[0.0; 3]; 2],
+        }
+    }
+
     /// Per node, up to two unit normals its displacement must not have a component along
     /// (`gather_constrained`); empty: no node slides.
     pub fn slide(&self) -> &[[[f64; 3]; 2]] {
