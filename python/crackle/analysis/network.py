@@ -32,7 +32,9 @@ Definitions (the parameters used are echoed in the result's `params`):
   reported apart under `cells.border`. A corner is a place where a cell's outline turns by more
   than `corner_turn` (20 deg), measured at junctions, border junctions and outline vertices with
   the same `dir_len` rule; so a T-junction is a corner of two of its three cells only, and bends
-  inside a segment are not corners. Non-planar inputs get `cells` values of None.
+  inside a segment are not corners. `corners_mean` leaves out the cells smaller than
+  (`dir_len` / 2)^2 (`cells.small`: their whole ring is within `dir_len` of a corner, so their
+  turns are not measured). Non-planar inputs get `cells` values of None.
 * Orientation: length-weighted <cos 2 theta> of the simplified pieces against `axis` (or, when
   none is given, the principal axis of the pieces' orientation tensor); +1 all along the axis,
   -1 all across, 0 isotropic. Radial alignment is the same against the direction from `center`
@@ -618,9 +620,13 @@ def _cell_stats(net: _Net, paths, junction, on_outline, seg_of, t_of, L, tol, co
         areas, corners, border, polys = _cells(net, paths, loops, key_xy, L, tol, corner_turn)
         inner = ~border
         ai = areas[inner]
+        # a cell smaller than (L / 2)^2 is all within L of its corners: its turns are not measured
+        # (a tiny loop of a skeleton, a sliver between two close cracks); it counts, without corners
+        sized = inner & (areas >= (0.5 * L) ** 2)
         cells = {"count": int(inner.sum()), "area_mean": _mean(ai),
                  "area_cv": (float(np.std(ai) / np.mean(ai)) if len(ai) and np.mean(ai) > 0 else None),
-                 "corners_mean": _mean(corners[inner]), "total": int(len(areas)),
+                 "corners_mean": _mean(corners[sized]), "small": int((inner & ~sized).sum()),
+                 "total": int(len(areas)),
                  "border": {"count": int(border.sum()), "area_mean": _mean(areas[border]),
                             "corners_mean": _mean(corners[border])},
                  "computed": True}
