@@ -460,7 +460,7 @@ impl Simulation {
             let Some((val, v)) = self.queue.pop() else {
                 break;
             };
-            if val != self.at.cache.vplus[v as usize] {
+            if val != self.queue.exact(&mut self.at.cache.vplus, v) {
                 continue; // stale entry
             }
             if val <= settings.tau {
@@ -504,6 +504,7 @@ impl Simulation {
                 self.at.cache.dormant[v as usize] = vp;
                 let vp_now = max_eigenvalue(&self.effective_tensor(v));
                 self.at.cache.vplus[v as usize] = vp_now;
+                self.queue.set_exact(v);
             }
         }
         ev

@@ -3,6 +3,7 @@
 //! whole mesh between iterations and locally after each crack event; the refresh feeds the
 //! queue.
 
+use super::queue::{safe_bound, EXACT};
 use super::Simulation;
 use crate::math::{add3, eigenvalue_bound, max_eigenvalue, Sym3};
 use crate::physics::stress::{self, SeparationAcc};
@@ -34,7 +35,8 @@ impl Simulation {
 
     /// Recomputes v⁺ where the stress changed since the last full refresh (CSR gather over
     /// faces whose σ moved by more than `SIGMA_EPS`; the rest cannot have changed) and
-    /// rebuilds the queue.
+    /// rebuilds the queue. Above τ a node is left pending (a bound in its slot, the tensor in
+    /// `queue.pending`): the rebuild takes the eigenvalue only where it can reach the top.
     pub fn refresh_all(&mut self) {
         let t0 = Instant::now();
         self.ensure_csr();
@@ -45,6 +47,8 @@ impl Simulation {
         let c = &mut at.cache;
         let (split, changed, snap) = (&mut c.split, &mut c.changed, &mut c.sigma_snap);
         let vplus = &mut c.vplus;
+        let pending = &mut self.queue.pending;
+        pending.resize(vplus.len(), [EXACT; 6]);
         self.pool.install(|| {
             split
                 .par_iter_mut()
@@ -64,30 +68,39 @@ impl Simulation {
                         *sp = stress::split(s);
                     }
                 });
-            vplus.par_iter_mut().enumerate().for_each(|(v, out)| {
-                let corners = csr.of(v);
-                if !corners.iter().any(|&c| changed[(c / 3) as usize]) {
-                    return;
-                }
-                let mut acc = SeparationAcc::default();
-                for &c in corners {
-                    let f = (c / 3) as usize;
-                    acc.add_split_corner(&el[f], &split[f].0, &split[f].1, (c % 3) as usize);
-                }
-                let mut t = acc.finish();
-                let s = sep_scale[v];
-                for x in t.iter_mut() {
-                    *x *= s;
-                }
-                add3(&mut t, &rho[v], 1.0);
-                // Below τ the exact value is never used (only nodes above τ are queued).
-                let bound = eigenvalue_bound(&t);
-                *out = if bound <= tau {
-                    bound
-                } else {
-                    max_eigenvalue(&t)
-                };
-            });
+            vplus
+                .par_iter_mut()
+                .zip(pending.par_iter_mut())
+                .enumerate()
+                .for_each(|(v, (out, pend))| {
+                    let corners = csr.of(v);
+                    if !corners.iter().any(|&c| changed[(c / 3) as usize]) {
+                        return;
+                    }
+                    let mut acc = SeparationAcc::default();
+                    for &c in corners {
+                        let f = (c / 3) as usize;
+                        acc.add_split_corner(&el[f], &split[f].0, &split[f].1, (c % 3) as usize);
+                    }
+                    let mut t = acc.finish();
+                    let s = sep_scale[v];
+                    for x in t.iter_mut() {
+                        *x *= s;
+                    }
+                    add3(&mut t, &rho[v], 1.0);
+                    // Below τ the exact value is never used (only nodes above τ are queued);
+                    // above it, only the queue's top needs it: the node is left pending.
+                    let bound = eigenvalue_bound(&t);
+                    pend[0] = EXACT;
+                    *out = if bound <= tau {
+                        bound
+                    } else if let Some(b) = safe_bound(&t) {
+                        *pend = t;
+                        b
+                    } else {
+                        max_eigenvalue(&t)
+                    };
+                });
         });
         for (f, ch) in changed.iter().enumerate() {
             if *ch {
@@ -103,9 +116,9 @@ impl Simulation {
     /// while more were failing, `crack_phase` rebuilds it.
     pub(super) fn rebuild_queue(&mut self) {
         let keep = QUEUE_KEEP * self.attempt_cap() as usize;
-        let c = &self.at.cache;
+        let c = &mut self.at.cache;
         self.queue
-            .rebuild(&c.vplus, &c.dormant, self.params.toughness, keep);
+            .rebuild(&mut c.vplus, &c.dormant, self.params.toughness, keep);
     }
 
     /// Rebuilds elements of dirty faces and refreshes v⁺ of touched vertices.
@@ -127,6 +140,7 @@ impl Simulation {
             let t = self.effective_tensor(v);
             let vp = max_eigenvalue(&t);
             self.at.cache.vplus[v as usize] = vp;
+            self.queue.set_exact(v);
             self.at.cache.dormant[v as usize] = f64::NEG_INFINITY;
             if vp > tau {
                 self.queue.push(vp, v);
