@@ -50,13 +50,16 @@ impl Simulation {
         let pending = &mut self.queue.pending;
         pending.resize(vplus.len(), [EXACT; 6]);
         self.pool.install(|| {
+            // The snapshot of a changed face is taken here: the node pass reads only
+            // `changed` and `split`.
             split
                 .par_iter_mut()
                 .zip(changed.par_iter_mut())
+                .zip(snap.par_iter_mut())
                 .enumerate()
-                .for_each(|(f, (sp, ch))| {
+                .for_each(|(f, ((sp, ch), sn))| {
                     let s = &sigma[f];
-                    *ch = match &snap[f] {
+                    *ch = match sn {
                         None => true,
                         Some(o) => {
                             (s[0] - o[0]).abs() > SIGMA_EPS
@@ -66,6 +69,7 @@ impl Simulation {
                     };
                     if *ch {
                         *sp = stress::split(s);
+                        *sn = Some(*s);
                     }
                 });
             vplus
@@ -102,11 +106,6 @@ impl Simulation {
                     };
                 });
         });
-        for (f, ch) in changed.iter().enumerate() {
-            if *ch {
-                snap[f] = Some(sigma[f]);
-            }
-        }
         self.rebuild_queue();
         self.timings.separation += t0.elapsed().as_secs_f64();
     }
