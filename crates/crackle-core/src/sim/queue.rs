@@ -83,7 +83,8 @@ impl Queue {
         let mut top: BinaryHeap<Reverse<Key>> = BinaryHeap::with_capacity(keep + 1);
         let mut failing = 0usize;
         let mut rest = &mut cand[..];
-        let mut batch = keep + 1;
+        // Four times the top: the scan rarely needs a second selection over the rest.
+        let mut batch = 4 * (keep + 1);
         'scan: while !rest.is_empty() {
             let take = batch.min(rest.len());
             if take < rest.len() {
