@@ -5,7 +5,7 @@ use crate::math::{add3, m_outer, Sym2, Sym3};
 
 /// Force on corner j of a triangle from its stress σ (eq. 3.1). At rest Σ_j p_j β_jl is
 /// column l of E, so eq. 3.1 reduces to f_j = −A · E · σ · b_j (a world-space vector).
-#[inline]
+#[inline(always)]
 pub fn corner_force(e: &Element, s: &Sym2, j: usize) -> [f64; 3] {
     let b = e.b[j];
     let a = -(e.area);
@@ -65,7 +65,7 @@ impl SeparationAcc {
         self.add_split_corner(e, &p, &m, j);
     }
     /// Adds corner j of a triangle whose stress is already split into σ⁺, σ⁻.
-    #[inline]
+    #[inline(always)]
     pub fn add_split_corner(&mut self, e: &Element, plus: &Sym2, minus: &Sym2, j: usize) {
         let fp = corner_force(e, plus, j);
         for i in 0..3 {
@@ -80,6 +80,7 @@ impl SeparationAcc {
             add3(&mut self.sum, &m_outer(&fm), -0.5);
         }
     }
+    #[inline(always)]
     pub fn finish(mut self) -> Sym3 {
         add3(&mut self.sum, &m_outer(&self.fp), -0.5);
         add3(&mut self.sum, &m_outer(&self.fm), 0.5);
