@@ -108,13 +108,26 @@ fn read_mesh(
     Ok((pos, tri))
 }
 
-fn rows<const N: usize, T: Copy + numpy::Element>(py: Python<'_>, data: &[[T; N]]) -> PyObject {
-    let flat: Vec<T> = data.iter().flat_map(|r| r.iter().copied()).collect();
-    Array2::from_shape_vec((data.len(), N), flat)
+/// An (n, N) numpy array that takes over `data`'s buffer (no copy: numpy frees it through
+/// the Vec), so a result's arrays exist once, not once in Rust and once more in Python.
+fn rows<const N: usize, T: Copy + numpy::Element>(py: Python<'_>, data: Vec<[T; N]>) -> PyObject {
+    let n = data.len();
+    Array2::from_shape_vec((n, N), flatten(data))
         .unwrap()
         .into_pyarray_bound(py)
         .into_any()
         .unbind()
+}
+
+/// `Vec<[T; N]>` as the `Vec<T>` of its elements, in place.
+fn flatten<const N: usize, T>(data: Vec<[T; N]>) -> Vec<T> {
+    assert!(N > 0 && std::mem::size_of::<[T; N]>() == N * std::mem::size_of::<T>());
+    let mut data = std::mem::ManuallyDrop::new(data);
+    let (ptr, len, cap) = (data.as_mut_ptr(), data.len(), data.capacity());
+    // SAFETY: [T; N] is N contiguous T with T's alignment, so the allocation of `cap` arrays
+    // is the allocation of `cap * N` elements (same size, same alignment) and its first
+    // `len * N` are initialised; `data` is not dropped, so the buffer has one owner.
+    unsafe { Vec::from_raw_parts(ptr as *mut T, len * N, cap * N) }
 }
 
 /// Every parameter with its symbol, default, equation and doc (Table 8.1 + extras).
@@ -326,7 +339,7 @@ impl Simulation {
     /// Current face centroids and unit normals (input units): (centroids, normals).
     fn face_frames(&self, py: Python<'_>) -> (PyObject, PyObject) {
         let (c, n) = self.inner.face_frames();
-        (rows(py, &c), rows(py, &n))
+        (rows(py, c), rows(py, n))
     }
 
     /// Current vertex positions (input units) and their origins.
@@ -340,7 +353,7 @@ impl Simulation {
             .map(|p| p.map(|x| x * inv))
             .collect();
         (
-            rows(py, &p),
+            rows(py, p),
             self.inner
                 .mesh
                 .origin
@@ -422,40 +435,30 @@ impl Simulation {
     fn result(&self, py: Python<'_>) -> PyResult<PyObject> {
         let r = self.inner.result();
         let d = PyDict::new_bound(py);
-        d.set_item("vertices", rows(py, &r.vertices))?;
-        d.set_item("faces", rows(py, &r.faces))?;
-        d.set_item("origin", r.origin.clone().into_pyarray_bound(py))?;
-        d.set_item("face_stress", rows(py, &r.face_stress))?;
-        let sides = if r.crack_sides.is_empty() {
-            rows::<4, u32>(py, &[])
-        } else {
-            rows(py, &r.crack_sides)
-        };
-        d.set_item("crack_sides", sides)?;
-        d.set_item("nodes", rows(py, &r.nodes))?;
-        d.set_item("normals", rows(py, &r.normals))?;
-        d.set_item("side_sets", r.side_sets.clone().into_pyarray_bound(py))?;
-        d.set_item("edges", rows(py, &r.edges))?;
-        d.set_item("edge_sets", r.edge_sets.clone().into_pyarray_bound(py))?;
-        d.set_item("tips", r.tips.clone().into_pyarray_bound(py))?;
+        d.set_item("vertices", rows(py, r.vertices))?;
+        d.set_item("faces", rows(py, r.faces))?;
+        d.set_item("origin", r.origin.into_pyarray_bound(py))?;
+        d.set_item("face_stress", rows(py, r.face_stress))?;
+        d.set_item("crack_sides", rows(py, r.crack_sides))?;
+        d.set_item("nodes", rows(py, r.nodes))?;
+        d.set_item("normals", rows(py, r.normals))?;
+        d.set_item("side_sets", r.side_sets.into_pyarray_bound(py))?;
+        d.set_item("edges", rows(py, r.edges))?;
+        d.set_item("edge_sets", r.edge_sets.into_pyarray_bound(py))?;
+        d.set_item("tips", r.tips.into_pyarray_bound(py))?;
         let outline = PyList::empty_bound(py);
-        for lp in &r.outline {
-            outline.append(lp.clone().into_pyarray_bound(py))?;
+        for lp in r.outline {
+            outline.append(lp.into_pyarray_bound(py))?;
         }
         d.set_item("outline", outline)?;
         match r.period {
             Some(p) => {
                 d.set_item("period", (p[0], p[1]))?;
-                let k = if r.edge_offsets.is_empty() {
-                    rows::<2, i32>(py, &[])
-                } else {
-                    rows(py, &r.edge_offsets)
-                };
-                d.set_item("edge_offsets", k)?;
+                d.set_item("edge_offsets", rows(py, r.edge_offsets))?;
             }
             None => d.set_item("period", py.None())?,
         }
-        d.set_item("displacement", rows(py, &r.displacement))?;
+        d.set_item("displacement", rows(py, r.displacement))?;
         d.set_item("area", r.area)?;
         d.set_item("scale", r.scale)?;
         let counts = PyDict::new_bound(py);
