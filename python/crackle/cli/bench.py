@@ -166,6 +166,7 @@ def run_scene(scene: Scene) -> dict[str, Any]:
     if scene.units == "spacing" and cfg.get("finish"):
         sim.finish()
     res = sim.result()  # (the carry onto a finer mesh is part of simulating the final)
+    del sim, mesh  # the core's state is not needed to write the folder (as `crackle run`)
     t_sim = time.perf_counter() - t1
     peak_sim = _peak_rss()
     t2 = time.perf_counter()

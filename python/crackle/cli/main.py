@@ -101,6 +101,8 @@ def run_job(mesh: Optional[str], preset: Optional[str], params_file: Optional[Pa
         sim.config["finish"] = True
         sim.finish()
     result = sim.result()
+    mesh_source = sim.mesh_source
+    del sim, loaded  # the core's state (and the input mesh) are not needed to write the folder: freed first
     # loading or generating the mesh is part of the run's time
     result.timings["mesh"] = result.timings.get("mesh", 0.0) + t_load
     if up is not None:  # the GLBs' orientation (crackle.outputs.export), which crackle render then reads
@@ -112,7 +114,7 @@ def run_job(mesh: Optional[str], preset: Optional[str], params_file: Optional[Pa
     result.timings = json.loads((Path(out_dir) / "summary.json").read_text())["seconds"]
     c = result.counts
     typer.echo(
-        f"{config['name']} on {sim.mesh_source} (seed {seed}): "
+        f"{config['name']} on {mesh_source} (seed {seed}): "
         f"{c.get('triangles_in', '?')} -> {c.get('triangles_out', '?')} triangles, "
         f"{c.get('crack_edges', '?')} crack edges, {c.get('crack_events', '?')} crack events, "
         f"{c.get('iterations', '?')} iterations, {result.timings.get('total', 0.0):.2f} s"
