@@ -20,7 +20,11 @@ import os as _os
 _os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 from crackle.base.errors import CrackleError  # noqa: E402  (one error family, core errors included)
+from crackle.base.memory import fix_mmap_threshold as _fix_mmap_threshold  # noqa: E402
 from crackle.base.version import __version__  # noqa: E402
+
+# freed large arrays go back to the system instead of staying resident (crackle.base.memory)
+_fix_mmap_threshold()
 
 #: short name -> the module's home
 MODULES = {
