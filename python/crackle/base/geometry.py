@@ -241,6 +241,10 @@ def median(a: np.ndarray) -> float:
     return float((part[k - 1] + part[k]) / 2.0)
 
 
+#: rows per block of :func:`degenerate_counts`
+_BLOCK = 1 << 16
+
+
 def degenerate_counts(V: np.ndarray, F: np.ndarray) -> dict:
     """{faces, edges, median_area, median_edge}: the degenerate faces and vanishing edges of a
     triangle mesh (edges by vertex ids, each once)."""
@@ -248,15 +252,26 @@ def degenerate_counts(V: np.ndarray, F: np.ndarray) -> dict:
     F = np.asarray(F, dtype=np.int64).reshape(-1, 3)
     if not len(F):
         return {"faces": 0, "edges": 0, "median_area": 0.0, "median_edge": 0.0}
-    a = face_areas(V, F)
+    # in blocks of faces and edges, so that the temporaries stay small (the output folder
+    # checks every PLY it writes beside the other writers; issue #16): each row's value is
+    # computed as on the whole array, bit for bit
+    a = np.concatenate([face_areas(V, F[i:i + _BLOCK]) for i in range(0, len(F), _BLOCK)])
     # unique edges by one int64 key, min * nv + max (the same sorted rows as np.unique(axis=0),
     # 10-20x faster; the keys straight from min/max, not from sorting each pair)
     nv = max(len(V), int(F.max()) + 1)
     G = F[:, [1, 2, 0]]
-    key = np.sort((np.minimum(F, G) * nv + np.maximum(F, G)).ravel())
+    key = np.minimum(F, G)
+    key *= nv
+    key += np.maximum(F, G, out=G)
+    del G
+    key = key.ravel()
+    key.sort()
     key = key[np.r_[True, key[1:] != key[:-1]]]  # np.unique's result, 5x faster than its hashing
-    e = np.c_[key // nv, key % nv]
-    ln = np.linalg.norm(V[e[:, 0]] - V[e[:, 1]], axis=1)
+    ln = np.empty(len(key))
+    for i in range(0, len(key), _BLOCK):
+        k = key[i:i + _BLOCK]
+        ln[i:i + _BLOCK] = np.linalg.norm(V[k // nv] - V[k % nv], axis=1)
+    del key
     ma, me = median(a), median(ln)
     return {"faces": int(np.sum(a <= DEGENERATE_AREA * ma)), "edges": int(np.sum(ln <= DEGENERATE_EDGE * me)),
             "median_area": ma, "median_edge": me}
