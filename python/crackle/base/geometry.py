@@ -48,11 +48,12 @@ def vertex_normals(V: np.ndarray, F: np.ndarray) -> np.ndarray:
     n = np.zeros_like(V)
     if len(F):
         # np.bincount adds in input order, as np.add.at over the corners 0, 1, 2 did: the same
-        # sums, bit for bit, several times faster; one bincount over (vertex, component) bins
-        # adds each bin's terms in the same order as one per component did
+        # sums, bit for bit, several times faster; one bincount per component (each bin's terms
+        # in the same order as one over (vertex, component) bins: the same bits) keeps the
+        # temporaries at a third (issue #16)
         idx = np.asarray(F, dtype=np.intp).T.ravel()
-        bins = (idx[:, None] * 3 + np.arange(3)).ravel()
-        n[:] = np.bincount(bins, weights=np.tile(fn, (3, 1)).ravel(), minlength=3 * len(V))[:3 * len(V)].reshape(-1, 3)
+        for c in range(3):
+            n[:, c] = np.bincount(idx, weights=np.tile(fn[:, c], 3), minlength=len(V))[:len(V)]
     return n / np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-300)
 
 
