@@ -10,6 +10,11 @@ from crackle.base.errors import ParamError
 # --------------------------------------------------------------------------- normals
 
 
+#: rows per block of the per-face helpers (:func:`face_normals`, :func:`degenerate_counts`), which
+#: compute large meshes block by block so that their temporaries stay small (issue #16)
+_BLOCK = 1 << 16
+
+
 def cross_rows(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """``np.cross`` of (..., 3) arrays, bit for bit (the same products and differences, the same
     dtype), without its axis machinery (1.5x faster at 40k rows)."""
@@ -27,14 +32,26 @@ def cross_rows(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 def face_normals(V: np.ndarray, F: np.ndarray, unit: bool = True, areas: bool = False):
     """Normals of the faces by their winding: unit vectors (``unit``) or the raw cross products
     (length twice the area). With ``areas`` returns (normals, areas)."""
-    p0 = V[F[:, 0]]
-    n = cross_rows(V[F[:, 1]] - p0, V[F[:, 2]] - p0)
+    if len(F) <= _BLOCK:
+        n = _cross_of_faces(V, F)
+    else:  # in blocks of faces, each row as on the whole: the corner and edge temporaries stay small (#16)
+        first = _cross_of_faces(V, F[:_BLOCK])
+        n = np.empty((len(F),) + first.shape[1:], dtype=first.dtype)
+        n[:_BLOCK] = first
+        for i in range(_BLOCK, len(F), _BLOCK):
+            n[i:i + _BLOCK] = _cross_of_faces(V, F[i:i + _BLOCK])
     if not (unit or areas):
         return n
     a = np.linalg.norm(n, axis=1)
     if unit:
         n = n / np.maximum(a, 1e-300)[:, None]
     return (n, 0.5 * a) if areas else n
+
+
+def _cross_of_faces(V: np.ndarray, F: np.ndarray) -> np.ndarray:
+    """(V[F1] - V[F0]) x (V[F2] - V[F0]) per face."""
+    p0 = V[F[:, 0]]
+    return cross_rows(V[F[:, 1]] - p0, V[F[:, 2]] - p0)
 
 
 def face_areas(V: np.ndarray, F: np.ndarray) -> np.ndarray:
@@ -240,10 +257,6 @@ def median(a: np.ndarray) -> float:
         return float(np.partition(a, k)[k])
     part = np.partition(a, [k - 1, k])
     return float((part[k - 1] + part[k]) / 2.0)
-
-
-#: rows per block of :func:`degenerate_counts`
-_BLOCK = 1 << 16
 
 
 def degenerate_counts(V: np.ndarray, F: np.ndarray) -> dict:
