@@ -106,6 +106,23 @@ def test_ply_bytes_are_deterministic_and_follow_the_data():
     assert crackle.outputs.ply.ply_bytes(synthetic_result(0)) != crackle.outputs.ply.ply_bytes(synthetic_result(1))
 
 
+def test_files_are_written_from_pieces_as_their_bytes(tmp_path):
+    # the writers hand atomic_write their headers and arrays' buffers (no joined copy, #16):
+    # the file is the bytes function's, byte for byte, non-contiguous arrays included
+    from crackle.base.files import atomic_write, raw_bytes
+    from crackle.outputs import export
+
+    r = synthetic_result()
+    path = crackle.outputs.ply.write_ply(tmp_path / "c.ply", r)
+    assert path.read_bytes() == crackle.outputs.ply.ply_bytes(r)
+    a = np.arange(24, dtype="<f8").reshape(4, 6)[:, ::2]
+    assert bytes(raw_bytes(a)) == a.tobytes() and bytes(raw_bytes(a[:0])) == b""
+    parts = [export.part("t", r["vertices"], r["faces"], attributes={"_X": np.arange(len(r["vertices"]), dtype=float)})]
+    atomic_write(tmp_path / "t.glb", export.glb_pieces(parts, z_up=True))
+    assert (tmp_path / "t.glb").read_bytes() == export.glb_bytes(parts, z_up=True)
+    assert int.from_bytes((tmp_path / "t.glb").read_bytes()[8:12], "little") == (tmp_path / "t.glb").stat().st_size
+
+
 def test_ply_refuses_inconsistent_arrays():
     r = synthetic_result()
     r["origin"] = r["origin"][:-1]

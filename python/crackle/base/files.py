@@ -64,14 +64,27 @@ def atomic_path(path: str | os.PathLike, suffix: str = ""):
         raise
 
 
-def atomic_write(path: str | os.PathLike, data: bytes | str) -> Path:
-    """Writes ``data`` to ``path`` atomically (see :func:`atomic_path`)."""
+def atomic_write(path: str | os.PathLike, data) -> Path:
+    """Writes ``data`` to ``path`` atomically (see :func:`atomic_path`): bytes, a str (UTF-8),
+    or a list or tuple of bytes-like pieces written one after the other (a file's header and
+    its arrays' buffers, without joining them into one more copy; issue #16)."""
     if isinstance(data, str):
         data = data.encode("utf-8")
+    pieces = data if isinstance(data, (list, tuple)) else (data,)
     with atomic_path(path) as tmp:
         with open(tmp, "wb") as f:
-            f.write(data)
+            for piece in pieces:
+                f.write(piece)
     return Path(path)
+
+
+def raw_bytes(arr) -> memoryview:
+    """The bytes of a numpy array in C order (what ``tobytes`` returns), as a view where the
+    array is contiguous already, else of a contiguous copy: a piece for :func:`atomic_write`."""
+    import numpy as np
+
+    a = np.ascontiguousarray(arr)
+    return memoryview(a.reshape(-1).view(np.uint8)) if a.size else memoryview(b"")
 
 
 def _alive(pid: int) -> bool:

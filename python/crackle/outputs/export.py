@@ -24,7 +24,7 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
-from crackle.base.files import atomic_write
+from crackle.base.files import atomic_write, raw_bytes
 from crackle.base.geometry import vertex_normals
 from crackle.base.threads import Beside
 from crackle.base.version import __version__
@@ -76,19 +76,29 @@ def _pad(b: bytes, fill: bytes) -> bytes:
 def glb_bytes(parts: Sequence[Mapping[str, Any]], z_up: bool = False, up: str | None = None) -> bytes:
     """A glTF 2.0 binary of ``parts`` (see :func:`part`), y up: ``up`` is the parts' up axis
     (x, y or z; without it z with ``z_up``, else y), rotated to y at the root node."""
-    blob = bytearray()
+    return b"".join(glb_pieces(parts, z_up=z_up, up=up))
+
+
+def glb_pieces(parts: Sequence[Mapping[str, Any]], z_up: bool = False, up: str | None = None) -> list:
+    """:func:`glb_bytes` as pieces (headers, JSON, each array's buffer, padding) for
+    ``atomic_write``: the file written without assembling it in memory (issue #16)."""
+    blob: list = []  # the binary chunk's pieces
+    size = 0  # their length
     views, accessors, meshes, nodes, materials = [], [], [], [], []
 
     def add(arr: np.ndarray, ctype: int, kind: str, target: int | None, minmax: bool = False,
             normalized: bool = False) -> int:
-        data = np.ascontiguousarray(arr).tobytes()
-        while len(blob) % 4:
-            blob.append(0)
-        view = {"buffer": 0, "byteOffset": len(blob), "byteLength": len(data)}
+        nonlocal size
+        data = raw_bytes(arr)
+        if size % 4:
+            blob.append(b"\0" * (-size % 4))
+            size += -size % 4
+        view = {"buffer": 0, "byteOffset": size, "byteLength": data.nbytes}
         if target is not None:
             view["target"] = target
         views.append(view)
-        blob.extend(data)
+        blob.append(data)
+        size += data.nbytes
         acc = {"bufferView": len(views) - 1, "componentType": ctype, "count": int(arr.shape[0]), "type": kind}
         if normalized:
             acc["normalized"] = True
@@ -141,15 +151,16 @@ def glb_bytes(parts: Sequence[Mapping[str, Any]], z_up: bool = False, up: str | 
     }
     if meshes:
         gltf.update(meshes=meshes, accessors=accessors, bufferViews=views,
-                    buffers=[{"byteLength": len(_pad(bytes(blob), b"\0"))}])
+                    buffers=[{"byteLength": size + -size % 4}])
     if materials:
         gltf["materials"] = materials
     js = _pad(json.dumps(gltf, separators=(",", ":")).encode("utf-8"), b" ")
-    binary = _pad(bytes(blob), b"\0")
-    chunks = struct.pack("<II", len(js), 0x4E4F534A) + js
+    chunks = [struct.pack("<II", len(js), 0x4E4F534A) + js]
     if meshes:
-        chunks += struct.pack("<II", len(binary), 0x004E4942) + binary
-    return struct.pack("<III", 0x46546C67, 2, 12 + len(chunks)) + chunks
+        padded = size + -size % 4
+        chunks += [struct.pack("<II", padded, 0x004E4942)] + blob + [b"\0" * (padded - size)]
+    total = 12 + sum(memoryview(c).nbytes for c in chunks)
+    return [struct.pack("<III", 0x46546C67, 2, total)] + chunks
 
 
 _PLY = {np.dtype("float64"): "double", np.dtype("float32"): "float", np.dtype("uint32"): "uint",
@@ -183,6 +194,12 @@ def ply_mesh_bytes(vertices: np.ndarray, faces: np.ndarray, vertex_props: Mappin
                    face_props: Mapping[str, np.ndarray] | None = None) -> bytes:
     """Binary little-endian PLY: vertex (x y z, then ``vertex_props``), face (vertex_indices,
     then ``face_props``). Property types follow the arrays' dtypes (double, float, uint, int, uchar)."""
+    return b"".join(ply_mesh_pieces(vertices, faces, vertex_props, face_props))
+
+
+def ply_mesh_pieces(vertices: np.ndarray, faces: np.ndarray, vertex_props: Mapping[str, np.ndarray] | None = None,
+                    face_props: Mapping[str, np.ndarray] | None = None) -> list:
+    """:func:`ply_mesh_bytes` as pieces (the header, then each element's table) for ``atomic_write``."""
     v = np.asarray(vertices, dtype="<f8").reshape(-1, 3)
     f = np.asarray(faces).reshape(-1, 3)
 
@@ -216,7 +233,7 @@ def ply_mesh_bytes(vertices: np.ndarray, faces: np.ndarray, vertex_props: Mappin
     lines += [f"element face {len(f)}", "property list uchar uint vertex_indices"]
     lines += [f"property {_PLY[np.dtype(t).newbyteorder('=')]} {n}" for n, t in ff[2:]]
     header = "\n".join(lines + ["end_header"]) + "\n"
-    return header.encode("ascii") + vert.tobytes() + face.tobytes()
+    return [header.encode("ascii"), raw_bytes(vert), raw_bytes(face)]
 
 
 def obj_bytes(parts: Sequence[Mapping[str, Any]]) -> bytes:
@@ -282,6 +299,11 @@ def layer_parts(mesh: Mapping[str, Any], look: str, name: str, colour: str = "su
 def layer_ply_bytes(mesh: Mapping[str, Any]) -> bytes:
     """PLY of a post-processed mesh: vertex x y z origin [dx dy dz] [cx cy cz] [crack_distance
     glaze]; face vertex_indices part (0 surface, 1 wall)."""
+    return b"".join(layer_ply_pieces(mesh))
+
+
+def layer_ply_pieces(mesh: Mapping[str, Any]) -> list:
+    """:func:`layer_ply_bytes` as pieces for ``atomic_write``."""
     vp: dict[str, np.ndarray] = {"origin": np.asarray(mesh["origin"], dtype=np.uint32)}
     for key, names in (("offset", ("dx", "dy", "dz")), ("curl", ("cx", "cy", "cz"))):
         if key in mesh:
@@ -293,7 +315,7 @@ def layer_ply_bytes(mesh: Mapping[str, Any]) -> bytes:
             vp[key] = np.asarray(mesh[key], dtype=np.float64)
     f = np.asarray(mesh["faces"])
     fp = {"part": np.asarray(mesh.get("part", np.zeros(len(f), np.uint8)), dtype=np.uint8)}
-    return ply_mesh_bytes(mesh["vertices"], f, vp, fp)
+    return ply_mesh_pieces(mesh["vertices"], f, vp, fp)
 
 
 def write_post(out, shaded: Mapping[str, Any], config: Mapping[str, Any], z_up: bool = False, curl: bool = False,
@@ -314,11 +336,11 @@ def write_post(out, shaded: Mapping[str, Any], config: Mapping[str, Any], z_up: 
     def write(stem: str, mesh: Mapping[str, Any] | None, parts_of) -> dict[str, Any]:
         done: dict[str, Any] = {}
         if mesh is not None:
-            done[f"{stem}.ply"] = atomic_write(out / f"{stem}.ply", layer_ply_bytes(mesh))
+            done[f"{stem}.ply"] = atomic_write(out / f"{stem}.ply", layer_ply_pieces(mesh))
             if on_ply is not None:
                 on_ply(f"{stem}.ply", done[f"{stem}.ply"])
         parts = parts_of()
-        done[f"{stem}.glb"] = atomic_write(out / f"{stem}.glb", glb_bytes(parts, z_up=z_up, up=up))
+        done[f"{stem}.glb"] = atomic_write(out / f"{stem}.glb", glb_pieces(parts, z_up=z_up, up=up))
         if obj:
             done[f"{stem}.obj"] = atomic_write(out / f"{stem}.obj", obj_bytes(parts))
         return done

@@ -10,7 +10,7 @@ from typing import Any, Mapping
 import numpy as np
 
 from crackle.base.errors import InputError
-from crackle.base.files import atomic_write
+from crackle.base.files import atomic_write, raw_bytes
 from crackle.base.version import __version__
 
 _STRESS = ("sxx", "sxy", "sxz", "syy", "syz", "szz")
@@ -30,6 +30,12 @@ def ply_bytes(result: Mapping[str, Any]) -> bytes:
     """The binary little-endian PLY of a result: vertex (x y z origin [crack_distance glaze]),
     face (vertex_indices, world stress sxx sxy sxz syy syz szz), crack_edge (vertex1 vertex2
     set iteration)."""
+    return b"".join(ply_pieces(result))
+
+
+def ply_pieces(result: Mapping[str, Any]) -> list:
+    """:func:`ply_bytes` as pieces (the header, then each element's table) for
+    ``atomic_write``: the file written without one more copy of it in memory."""
     v = np.asarray(result["vertices"], dtype="<f8").reshape(-1, 3)
     origin = np.asarray(result["origin"]).reshape(-1)
     f = np.asarray(result["faces"]).reshape(-1, 3)
@@ -76,11 +82,11 @@ def ply_bytes(result: Mapping[str, Any]) -> bytes:
             "end_header",
         ]
     ) + "\n"
-    return header.encode("ascii") + vert.tobytes() + face.tobytes() + edge.tobytes()
+    return [header.encode("ascii"), raw_bytes(vert), raw_bytes(face), raw_bytes(edge)]
 
 
 def write_ply(path: str | os.PathLike, result: Mapping[str, Any]) -> Path:
-    return atomic_write(path, ply_bytes(result))
+    return atomic_write(path, ply_pieces(result))
 
 
 def read_ply(path: str | os.PathLike) -> dict[str, np.ndarray]:
