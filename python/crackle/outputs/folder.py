@@ -42,7 +42,7 @@ from crackle.base.files import (atomic_path, atomic_write, fsync_dir, is_tempora
 from crackle.base.threads import Beside as _Beside
 from crackle.base.version import __version__
 from crackle.outputs import crackmap, export, post  # animation: lazily, only a run with frames needs it (it imports render)
-from crackle.outputs.ply import read_ply, write_ply  # noqa: F401  (re-exported)
+from crackle.outputs.ply import read_ply, read_ply_mesh, write_ply  # noqa: F401  (re-exported)
 from crackle.outputs.records import (cracks_dict, params_dict, params_toml, summary_dict,  # noqa: F401
                                      write_cracks_json, write_params_toml, write_summary_json)
 
@@ -268,9 +268,7 @@ def _params_text(config, seed, mesh, result, params_extra) -> str:
 
 def _ply_quality(path: Path) -> dict[str, int]:
     """{degenerate_faces, vanishing_edges} of a PLY file (read back as written)."""
-    data = read_ply(path)
-    v = data["vertex"]
-    d = degenerate_counts(np.column_stack([v["x"], v["y"], v["z"]]), data["face"]["vertex_indices"])
+    d = degenerate_counts(*read_ply_mesh(path))
     return {"degenerate_faces": d["faces"], "vanishing_edges": d["edges"]}
 
 

@@ -107,39 +107,98 @@ def read_ply(path: str | os.PathLike) -> dict[str, np.ndarray]:
 
 
 def _parse_ply(path, data: bytes) -> dict[str, np.ndarray]:
+    pos, elements = _header(path, data, lambda at, t: np.frombuffer(data, dtype=t, count=1, offset=at)[0])
+    out = {}
+    for name, count, dtype, lists in elements:
+        if pos + dtype.itemsize * count > len(data):
+            raise InputError(f"{path} is truncated: its header declares {count} {name} rows "
+                             f"({dtype.itemsize * count} bytes) but {len(data) - pos} bytes follow")
+        arr = np.frombuffer(data, dtype=dtype, count=count, offset=pos)
+        for key in lists:
+            if count and not (arr[key + "_count"] == arr[key + "_count"][0]).all():
+                raise InputError(f"{path}: list property {key} has rows of different lengths")
+        out[name] = arr
+        pos += dtype.itemsize * count
+    if pos != len(data):
+        raise InputError(f"{path}: {len(data) - pos} bytes after the last element")
+    return out
+
+
+def _header(path, data: bytes, peek) -> tuple[int, list]:
+    """The header of a PLY whose bytes ``data`` begin with it: (offset of the first element,
+    [(name, count, row dtype, names of list properties)]); a list's length is its first row's,
+    ``peek(offset, dtype)`` the value there."""
     end = data.find(b"end_header\n")
     if not data.startswith(b"ply\n") or end < 0:
         raise InputError(f"{path} is not a PLY file")
     lines = data[:end].decode("ascii").splitlines()
     if "format binary_little_endian 1.0" not in lines:
         raise InputError(f"{path}: only binary_little_endian PLY is supported")
-    elements: list[tuple[str, int, list]] = []
+    declared: list[tuple[str, int, list]] = []
     for line in lines:
         words = line.split()
         if words[:1] == ["element"]:
-            elements.append((words[1], int(words[2]), []))
+            declared.append((words[1], int(words[2]), []))
         elif words[:1] == ["property"]:
-            elements[-1][2].append(words[1:])
-    pos = end + len(b"end_header\n")
-    out = {}
-    for name, count, props in elements:
-        fields = []
+            declared[-1][2].append(words[1:])
+    pos = start = end + len(b"end_header\n")
+    elements = []
+    for name, count, props in declared:
+        fields, lists = [], []
         for prop in props:
             if prop[0] == "list":
-                n = int(np.frombuffer(data, dtype=_PLY_TYPES[prop[1]], count=1, offset=pos)[0]) if count else 0
+                n = int(peek(pos, _PLY_TYPES[prop[1]])) if count else 0
                 fields += [(prop[3] + "_count", _PLY_TYPES[prop[1]]), (prop[3], _PLY_TYPES[prop[2]], (n,))]
+                lists.append(prop[3])
             else:
                 fields.append((prop[1], _PLY_TYPES[prop[0]]))
         dtype = np.dtype(fields)
-        if pos + dtype.itemsize * count > len(data):
-            raise InputError(f"{path} is truncated: its header declares {count} {name} rows "
-                             f"({dtype.itemsize * count} bytes) but {len(data) - pos} bytes follow")
-        arr = np.frombuffer(data, dtype=dtype, count=count, offset=pos)
-        for prop in props:
-            if prop[0] == "list" and count and not (arr[prop[3] + "_count"] == arr[prop[3] + "_count"][0]).all():
-                raise InputError(f"{path}: list property {prop[3]} has rows of different lengths")
-        out[name] = arr
+        elements.append((name, count, dtype, lists))
         pos += dtype.itemsize * count
-    if pos != len(data):
-        raise InputError(f"{path}: {len(data) - pos} bytes after the last element")
-    return out
+    return start, elements
+
+
+#: rows per block of :func:`read_ply_mesh`
+_BLOCK_ROWS = 1 << 16
+
+
+def read_ply_mesh(path: str | os.PathLike) -> tuple[np.ndarray, np.ndarray]:
+    """The (V, 3) float64 positions and (F, 3) uint32 vertex indices of a PLY that
+    :func:`write_ply` or ``export.ply_mesh_bytes`` wrote (vertex x y z first, then face with
+    vertex_indices first, each table after the other), read in blocks of rows: the values
+    :func:`read_ply` gives, without holding the whole file (the output folder's check of each
+    PLY it writes; issue #16)."""
+    path = Path(path)
+    size = path.stat().st_size
+    with open(path, "rb") as f:
+        head = f.read(1 << 16)
+        while b"end_header\n" not in head and len(head) < size:
+            head += f.read(1 << 16)
+        def peek(at: int, t: str):
+            f.seek(at)
+            one = np.fromfile(f, dtype=t, count=1)
+            if not len(one):
+                raise InputError(f"{path} is truncated")
+            return one[0]
+
+        start, elements = _header(path, head, peek)
+        by_name = {name: (count, dtype) for name, count, dtype, _ in elements}
+        if list(by_name)[:2] != ["vertex", "face"]:
+            raise InputError(f"{path}: expected vertex then face elements")
+        total = start + sum(dtype.itemsize * count for _, count, dtype, _ in elements)
+        if total != size:
+            raise InputError(f"{path} is truncated or corrupt ({size} bytes, its header declares {total})")
+        f.seek(start)
+        nv, vdt = by_name["vertex"]
+        V = np.empty((nv, 3))
+        for i in range(0, nv, _BLOCK_ROWS):
+            rows = np.fromfile(f, dtype=vdt, count=min(_BLOCK_ROWS, nv - i))
+            V[i:i + len(rows)] = np.column_stack([rows["x"], rows["y"], rows["z"]])
+        nf, fdt = by_name["face"]
+        F = np.empty((nf, 3), dtype=np.uint32)
+        for i in range(0, nf, _BLOCK_ROWS):
+            rows = np.fromfile(f, dtype=fdt, count=min(_BLOCK_ROWS, nf - i))
+            if len(rows) and not (rows["vertex_indices_count"] == 3).all():
+                raise InputError(f"{path}: faces must be triangles")
+            F[i:i + len(rows)] = rows["vertex_indices"]
+    return V, F
