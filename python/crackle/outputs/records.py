@@ -111,6 +111,10 @@ _DIGITS3 = np.array([[48 + i // 100, 48 + i // 10 % 10, 48 + i % 10] for i in ra
 _ZEROS3 = np.array([3 if i == 0 else (2 if i % 100 == 0 else (1 if i % 10 == 0 else 0)) for i in range(1000)])
 
 
+#: rows per block of :func:`_float_rows_json` (its table and masks take ~150 bytes a value)
+_JSON_ROWS = 1 << 14
+
+
 def _float_rows_json(a: np.ndarray) -> bytes:
     """``json.dumps(a.tolist(), separators=(",", ":"))`` of an (n, c) float array whose values
     have at most 9 significant digits (:func:`_round_array`'s), encoded, vectorised: the same
@@ -129,6 +133,8 @@ def _float_rows_json(a: np.ndarray) -> bytes:
     if len(a) > 1 and (a.view(np.int64) == a[:1].view(np.int64)).all():  # one row, n times
         row = _float_rows_json(a[:1])[1:-1]
         return b"[" + b",".join([row] * len(a)) + b"]"
+    if len(a) > _JSON_ROWS:  # in blocks of rows, joined as the rows are: the table below stays small (#16)
+        return b"[" + b",".join(_float_rows_json(a[i:i + _JSON_ROWS])[1:-1] for i in range(0, len(a), _JSON_ROWS)) + b"]"
     c = a.shape[1]
     x = a.reshape(-1)
     m = len(x)
