@@ -48,9 +48,12 @@ def part(name: str, vertices: np.ndarray, faces: np.ndarray, colors: np.ndarray 
         used = np.zeros(len(v), dtype=bool)
         used[f.ravel()] = True
         keep = np.flatnonzero(used)  # np.unique(f), without the sort
-        remap = np.full(len(v), -1, dtype=np.int64)
-        remap[keep] = np.arange(len(keep))
-        f = remap[f]
+        if len(keep) == len(v):  # every vertex used: the renumbering is the identity, no copies (#16)
+            keep = slice(None)
+        else:
+            remap = np.full(len(v), -1, dtype=np.int64)
+            remap[keep] = np.arange(len(keep))
+            f = remap[f]
     elif compact:
         keep = keep[:0]
     out: dict[str, Any] = {"name": name, "vertices": v[keep], "faces": f,
