@@ -278,10 +278,11 @@ def untangle(v: np.ndarray, f: np.ndarray, offset: np.ndarray, rounds: int = 50)
     def inverted(cand: np.ndarray) -> np.ndarray:
         # only faces with a moved corner can change their state, and every inverted face is one
         # of them (all its corners move): checking those gives the same set as checking all
+        if len(cand) == len(f):  # every face (cand is arange): f and n0 themselves, not copies (#16)
+            return cand[np.einsum("ij,ij->i", n0, face_normals(v + off, f, unit=False)) <= 0]
         fc = f[cand]
-        n1 = face_normals(v + off, fc, unit=False) if len(cand) == len(f) else \
-            np.cross((v[fc[:, 1]] + off[fc[:, 1]]) - (v[fc[:, 0]] + off[fc[:, 0]]),
-                     (v[fc[:, 2]] + off[fc[:, 2]]) - (v[fc[:, 0]] + off[fc[:, 0]]))
+        n1 = np.cross((v[fc[:, 1]] + off[fc[:, 1]]) - (v[fc[:, 0]] + off[fc[:, 0]]),
+                      (v[fc[:, 2]] + off[fc[:, 2]]) - (v[fc[:, 0]] + off[fc[:, 0]]))
         return cand[np.einsum("ij,ij->i", n0[cand], n1) <= 0]
 
     def touching(moved: np.ndarray) -> np.ndarray:  # faces with a moved corner (= moved[f].any(axis=1))
