@@ -255,3 +255,17 @@ def test_run_curl_obj_frames_and_finish(tmp_path):
     r = invoke("run", SMALL, "--set", "iterations=20", "--finish", "--out", tmp_path / "f")
     assert r.exit_code == 0, r.output
     assert json.loads((tmp_path / "f" / "cracks.json").read_text())["tips"] == []
+
+
+def test_a_part_using_every_vertex_holds_no_copies():
+    # memory (#16): the cracked mesh uses every vertex, so its GLB part is views of the mesh's
+    # arrays; a part that drops vertices is compacted (copies, renumbered faces)
+    from crackle.outputs import export
+
+    v = np.array([[0.0, 0, 0], [1, 0, 0], [0, 1, 0], [5, 5, 5]])
+    d = np.arange(4, dtype=np.float64)
+    whole = export.part("t", v[:3], np.array([[0, 1, 2]]), attributes={"_D": d[:3]})
+    assert np.shares_memory(whole["vertices"], v) and np.shares_memory(whole["attributes"]["_D"], d)
+    some = export.part("t", v, np.array([[0, 1, 3]]), attributes={"_D": d})
+    assert not np.shares_memory(some["vertices"], v)
+    assert some["faces"].tolist() == [[0, 1, 2]] and some["vertices"].tolist() == [[0, 0, 0], [1, 0, 0], [5, 5, 5]]
