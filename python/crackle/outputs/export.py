@@ -287,7 +287,8 @@ def layer_parts(mesh: Mapping[str, Any], look: str, name: str, colour: str = "su
         surf_col = np.tile(np.asarray(lk["under"]), (len(v), 1))
     else:
         surf_col = looks.surface_colors(look, mesh.get("glaze"), len(v))
-    parts = [part(f"{name}-surface", v, f[part_of == 0], colors=surf_col, attributes=_attrs(mesh),
+    surface = part_of == 0
+    parts = [part(f"{name}-surface", v, f if surface.all() else f[surface], colors=surf_col, attributes=_attrs(mesh),
                   material=_material(look, "surface"))]
     if (part_of == 1).any():
         n_top = int(mesh.get("n_top", len(v)))
