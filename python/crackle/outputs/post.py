@@ -253,15 +253,17 @@ def _wrapped(p: np.ndarray, period) -> np.ndarray:
 
 
 def widening_offset(result: Mapping[str, Any], params: Mapping[str, Any] | None = None,
-                    scale: float | None = None) -> np.ndarray:
+                    scale: float | None = None, faces: np.ndarray | None = None) -> np.ndarray:
     """(V, 3) offset s·D of each vertex copy (eq. 6.2; s from :func:`widening_scale` unless
-    given), with inverted triangles untangled (:func:`untangle`)."""
+    given), with inverted triangles untangled (:func:`untangle`). ``faces``: the result's faces
+    as (F, 3) int64 where the caller has them already (no second copy; issue #16)."""
     d = np.asarray(result["displacement"], dtype=np.float64).reshape(-1, 3)
     s = widening_scale(result, params) if scale is None else float(scale)
     if s == 0:
         return np.zeros_like(d)
     v = np.asarray(result["vertices"], dtype=np.float64).reshape(-1, 3)
-    return untangle(v, np.asarray(result["faces"], dtype=np.int64).reshape(-1, 3), s * d)
+    f = np.asarray(result["faces"], dtype=np.int64).reshape(-1, 3) if faces is None else faces
+    return untangle(v, f, s * d)
 
 
 def untangle(v: np.ndarray, f: np.ndarray, offset: np.ndarray, rounds: int = 50) -> np.ndarray:
@@ -338,7 +340,7 @@ def widen(result: Mapping[str, Any], params: Mapping[str, Any] | None = None,
     normals = np.asarray(result["normals"], dtype=np.float64).reshape(-1, 3)
     sides = np.asarray(result["crack_sides"], dtype=np.int64).reshape(-1, 4)
     nv = len(v)
-    offset = widening_offset(result, params) if offset is None else np.asarray(offset, dtype=np.float64)
+    offset = widening_offset(result, params, faces=f) if offset is None else np.asarray(offset, dtype=np.float64)
     top = v + offset
     mask = crack_vertex_mask(result)
     depth = _param(params, "crack_depth") * mean_edge(result)
