@@ -263,7 +263,8 @@ def degenerate_counts(V: np.ndarray, F: np.ndarray) -> dict:
     """{faces, edges, median_area, median_edge}: the degenerate faces and vanishing edges of a
     triangle mesh (edges by vertex ids, each once)."""
     V = np.asarray(V, dtype=np.float64).reshape(-1, 3)
-    F = np.asarray(F, dtype=np.int64).reshape(-1, 3)
+    F = np.asarray(F)
+    F = (F if F.dtype.kind in "iu" else F.astype(np.int64)).reshape(-1, 3)  # uint32 faces stay (no int64 copy)
     if not len(F):
         return {"faces": 0, "edges": 0, "median_area": 0.0, "median_edge": 0.0}
     # in blocks of faces and edges, so that the temporaries stay small (the output folder
@@ -273,11 +274,10 @@ def degenerate_counts(V: np.ndarray, F: np.ndarray) -> dict:
     # unique edges by one int64 key, min * nv + max (the same sorted rows as np.unique(axis=0),
     # 10-20x faster; the keys straight from min/max, not from sorting each pair)
     nv = max(len(V), int(F.max()) + 1)
-    G = F[:, [1, 2, 0]]
-    key = np.minimum(F, G)
-    key *= nv
-    key += np.maximum(F, G, out=G)
-    del G
+    key = np.empty(F.shape, dtype=np.int64)  # edge j of a face: corners j and j + 1, column by column
+    for j in range(3):
+        p, q = F[:, j], F[:, (j + 1) % 3]
+        key[:, j] = np.minimum(p, q).astype(np.int64) * nv + np.maximum(p, q)
     key = key.ravel()
     key.sort()
     key = key[np.r_[True, key[1:] != key[:-1]]]  # np.unique's result, 5x faster than its hashing
