@@ -369,9 +369,12 @@ def widen(result: Mapping[str, Any], params: Mapping[str, Any] | None = None,
     else:
         bot_pos = nodes[bot_orig] - depth * normals[bot_orig]
     walls = _walls(f, sides, nv, bottom)
+    faces = np.empty((len(f) + len(walls), 3), dtype=np.uint32)  # as uint32 straight away, no int64 concatenation (#16)
+    faces[:len(f)] = f
+    faces[len(f):] = walls
     out = {
         "vertices": np.concatenate([top, bot_pos]),
-        "faces": np.concatenate([f, walls]).astype(np.uint32),
+        "faces": faces,
         "part": np.r_[np.zeros(len(f), np.uint8), np.ones(len(walls), np.uint8)],
         "origin": np.r_[origin, bot_orig].astype(np.uint32),
         "offset": np.concatenate([offset, np.zeros((len(bot_orig), 3))]),
