@@ -324,6 +324,10 @@ def _write_files(stage: Path, result, config, seed, mesh, seconds, curl, obj, t0
         _step("cracks.json")
     paths["cracked.ply"] = write_ply(stage / "cracked.ply", shaded)
     _step("cracked.ply")
+    # cracked.ply is the only file with the per-face stress and the shading split's face
+    # parents (48 + 4 B a face): dropped from the folder's own dict before the meshes still to
+    # write, whose temporaries make the folder's peak (#16)
+    shaded = {k: v for k, v in shaded.items() if k not in ("face_stress", "face_parent")}
     # each PLY's mesh check (read back as written) beside the meshes still to write
     quality = {"cracked.ply": _Beside(_ply_quality, paths["cracked.ply"])}
     try:
