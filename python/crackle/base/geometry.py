@@ -10,6 +10,11 @@ from crackle.base.errors import ParamError
 # --------------------------------------------------------------------------- normals
 
 
+#: rows per block of the per-face helpers (:func:`face_normals`, :func:`degenerate_counts`), which
+#: compute large meshes block by block so that their temporaries stay small (issue #16)
+_BLOCK = 1 << 16
+
+
 def cross_rows(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """``np.cross`` of (..., 3) arrays, bit for bit (the same products and differences, the same
     dtype), without its axis machinery (1.5x faster at 40k rows)."""
@@ -27,14 +32,26 @@ def cross_rows(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 def face_normals(V: np.ndarray, F: np.ndarray, unit: bool = True, areas: bool = False):
     """Normals of the faces by their winding: unit vectors (``unit``) or the raw cross products
     (length twice the area). With ``areas`` returns (normals, areas)."""
-    p0 = V[F[:, 0]]
-    n = cross_rows(V[F[:, 1]] - p0, V[F[:, 2]] - p0)
+    if len(F) <= _BLOCK:
+        n = _cross_of_faces(V, F)
+    else:  # in blocks of faces, each row as on the whole: the corner and edge temporaries stay small (#16)
+        first = _cross_of_faces(V, F[:_BLOCK])
+        n = np.empty((len(F),) + first.shape[1:], dtype=first.dtype)
+        n[:_BLOCK] = first
+        for i in range(_BLOCK, len(F), _BLOCK):
+            n[i:i + _BLOCK] = _cross_of_faces(V, F[i:i + _BLOCK])
     if not (unit or areas):
         return n
     a = np.linalg.norm(n, axis=1)
     if unit:
         n = n / np.maximum(a, 1e-300)[:, None]
     return (n, 0.5 * a) if areas else n
+
+
+def _cross_of_faces(V: np.ndarray, F: np.ndarray) -> np.ndarray:
+    """(V[F1] - V[F0]) x (V[F2] - V[F0]) per face."""
+    p0 = V[F[:, 0]]
+    return cross_rows(V[F[:, 1]] - p0, V[F[:, 2]] - p0)
 
 
 def face_areas(V: np.ndarray, F: np.ndarray) -> np.ndarray:
@@ -48,11 +65,12 @@ def vertex_normals(V: np.ndarray, F: np.ndarray) -> np.ndarray:
     n = np.zeros_like(V)
     if len(F):
         # np.bincount adds in input order, as np.add.at over the corners 0, 1, 2 did: the same
-        # sums, bit for bit, several times faster; one bincount over (vertex, component) bins
-        # adds each bin's terms in the same order as one per component did
+        # sums, bit for bit, several times faster; one bincount per component (each bin's terms
+        # in the same order as one over (vertex, component) bins: the same bits) keeps the
+        # temporaries at a third (issue #16)
         idx = np.asarray(F, dtype=np.intp).T.ravel()
-        bins = (idx[:, None] * 3 + np.arange(3)).ravel()
-        n[:] = np.bincount(bins, weights=np.tile(fn, (3, 1)).ravel(), minlength=3 * len(V))[:3 * len(V)].reshape(-1, 3)
+        for c in range(3):
+            n[:, c] = np.bincount(idx, weights=np.tile(fn[:, c], 3), minlength=len(V))[:len(V)]
     return n / np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-300)
 
 
@@ -245,18 +263,29 @@ def degenerate_counts(V: np.ndarray, F: np.ndarray) -> dict:
     """{faces, edges, median_area, median_edge}: the degenerate faces and vanishing edges of a
     triangle mesh (edges by vertex ids, each once)."""
     V = np.asarray(V, dtype=np.float64).reshape(-1, 3)
-    F = np.asarray(F, dtype=np.int64).reshape(-1, 3)
+    F = np.asarray(F)
+    F = (F if F.dtype.kind in "iu" else F.astype(np.int64)).reshape(-1, 3)  # uint32 faces stay (no int64 copy)
     if not len(F):
         return {"faces": 0, "edges": 0, "median_area": 0.0, "median_edge": 0.0}
-    a = face_areas(V, F)
+    # in blocks of faces and edges, so that the temporaries stay small (the output folder
+    # checks every PLY it writes beside the other writers; issue #16): each row's value is
+    # computed as on the whole array, bit for bit
+    a = np.concatenate([face_areas(V, F[i:i + _BLOCK]) for i in range(0, len(F), _BLOCK)])
     # unique edges by one int64 key, min * nv + max (the same sorted rows as np.unique(axis=0),
     # 10-20x faster; the keys straight from min/max, not from sorting each pair)
     nv = max(len(V), int(F.max()) + 1)
-    G = F[:, [1, 2, 0]]
-    key = np.sort((np.minimum(F, G) * nv + np.maximum(F, G)).ravel())
+    key = np.empty(F.shape, dtype=np.int64)  # edge j of a face: corners j and j + 1, column by column
+    for j in range(3):
+        p, q = F[:, j], F[:, (j + 1) % 3]
+        key[:, j] = np.minimum(p, q).astype(np.int64) * nv + np.maximum(p, q)
+    key = key.ravel()
+    key.sort()
     key = key[np.r_[True, key[1:] != key[:-1]]]  # np.unique's result, 5x faster than its hashing
-    e = np.c_[key // nv, key % nv]
-    ln = np.linalg.norm(V[e[:, 0]] - V[e[:, 1]], axis=1)
+    ln = np.empty(len(key))
+    for i in range(0, len(key), _BLOCK):
+        k = key[i:i + _BLOCK]
+        ln[i:i + _BLOCK] = np.linalg.norm(V[k // nv] - V[k % nv], axis=1)
+    del key
     ma, me = median(a), median(ln)
     return {"faces": int(np.sum(a <= DEGENERATE_AREA * ma)), "edges": int(np.sum(ln <= DEGENERATE_EDGE * me)),
             "median_area": ma, "median_edge": me}

@@ -253,15 +253,17 @@ def _wrapped(p: np.ndarray, period) -> np.ndarray:
 
 
 def widening_offset(result: Mapping[str, Any], params: Mapping[str, Any] | None = None,
-                    scale: float | None = None) -> np.ndarray:
+                    scale: float | None = None, faces: np.ndarray | None = None) -> np.ndarray:
     """(V, 3) offset s·D of each vertex copy (eq. 6.2; s from :func:`widening_scale` unless
-    given), with inverted triangles untangled (:func:`untangle`)."""
+    given), with inverted triangles untangled (:func:`untangle`). ``faces``: the result's faces
+    as (F, 3) int64 where the caller has them already (no second copy; issue #16)."""
     d = np.asarray(result["displacement"], dtype=np.float64).reshape(-1, 3)
     s = widening_scale(result, params) if scale is None else float(scale)
     if s == 0:
         return np.zeros_like(d)
     v = np.asarray(result["vertices"], dtype=np.float64).reshape(-1, 3)
-    return untangle(v, np.asarray(result["faces"], dtype=np.int64).reshape(-1, 3), s * d)
+    f = np.asarray(result["faces"], dtype=np.int64).reshape(-1, 3) if faces is None else faces
+    return untangle(v, f, s * d)
 
 
 def untangle(v: np.ndarray, f: np.ndarray, offset: np.ndarray, rounds: int = 50) -> np.ndarray:
@@ -278,10 +280,11 @@ def untangle(v: np.ndarray, f: np.ndarray, offset: np.ndarray, rounds: int = 50)
     def inverted(cand: np.ndarray) -> np.ndarray:
         # only faces with a moved corner can change their state, and every inverted face is one
         # of them (all its corners move): checking those gives the same set as checking all
+        if len(cand) == len(f):  # every face (cand is arange): f and n0 themselves, not copies (#16)
+            return cand[np.einsum("ij,ij->i", n0, face_normals(v + off, f, unit=False)) <= 0]
         fc = f[cand]
-        n1 = face_normals(v + off, fc, unit=False) if len(cand) == len(f) else \
-            np.cross((v[fc[:, 1]] + off[fc[:, 1]]) - (v[fc[:, 0]] + off[fc[:, 0]]),
-                     (v[fc[:, 2]] + off[fc[:, 2]]) - (v[fc[:, 0]] + off[fc[:, 0]]))
+        n1 = np.cross((v[fc[:, 1]] + off[fc[:, 1]]) - (v[fc[:, 0]] + off[fc[:, 0]]),
+                      (v[fc[:, 2]] + off[fc[:, 2]]) - (v[fc[:, 0]] + off[fc[:, 0]]))
         return cand[np.einsum("ij,ij->i", n0[cand], n1) <= 0]
 
     def touching(moved: np.ndarray) -> np.ndarray:  # faces with a moved corner (= moved[f].any(axis=1))
@@ -337,7 +340,7 @@ def widen(result: Mapping[str, Any], params: Mapping[str, Any] | None = None,
     normals = np.asarray(result["normals"], dtype=np.float64).reshape(-1, 3)
     sides = np.asarray(result["crack_sides"], dtype=np.int64).reshape(-1, 4)
     nv = len(v)
-    offset = widening_offset(result, params) if offset is None else np.asarray(offset, dtype=np.float64)
+    offset = widening_offset(result, params, faces=f) if offset is None else np.asarray(offset, dtype=np.float64)
     top = v + offset
     mask = crack_vertex_mask(result)
     depth = _param(params, "crack_depth") * mean_edge(result)
@@ -366,9 +369,12 @@ def widen(result: Mapping[str, Any], params: Mapping[str, Any] | None = None,
     else:
         bot_pos = nodes[bot_orig] - depth * normals[bot_orig]
     walls = _walls(f, sides, nv, bottom)
+    faces = np.empty((len(f) + len(walls), 3), dtype=np.uint32)  # as uint32 straight away, no int64 concatenation (#16)
+    faces[:len(f)] = f
+    faces[len(f):] = walls
     out = {
         "vertices": np.concatenate([top, bot_pos]),
-        "faces": np.concatenate([f, walls]).astype(np.uint32),
+        "faces": faces,
         "part": np.r_[np.zeros(len(f), np.uint8), np.ones(len(walls), np.uint8)],
         "origin": np.r_[origin, bot_orig].astype(np.uint32),
         "offset": np.concatenate([offset, np.zeros((len(bot_orig), 3))]),
