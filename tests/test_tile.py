@@ -146,9 +146,11 @@ def _tile_driver(cfg, spec):
     return sim.sim_mesh, _driver.Driver(_driver.plan(rc), sim.sim_mesh, rc)
 
 
-def test_image_stress_is_periodic_on_a_tile(tmp_path):
+@pytest.mark.parametrize("projection", ["auto", "planar"])
+def test_image_stress_is_periodic_on_a_tile(tmp_path, projection):
     """The image's grey at a face corner is the same at every image of that corner's vertex
-    (the corners a period apart across a seam): the stress the image defines has no seam."""
+    (the corners a period apart across a seam): the stress the image defines has no seam, by
+    the default projection and by an explicit planar one."""
     import crackle
     from PIL import Image
 
@@ -162,7 +164,7 @@ def test_image_stress_is_periodic_on_a_tile(tmp_path):
     px, py = mesh.period
     corner = np.repeat(np.arange(len(F)), 3)
     which = np.tile(np.arange(3), len(F))
-    dark = drv.darkness(str(tmp_path / "noise.png"), corner, np.eye(3)[which])
+    dark = drv.darkness(str(tmp_path / "noise.png"), corner, np.eye(3)[which], projection)
     p = V[F.reshape(-1), :2]
     wrapped = np.round(((p + [0.5 * px, 0.5 * py]) % [px, py]) * 1e6).astype(np.int64)
     key = wrapped[:, 0] * 10**8 + wrapped[:, 1]

@@ -112,9 +112,14 @@ class Driver:
         spec = spec or self.default_image
         if not spec:
             raise ParamError("'dark' needs an image: add image = \"builtin:letters\" (or a file) to the table")
+        periodic = getattr(self.mesh, "period", None) is not None
+        if periodic and projection == "planar":
+            # a tile's texture coordinates are its planar map over one period (its unwrapped
+            # positions' bounding box is not the period, and a face across a seam would mix images)
+            projection = "uv"
         uv = self.surface.uv_at(face, bary, projection)
         # a periodic domain (builtin:tile) tiles the image: a tileable image gives a seamless stress
-        return 1.0 - sample_image(self.image(spec), uv, wrap=getattr(self.mesh, "period", None) is not None)
+        return 1.0 - sample_image(self.image(spec), uv, wrap=periodic)
 
     def region(self, expr: str | None, centroids: np.ndarray, face: np.ndarray, bary: np.ndarray,
                image: str | None = None, projection: str = "auto") -> np.ndarray | None:
