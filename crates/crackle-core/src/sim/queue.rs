@@ -55,6 +55,18 @@ pub(crate) fn safe_bound(a: &Sym3) -> Option<f64> {
     Some(g.min(d) + (1e-6 * s + 1e-300))
 }
 
+/// v⁺ of node v made exact: a pending node's eigenvalue (eq. 3.6) into its slot, once.
+#[inline]
+fn take_exact(pending: &mut [Sym3], vplus: &mut [f64], v: usize) -> f64 {
+    if let Some(t) = pending.get_mut(v) {
+        if !t[0].is_nan() {
+            vplus[v] = max_eigenvalue(t);
+            t[0] = EXACT;
+        }
+    }
+    vplus[v]
+}
+
 /// A heap that may hold only the top of the failing nodes (see `rebuild`).
 #[derive(Default)]
 pub(crate) struct Queue {
@@ -97,15 +109,7 @@ impl Queue {
                     break 'scan;
                 }
                 let v = k.1 .0 as usize;
-                let x = match pending.get_mut(v) {
-                    Some(t) if !t[0].is_nan() => {
-                        let x = max_eigenvalue(t);
-                        t[0] = EXACT;
-                        vplus[v] = x;
-                        x
-                    }
-                    _ => k.0,
-                };
+                let x = take_exact(pending, vplus, v);
                 if x > tau && x > 1.05 * dormant[v] {
                     failing += 1;
                     if keep > 0 {
@@ -125,14 +129,7 @@ impl Queue {
 
     /// v⁺ of node v, exact (taking the eigenvalue of a pending node).
     pub fn exact(&mut self, vplus: &mut [f64], v: u32) -> f64 {
-        let v = v as usize;
-        if let Some(t) = self.pending.get_mut(v) {
-            if !t[0].is_nan() {
-                vplus[v] = max_eigenvalue(t);
-                t[0] = EXACT;
-            }
-        }
-        vplus[v]
+        take_exact(&mut self.pending, vplus, v as usize)
     }
 
     /// Node v's v⁺ slot was just set exactly.
