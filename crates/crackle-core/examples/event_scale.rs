@@ -7,7 +7,7 @@
 //! phase (pops, surgery, local refresh, queue rebuilds), and per iteration the relaxation,
 //! separation refresh and the vertex → corner index (CSR) rebuild, in ns per face.
 use crackle_core::physics::relax::Csr;
-use crackle_core::{testing, Params, Simulation};
+use crackle_core::{testing, Simulation};
 use std::time::Instant;
 
 #[repr(C)]
@@ -56,17 +56,9 @@ fn main() {
     for tris in sizes {
         let n = ((tris / 2) as f64).sqrt().round() as usize;
         let (v, f) = testing::grid_plane(n, 0.4, 1);
-        let mut p = Params::default();
-        p.toughness = 0.12;
-        p.relax_steps = 3;
-        p.relax_rate = 0.075;
-        p.initial_shrinkage = 0.5;
-        p.propagation = 0.85;
-        p.stress_noise = 0.03;
-        p.slide_outline = 1;
-        p.cracks_per_iteration = ((22 * f.len()) as f64 / 19602.0).round().max(1.0) as u32;
+        let eta = ((22 * f.len()) as f64 / 19602.0).round().max(1.0) as u32;
         let iterations = if tris >= 500_000 { 30 } else { 100 };
-        p.iterations = iterations;
+        let p = testing::mud_params(iterations, eta);
         let c0 = cpu_seconds();
         let t0 = Instant::now();
         let mut s = Simulation::new(&v, &f, p, 1, None, 1).unwrap();

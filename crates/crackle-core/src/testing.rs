@@ -1,7 +1,24 @@
-//! Procedural meshes and a tiny OBJ reader for tests and benchmarks (not the product's
-//! built-in meshes, which are made in Python with isotropic remeshing).
+//! Procedural meshes, a tiny OBJ reader and mud-like parameters for tests and benchmarks
+//! (not the product's built-in meshes, which are made in Python with isotropic remeshing).
 
+use crate::Params;
 use rand::{Rng, SeedableRng};
+
+/// Mud-like parameters (shrinkage 0.5, τ 0.12, three relaxation steps, a sliding outline)
+/// with `iterations` and η = `eta`: a pattern that cracks on every iteration.
+pub fn mud_params(iterations: u32, eta: u32) -> Params {
+    let mut p = Params::default();
+    p.toughness = 0.12;
+    p.iterations = iterations;
+    p.cracks_per_iteration = eta;
+    p.relax_steps = 3;
+    p.relax_rate = 0.075;
+    p.initial_shrinkage = 0.5;
+    p.propagation = 0.85;
+    p.stress_noise = 0.03;
+    p.slide_outline = 1;
+    p
+}
 
 pub type Soup = (Vec<[f64; 3]>, Vec<[i64; 3]>);
 

@@ -383,17 +383,7 @@ mod tests {
     }
 
     fn mud(iterations: u32) -> Params {
-        let mut p = Params::default();
-        p.toughness = 0.12;
-        p.iterations = iterations;
-        p.cracks_per_iteration = 12;
-        p.relax_steps = 3;
-        p.relax_rate = 0.075;
-        p.initial_shrinkage = 0.5;
-        p.propagation = 0.85;
-        p.stress_noise = 0.03;
-        p.slide_outline = 1;
-        p
+        testing::mud_params(iterations, 12)
     }
 
     /// Crack events (splits, flips, cracks reaching the outline and each other), finishing
