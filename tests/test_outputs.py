@@ -269,3 +269,42 @@ def test_a_part_using_every_vertex_holds_no_copies():
     some = export.part("t", v, np.array([[0, 1, 3]]), attributes={"_D": d})
     assert not np.shares_memory(some["vertices"], v)
     assert some["faces"].tolist() == [[0, 1, 2]] and some["vertices"].tolist() == [[0, 0, 0], [1, 0, 0], [5, 5, 5]]
+
+
+# --- fast writers against the straightforward ones (issue #16: the same bytes) -----------------
+
+
+def _mud_like(seed):
+    sim = crackle.Simulation(SMALL, FEW, seed=seed)
+    sim.run(progress=False)
+    return sim.result()
+
+
+@pytest.fixture(scope="module")
+def results(saved):
+    """Results of a few shapes: the module's run, two more seeds, a tilted plane (non-planar
+    projection and an odd image height) and a tile (periodic edges)."""
+    tile = crackle.Simulation("builtin:tile?triangles=2000", FEW, seed=1)
+    tile.run(progress=False)
+    return [saved[0], _mud_like(1), _mud_like(2), tile.result()]
+
+
+def test_crackmap_in_strips_is_the_whole_image_encoded_at_once(results):
+    from crackle.outputs import crackmap
+
+    for r in results:
+        assert crackmap.png_bytes(r) == crackmap._png_rgb(crackmap._gray(r))
+        for size in (64, 333):  # strips of a few rows, odd sizes
+            assert crackmap.png_bytes(r, size) == crackmap._png_rgb(crackmap._gray(r, size))
+    # an image with an odd height (2h + 1 rows downsampled to h): encoded whole, same bytes
+    odd = dict(results[0])
+    for squash in np.linspace(0.5, 0.51, 11):  # the first y scale that gives an odd height
+        odd["nodes"] = np.asarray(results[0]["nodes"]) * [1.0, squash, 1.0]
+        if crackmap._drawing(odd).size[1] % 2:
+            break
+    assert crackmap._drawing(odd).size[1] % 2 == 1
+    assert crackmap.png_bytes(odd) == crackmap._png_rgb(crackmap._gray(odd))
+    # no points: a white map
+    empty = {**dict(results[0]), "nodes": np.zeros((0, 3)), "vertices": np.zeros((0, 3)), "edges": np.zeros((0, 4)),
+             "outline": []}
+    assert crackmap.png_bytes(empty) == crackmap._png_rgb(crackmap._gray(empty))
