@@ -310,14 +310,12 @@ def test_curl_wraps_on_a_tile(framed_tile):
 # ----------------------------------------------------------------------------- the same material as the plane
 
 
-#: seeds of the comparison, and the tolerances on the difference of their means: about 2.5x the
-#: seed scatter of that difference, measured on 6 seeds of each at spacing 0.15 (single-run
-#: standard deviations, tile / plane interior: T 0.009 / 0.010, corners 0.035 / 0.050, spacing
-#: 1.7% / 2.9%, area CV 0.035 / 0.067; the means differed by T 0.006, corners 0.02, spacing 3.6%
-#: (the tile denser: the plane's spacing is calibrated on the whole plane, its outline fringe
-#: included), area CV 0.03)
+#: seeds of the comparison, and the tolerances on the difference of their means: 3x the seed
+#: scatter of a difference of two 3-seed means, from the single-run standard deviations measured
+#: on other seeds (4-10, spacing 0.15; tile / plane: T 0.0051 / 0.0053 (interior), corners
+#: 0.034 / 0.030 (interior), area CV 0.071 / 0.061 (interior), spacing 1.6% / 1.6% (whole))
 MATERIAL_SEEDS = (1, 2, 3)
-MATERIAL_TOL = {"T": 0.03, "corners": 0.12, "spacing_rel": 0.06, "area_cv": 0.15}
+MATERIAL_TOL = {"T": 0.013, "corners": 0.08, "spacing_rel": 0.039, "area_cv": 0.16}
 
 
 def _wrapped_length_points(d, step=0.002):
@@ -335,12 +333,23 @@ def _wrapped_length_points(d, step=0.002):
     return (p + [0.5 * px, 0.5 * py]) % [px, py] - [0.5 * px, 0.5 * py], (length / k)[idx]
 
 
-def test_mud_on_a_tile_is_the_plane_interiors_material(tmp_path):
-    """Mud on the tile against mud on the plane's interior (cells and junctions more than one
-    spacing inside the outline: ``analyze --interior 1``), over a few seeds: T fraction, corners
-    per cell, spacing and cell-area CV agree within the seed scatter; and the tile has no crack
-    density excess anywhere: no block of a 4 x 4 grid far above the mean, no excess along the
-    seams (where a cut patch has its outline)."""
+def test_mud_on_a_tile_is_the_planes_material(tmp_path):
+    """Mud on the tile against mud on the plane, over a few seeds, within the seed scatter: T
+    fraction, corners per cell and cell-area CV against the plane's interior (cells and junctions
+    more than one spacing inside the outline: ``analyze --interior 1``), the spacing against the
+    whole plane's; and the tile has no crack density excess anywhere: no block of a 4 x 4 grid
+    far above the mean, no excess along the seams (where a cut patch has its outline).
+
+    Why the spacing is the whole plane's (docs/scale.md, "On a tile"): η, the cracks started per
+    iteration, is one count for the whole surface, and for ~150 iterations mud uses all of it on
+    both (crack edges per iteration, seeds 1-6: tile 13.84 +- 0.04, plane 14.02 +- 0.08). The
+    plane's outline fringe takes more than its area's share of that count, and its outline
+    relieves stress for the stress-limited tail (the tile makes 2-5% more crack events), so the
+    plane's interior is sparser than the tile by about the same at every margin: 3-4% at 1 to 8
+    spacings in on a plane 27 spacings across (spacing 0.075), 4-7% at 18 (0.11), 3% at 13
+    (0.15; seeds 1-10) — no margin of the plane is out of the outline's reach. The whole plane
+    and the tile get the same count over the same area: their spacings agree within 2%, and
+    both are within 2% of the requested spacing."""
     import crackle
     from crackle.analysis import network
 
@@ -357,7 +366,8 @@ def test_mud_on_a_tile_is_the_plane_interiors_material(tmp_path):
             sim.result().save(out)
             d = json.loads((out / "cracks.json").read_text())
             s = network.analyze_network(d, interior=1.0 if dom == "plane" else None)
-            figs[dom].append([s["fractions"]["T"], s["cells"]["corners_mean"], s["spacing_mean"],
+            whole = network.analyze_network(d) if dom == "plane" else s
+            figs[dom].append([s["fractions"]["T"], s["cells"]["corners_mean"], whole["spacing_mean"],
                               s["cells"]["area_cv"]])
             if dom == "tile":
                 p, w = _wrapped_length_points(d)
@@ -368,7 +378,7 @@ def test_mud_on_a_tile_is_the_plane_interiors_material(tmp_path):
                 near = (np.abs(p) > 1.0 - 0.5 * sp).any(axis=1)  # within half a spacing of a seam
                 seams.append(w[near].sum() / (4.0 - (2.0 - sp) ** 2) / mean)
     t, pl = np.mean(figs["tile"], axis=0), np.mean(figs["plane"], axis=0)
-    report = {"tile": t.round(4).tolist(), "plane interior": pl.round(4).tolist()}
+    report = {"tile": t.round(4).tolist(), "plane (interior; whole for the spacing)": pl.round(4).tolist()}
     assert abs(t[0] - pl[0]) <= MATERIAL_TOL["T"], report
     assert abs(t[1] - pl[1]) <= MATERIAL_TOL["corners"], report
     assert abs(t[2] / pl[2] - 1.0) <= MATERIAL_TOL["spacing_rel"], report
