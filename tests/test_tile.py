@@ -102,6 +102,33 @@ def test_tile_textures_wrap_seamlessly(tile_folder, tmp_path):
     assert meta["seamless"] and meta["normal_convention"].startswith("DirectX")
 
 
+def test_tile_maps_move_with_the_network(tile_folder):
+    """The network moved by whole texels (an even number, so that the distance map's coarse
+    field keeps its grid) bakes the maps rolled by as many: no line of texels is special, the
+    seam is baked as every interior one. (Why the seam test above reads "a quarter covered":
+    the issue's literal check, a texel over half covered in the first column has one over half
+    within 2 texels in the last, fails wherever a crack's edge crosses the seam at a shallow
+    angle — a crack running along the seam — and as often between adjacent interior columns:
+    docs/scale.md, "The maps' seams".)"""
+    from crackle.outputs import seamless, textures
+
+    period = json.loads((tile_folder / "cracks.json").read_text())["period"]
+    v, _, sides, origin, top = textures._folder_mesh(tile_folder)
+    base = seamless.bake_periodic(v, origin, sides, top, tuple(period), 0.01, 256)
+    H, W = base["shape"]
+    for kx, ky in ((2, 0), (0, 2), (W // 2 + 2, 2 * (H // 6))):
+        shift = np.array([kx, -ky, 0.0]) * base["texel"]  # row 0 is the top (v = 1)
+        moved = seamless.bake_periodic(v + shift, origin, sides, top + shift, tuple(period), 0.01, 256)
+        for name in ("mask", "distance"):
+            diff = np.abs(moved[name] - np.roll(base[name], (ky, kx), axis=(0, 1))).max()
+            assert diff < 0.01, (name, kx, ky, diff)
+        # the plates: the same partition off the cracks (their colours follow their labels)
+        off = (moved["mask"] == 0).reshape(-1)
+        a = moved["cells"].reshape(-1, 3)[off]
+        b = np.roll(base["cells"], (ky, kx), axis=(0, 1)).reshape(-1, 3)[off]
+        assert len(np.unique(np.c_[a, b], axis=0)) == len(np.unique(a, axis=0)) == len(np.unique(b, axis=0))
+
+
 def test_material_round_trip(tile_folder, tmp_path):
     from crackle.outputs import material, textures
 
