@@ -63,10 +63,13 @@ def _round_array(a: np.ndarray, digits: int = 9) -> np.ndarray:
 
 
 def _rounded(a: Any) -> np.ndarray:
-    """:func:`_round` as an array (same checks, same values)."""
+    """:func:`_round` as an array (same checks, same values); rows all alike (a plane's
+    normals) rounded once."""
     a = np.asarray(a, dtype=np.float64)
     if not np.isfinite(a).all():
         raise InputError("refusing to write NaN or infinity to cracks.json")
+    if a.ndim == 2 and len(a) > 1 and (a.view(np.int64) == a[:1].view(np.int64)).all():
+        return np.repeat(_round_array(a[:1]), len(a), axis=0)
     return _round_array(a)
 
 
@@ -106,9 +109,22 @@ def _json(obj: Any) -> str:
     return json.dumps(obj, separators=(",", ":"), ensure_ascii=False, allow_nan=False) + "\n"
 
 
-#: the three ASCII digits of 0..999, and how many of them are trailing zeros (3 for 0)
-_DIGITS3 = np.array([[48 + i // 100, 48 + i // 10 % 10, 48 + i % 10] for i in range(1000)], dtype=np.uint8)
-_ZEROS3 = np.array([3 if i == 0 else (2 if i % 100 == 0 else (1 if i % 10 == 0 else 0)) for i in range(1000)])
+def _digit_groups() -> np.ndarray:
+    """(2000, 3) uint16 cells of the 3-digit groups 0..999 (a digit's ASCII code in the low
+    byte; the high byte is the "." slot after it, 0); rows 1000 + i are i's without its
+    trailing zeros (all 0 for i = 0)."""
+    t = np.zeros((2000, 3), dtype=np.uint16)
+    for i in range(1000):
+        d = [48 + i // 100, 48 + i // 10 % 10, 48 + i % 10]
+        t[i] = d
+        kept = 3 - len(f"{i:03d}") + len(f"{i:03d}".rstrip("0"))
+        t[1000 + i, :kept] = d[:kept]
+    return t
+
+
+_GROUPS = _digit_groups()
+#: digits a row of _GROUPS writes
+_GROUP_DIGITS = (_GROUPS != 0).sum(axis=1).astype(np.int32)
 
 
 #: rows per block of :func:`_float_rows_json` (its table and masks take ~150 bytes a value)
@@ -118,15 +134,18 @@ _JSON_ROWS = 1 << 14
 def _float_rows_json(a: np.ndarray) -> bytes:
     """``json.dumps(a.tolist(), separators=(",", ":"))`` of an (n, c) float array whose values
     have at most 9 significant digits (:func:`_round_array`'s), encoded, vectorised: the same
-    bytes (tests/test_outputs.py checks against json), 2x faster (the encoder's float repr is
-    most of cracks.json's time; rows all alike, as a plane's normals, are written once).
+    bytes (tests/test_fast_paths.py checks against json), 2.5x faster than json (the encoder's
+    float repr is most of cracks.json's time; rows all alike, as a plane's normals, are written
+    once).
 
     repr writes such a value as its 9 digits D without trailing zeros, in fixed notation for
     decimal exponents -4 < decpt <= 16 (value = 0.D x 10^decpt; "0." and zeros before D when
     decpt <= 0, a "." inside D, or zeros and ".0" after it) and as d.ddde±XX otherwise. Each
     number gets a row of bytes, 0 where nothing is written: [row separator] [open/comma] [sign]
     ["0."] [3 zeros] [9 digit slots, each followed by a "." slot] [zeros] [".0"] [close]; the
-    rare exponent-notation values take Python's repr. The text is the table's non-zero bytes."""
+    digit slots are filled three at a time from a table of 3-digit groups (trailing zeros
+    dropped from the last non-zero group); the rare exponent-notation values take Python's
+    repr. The text is the table's non-zero bytes."""
     a = np.asarray(a, dtype=np.float64)
     if a.ndim != 2:
         a = a.reshape(len(a), -1)
@@ -142,12 +161,12 @@ def _float_rows_json(a: np.ndarray) -> bytes:
         return b"[]"
     ax = np.abs(x)
     zero = ax == 0
-    e = np.zeros(m, dtype=np.int64)
     with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-        e[~zero] = np.floor(np.log10(ax[~zero])).astype(np.int64)
+        e = np.floor(np.log10(np.where(zero, 1.0, ax))).astype(np.int64)
         for _ in range(2):  # log10 can be one off next to a power of ten
             k = 8 - e
-            digits = np.rint(np.where(k >= 0, ax * _POW10[np.clip(k, 0, 22)], ax / _POW10[np.clip(-k, 0, 22)]))
+            # x·10^k / 1 or x·1 / 10^-k: the product or the quotient exactly
+            digits = np.rint(ax * _POW10[np.clip(k, 0, 22)] / _POW10[np.clip(-k, 0, 22)])
             up, down = (digits >= 1e9) & ~zero, (digits < 1e8) & ~zero
             if not (up.any() or down.any()):
                 break
@@ -155,38 +174,42 @@ def _float_rows_json(a: np.ndarray) -> bytes:
     decpt = e + 1
     special = ~zero & ((decpt <= -4) | (decpt > 16) | (np.abs(k) > 22) | (digits >= 1e9) | (digits < 1e8))
     fixed = ~special & ~zero
-    n = np.where(fixed, digits, 0).astype(np.int64)
+    n = np.where(fixed, digits, 0).astype(np.int32)
     hi, mid, lo = n // 1_000_000, n // 1000 % 1000, n % 1000
-    zeros = np.where(lo > 0, _ZEROS3[lo], np.where(mid > 0, 3 + _ZEROS3[mid], 6 + _ZEROS3[hi]))
-    length = np.where(fixed, 9 - zeros, 0)  # digits written
+    lo0 = lo == 0
+    # the groups' rows: the last non-zero group without its trailing zeros, the ones after it empty
+    gh, gm, gl = hi + 1000 * (lo0 & (mid == 0)), mid + 1000 * lo0, lo + 1000
+    length = _GROUP_DIGITS[gh] + _GROUP_DIGITS[gm] + _GROUP_DIGITS[gl]  # digits written
     whole = fixed & (decpt >= length)  # D, zeros up to the units, ".0"
     gap = np.where(whole, decpt - length, 0)
     g = int(gap.max())
     W = 26 + g + 3
+    W += W % 2
     R = np.zeros((m, W), dtype=np.uint8)
-    d = np.concatenate([_DIGITS3[hi], _DIGITS3[mid], _DIGITS3[lo]], axis=1)
-    d *= np.arange(9, dtype=np.int64)[None, :] < length[:, None]
-    R[:, 8:26:2] = d
+    cells = R[:, 8:26].view(np.uint16)  # (digit, "." slot) pairs
+    cells[:, 0:3] = _GROUPS[gh]
+    cells[:, 3:6] = _GROUPS[gm]
+    cells[:, 6:9] = _GROUPS[gl]
     small = fixed & (decpt <= 0)  # 0.000D
-    R[small, 3] = ord("0")
-    R[small, 4] = ord(".")
+    R[:, 3] = small * np.uint8(ord("0"))
+    R[:, 4] = small * np.uint8(ord("."))
     for t in range(1, 4):
-        R[fixed & (decpt <= -t), 4 + t] = ord("0")
+        R[:, 4 + t] = (small & (decpt <= -t)) * np.uint8(ord("0"))
     inside = np.flatnonzero(fixed & (decpt > 0) & (decpt < length))  # D[:decpt] . D[decpt:]
     R[inside, 7 + 2 * decpt[inside]] = ord(".")
     if g:
         R[:, 26:26 + g][np.arange(g)[None, :] < gap[:, None]] = ord("0")
-    R[zero, 25] = ord("0")
-    R[whole | zero, W - 3] = ord(".")
-    R[whole | zero, W - 2] = ord("0")
-    R[np.signbit(x) & ~special, 2] = ord("-")
+    R[:, 25] |= zero * np.uint8(ord("0"))
+    ends = whole | zero
+    R[:, W - 3] = ends * np.uint8(ord("."))
+    R[:, W - 2] = ends * np.uint8(ord("0"))
+    R[:, 2] = (np.signbit(x) & ~special) * np.uint8(ord("-"))
     for i in np.flatnonzero(special).tolist():
         text = repr(float(x[i])).encode("ascii")
         R[i, 2:2 + len(text)] = np.frombuffer(text, dtype=np.uint8)
     R[::c, 1] = ord("[")
-    if c > 1:
-        for col in range(1, c):
-            R[col::c, 1] = ord(",")
+    for col in range(1, c):
+        R[col::c, 1] = ord(",")
     R[c::c, 0] = ord(",")  # between rows
     R[c - 1::c, W - 1] = ord("]")
     flat = R.reshape(-1)
