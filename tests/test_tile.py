@@ -369,14 +369,13 @@ def test_mud_on_a_tile_is_the_planes_material(tmp_path):
 
     Why the spacing is the whole plane's (docs/scale.md, "On a tile"): η, the cracks started per
     iteration, is one count for the whole surface, and for ~150 iterations mud uses all of it on
-    both (crack edges per iteration, seeds 1-6: tile 13.84 +- 0.04, plane 14.02 +- 0.08). The
-    plane's outline fringe takes more than its area's share of that count, and its outline
-    relieves stress for the stress-limited tail (the tile makes 2-5% more crack events), so the
-    plane's interior is sparser than the tile by about the same at every margin: 3-4% at 1 to 8
-    spacings in on a plane 27 spacings across (spacing 0.075), 4-7% at 18 (0.11), 3% at 13
-    (0.15; seeds 1-10) — no margin of the plane is out of the outline's reach. The whole plane
-    and the tile get the same count over the same area: their spacings agree within 2%, and
-    both are within 2% of the requested spacing."""
+    both (crack edges per iteration, seeds 1-6: tile 13.84 +- 0.04, plane 14.02 +- 0.08). Mud's
+    sliding outline takes more than its band's share of that count and the interior gets less at
+    every depth: 3-7% sparser than the tile at margins 1 to 8, on planes 13, 18 and 27 spacings
+    across; a free outline takes less and the interior near it is denser (within 1.4% of the tile
+    at every margin 27 spacings across). No margin of the plane is out of the outline's reach;
+    the whole plane and the tile get the same count over the same area: their spacings agree
+    within 2%, and both are within 2% of the requested spacing."""
     import crackle
     from crackle.analysis import network
 
