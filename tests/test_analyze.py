@@ -610,3 +610,25 @@ def test_cli_debug_stages_and_light_cracks(tmp_path, cli):
     assert names[0] == "00-grey.png" and any("ridge" in n for n in names) and any("pruned" in n for n in names)
     r = cli("analyze", tmp_path / "s.json", "--debug", tmp_path / "dbg2")
     assert r.exit_code == 2 and "not an image" in r.output
+
+
+SAMPLE = Path("/work/shared/data/photos")
+if not SAMPLE.is_dir():
+    SAMPLE = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "photos"
+
+
+@pytest.mark.skipif(not (SAMPLE / "craquelure-3.jpg").is_file(), reason="the sample photo (../shared/data/photos) is not here")
+def test_sample_photo_targets():
+    """Issue 14's targets on a real craquelure photograph against its own hand-traced skeleton:
+    free-end share 20-45% (Sidorov & Hardeberg measured 26-42% on 36 paintings), 4-7 corners per
+    cell, 0.65-1.5x the skeleton's cells; and the photo and its skeleton, one network, read the
+    same junction types (the reading of a T does not depend on how wide or blurred the cracks are)."""
+    from crackle.cli.fit import summary
+
+    photo = A.analyze(SAMPLE / "craquelure-3.jpg")
+    skel = A.analyze(SAMPLE / "craquelure-3-skeleton.tif")
+    s = summary(photo)
+    assert 0.20 <= s["free_share"] <= 0.45, s
+    assert 4.0 <= s["corners"] <= 7.0, s
+    assert 0.65 <= photo["cells"]["count"] / skel["cells"]["count"] <= 1.5, (photo["cells"], skel["cells"])
+    assert s["T"] == pytest.approx(summary(skel)["T"], abs=0.10), (s, summary(skel))

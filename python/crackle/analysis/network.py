@@ -63,6 +63,8 @@ CORNER_TURN_DEG = 20.0
 DIR_EDGES = 5.0  # direction length in resolutions where a network has no spacing (no area)
 DIR_SPACING = 0.3  # direction length / spacing
 DIR_RES = 2.0  # ... at least this many resolutions
+LINK_TURN_DEG = 30.0  # the most a continuation may turn from a short piece's chord (_continue_links): a T's through crack is within 20 deg, a Y's branches some 60 deg off
+AXIS_MIN = 4  # points past a picture's junction blob that give a branch its own axis (Paths.directions)
 BIN_DEG = 10.0
 AREA_BINS = np.arange(0.0, 3.01, 0.25)  # cell area / mean area; the last bin also takes larger cells
 
@@ -370,7 +372,12 @@ class _Paths:
     def directions(self, L: float, skip: float = 0.0):
         """Each segment's direction at its start and its end: from the node to the centroid of the
         segment's points at arc `skip` to `skip + L` from it (at least the one point after the
-        node, or after the `skip` zone; never past the segment's other end)."""
+        node, or after the `skip` zone; never past the segment's other end).
+
+        With a `skip` zone (a picture's junction blob) the node itself is uncertain by about that
+        much, and 8 px off the line at 30 px turns a branch by 15 deg: where at least `AXIS_MIN`
+        points lie in the range, the direction is their principal axis (oriented away from the
+        node), which does not depend on where the node is."""
         P, sid, local, ns, S = self.P, self.sid, self.local, self.ns, self.S
         first, last = self.offs[:-1], self.offs[1:] - 1
         a, b = self.arc, self.arc_back
@@ -385,7 +392,68 @@ class _Paths:
         m = np.clip(count((local <= ns[sid] - 2) & (b < skip + L)) + 1, 1, ns - 1)
         k = np.minimum(count((local <= ns[sid] - 2) & (b < skip)), m - 1) if skip > 0 else np.zeros(S, np.int64)
         self.dir_end = CP[last - k] - CP[last - m] - (m - k)[:, None] * P[last]
+        if skip > 0:
+            self.dir_start = self._axes(self.arc, first, skip, L, self.dir_start)
+            self.dir_end = self._axes(self.arc_back, last, skip, L, self.dir_end)
         return self
+
+    def _axes(self, arc, node, skip, L, toward):
+        """`toward` with each segment's principal axis of its points at arc `skip` to `skip + L`
+        from `node` put in where there are at least `AXIS_MIN` of them (same length and side)."""
+        P, sid, S = self.P, self.sid, self.S
+        sel = (arc >= skip) & (arc <= skip + L)
+        s = sid[sel]
+        n = np.bincount(s, minlength=S)
+        c = np.stack([np.bincount(s, P[sel, k], minlength=S) for k in range(3)], 1) / np.maximum(n, 1)[:, None]
+        X = P[sel] - c[s]
+        C = np.zeros((S, 3, 3))
+        np.add.at(C, s, X[:, :, None] * X[:, None, :])
+        u = np.linalg.eigh(C)[1][:, :, -1]
+        side = np.sign(np.einsum("ij,ij->i", u, toward))
+        ok = (n >= AXIS_MIN) & (side != 0)
+        out = toward.copy()
+        out[ok] = u[ok] * (side[ok] * np.linalg.norm(toward[ok], axis=1))[:, None]
+        return out
+
+
+def _continue_links(paths, junction: np.ndarray, reach: float) -> None:
+    """On a picture, a piece between two junctions shorter than `reach` (the direction window)
+    takes, at either end, the direction of the branch that continues it at its other end, where
+    one does (within `LINK_TURN_DEG` of its chord; in place).
+
+    Two T's facing across a crack are joined by such a piece, a stretch of the through crack; its
+    chord runs between two nodes each uncertain by about a crack width (each pulled towards its
+    own stem), 2 px across 10 px turn it by 11 deg and the T's read as Y's. The through crack's
+    long stretch beyond the other junction gives its direction instead."""
+    link = np.flatnonzero(junction[paths.start] & junction[paths.end] & ~paths.closed & (paths.raw_length < reach))
+    if not len(link):
+        return
+    node = np.concatenate([paths.start, paths.end])
+    dirs = np.vstack([paths.dir_start, paths.dir_end])
+    unit = dirs / np.maximum(np.linalg.norm(dirs, axis=1), 1e-300)[:, None]
+    S = paths.S
+    order = np.argsort(node, kind="stable")
+    lo = np.searchsorted(node[order], node, "left")
+    hi = np.searchsorted(node[order], node, "right")
+    cos_min = math.cos(math.radians(LINK_TURN_DEG))
+    new = {}
+    for s in link.tolist():
+        for here, there in ((s, S + s), (S + s, s)):  # the end at the node, the end at the far node
+            # continuing at the far node: its branch (other than this piece) most along this piece's
+            # chord, i.e. most opposite to this piece's direction seen from the far node
+            ends = order[lo[there]:hi[there]]
+            ends = ends[(ends % S) != s]
+            if not len(ends):
+                continue
+            c = -(unit[ends] @ unit[there])
+            k = int(np.argmax(c))
+            if c[k] >= cos_min:
+                new[here] = unit[ends[k]] * np.linalg.norm(dirs[here])
+    for e, d in new.items():
+        if e < S:
+            paths.dir_start[e] = d
+        else:
+            paths.dir_end[e - S] = d
 
 
 def _node_normals(net: _Net, nodes: np.ndarray, dirs_by_node=None) -> np.ndarray:
@@ -713,6 +781,8 @@ def _analyze_network(cracks: dict, axis=None, center=None, dir_len=None, t_angle
         L = 1e-9 * net.diag
     if paths is not None:
         paths.directions(L, dir_skip)
+        if dir_skip > 0:
+            _continue_links(paths, net.deg >= 3, dir_skip + L)
 
     # junctions: branch directions at each interior node of degree >= 3
     junction = active & (net.deg >= 3) & ~on_outline
