@@ -308,3 +308,29 @@ def test_crackmap_in_strips_is_the_whole_image_encoded_at_once(results):
     empty = {**dict(results[0]), "nodes": np.zeros((0, 3)), "vertices": np.zeros((0, 3)), "edges": np.zeros((0, 4)),
              "outline": []}
     assert crackmap.png_bytes(empty) == crackmap._png_rgb(crackmap._gray(empty))
+
+
+def test_mesh_checks_and_normals_from_shared_cross_products_are_the_read_back_ones(saved):
+    """The folder checks each PLY from the arrays it wrote, with the face cross products its GLB
+    normals use: the counts of reading the files back, and the GLB parts' bytes unchanged."""
+    from crackle.base.geometry import degenerate_counts, face_normals, vertex_normals
+    from crackle.outputs import folder
+
+    res, out, _ = saved
+    summary = json.loads((out / "summary.json").read_text())
+    assert set(summary["mesh_quality"]) == {"cracked.ply", "widened.ply", "curled.ply", "underlayer.ply"}
+    assert summary["mesh_quality"] == folder.mesh_quality(out)  # read back
+    for name in summary["mesh_quality"]:
+        V, F = crackle.outputs.ply.read_ply_mesh(out / name)
+        cross = face_normals(V, F, unit=False)
+        assert degenerate_counts(V, F, cross) == degenerate_counts(V, F)
+        assert np.array_equal(vertex_normals(V, F, cross).view(np.int64), vertex_normals(V, F).view(np.int64))
+    shaded = post.shaded(res, res.config)
+    widened = post.widen(shaded, res.config["params"])
+    assert np.array_equal(post.widen(shaded, res.config["params"],
+                                     face_cross=face_normals(shaded["vertices"], shaded["faces"], unit=False))["vertices"],
+                          widened["vertices"])
+    for mesh in (shaded, widened):
+        cross = face_normals(mesh["vertices"], mesh["faces"], unit=False)
+        assert (b"".join(export.glb_pieces(export.layer_parts(mesh, "mud", "m", face_cross=cross)))
+                == b"".join(export.glb_pieces(export.layer_parts(mesh, "mud", "m"))))

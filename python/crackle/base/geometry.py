@@ -59,9 +59,10 @@ def face_areas(V: np.ndarray, F: np.ndarray) -> np.ndarray:
     return 0.5 * np.linalg.norm(face_normals(V, F, unit=False), axis=1)
 
 
-def vertex_normals(V: np.ndarray, F: np.ndarray) -> np.ndarray:
-    """Area-weighted unit vertex normals (zero for vertices no face uses)."""
-    fn = face_normals(V, F, unit=False)
+def vertex_normals(V: np.ndarray, F: np.ndarray, face_cross: np.ndarray | None = None) -> np.ndarray:
+    """Area-weighted unit vertex normals (zero for vertices no face uses). ``face_cross``: the
+    faces' ``face_normals(V, F, unit=False)`` where the caller has them (the same bits)."""
+    fn = face_normals(V, F, unit=False) if face_cross is None else face_cross
     n = np.zeros_like(V)
     if len(F):
         # np.bincount adds in input order, as np.add.at over the corners 0, 1, 2 did: the same
@@ -214,9 +215,12 @@ def in_sorted(sorted_keys: np.ndarray, keys: np.ndarray) -> np.ndarray:
 
 def side_orientation(f: np.ndarray, sides: np.ndarray, nv: int) -> np.ndarray:
     """(S, 2) each crack side as the directed edge its face runs along."""
-    he = np.stack([f, f[:, [1, 2, 0]]], axis=2).reshape(-1, 2)
-    hkey = np.sort(he[:, 0] * nv + he[:, 1])
     s = sides[:, :2]
+    a, b = f.reshape(-1), f[:, [1, 2, 0]].reshape(-1)  # the half-edges a -> b
+    on = np.zeros(nv, dtype=bool)
+    on[s.ravel()] = True
+    both = on[a] & on[b]  # a side's half-edge joins two side vertices: only those are sorted (#16)
+    hkey = np.sort(a[both] * nv + b[both])
     fwd = in_sorted(hkey, s[:, 0] * nv + s[:, 1])
     return np.where(fwd[:, None], s, s[:, ::-1])
 
@@ -259,9 +263,10 @@ def median(a: np.ndarray) -> float:
     return float((part[k - 1] + part[k]) / 2.0)
 
 
-def degenerate_counts(V: np.ndarray, F: np.ndarray) -> dict:
+def degenerate_counts(V: np.ndarray, F: np.ndarray, face_cross: np.ndarray | None = None) -> dict:
     """{faces, edges, median_area, median_edge}: the degenerate faces and vanishing edges of a
-    triangle mesh (edges by vertex ids, each once)."""
+    triangle mesh (edges by vertex ids, each once). ``face_cross``: the faces'
+    ``face_normals(V, F, unit=False)`` where the caller has them (the same areas, bit for bit)."""
     V = np.asarray(V, dtype=np.float64).reshape(-1, 3)
     F = np.asarray(F)
     F = (F if F.dtype.kind in "iu" else F.astype(np.int64)).reshape(-1, 3)  # uint32 faces stay (no int64 copy)
@@ -270,7 +275,10 @@ def degenerate_counts(V: np.ndarray, F: np.ndarray) -> dict:
     # in blocks of faces and edges, so that the temporaries stay small (the output folder
     # checks every PLY it writes beside the other writers; issue #16): each row's value is
     # computed as on the whole array, bit for bit
-    a = np.concatenate([face_areas(V, F[i:i + _BLOCK]) for i in range(0, len(F), _BLOCK)])
+    if face_cross is None:
+        a = np.concatenate([face_areas(V, F[i:i + _BLOCK]) for i in range(0, len(F), _BLOCK)])
+    else:  # face_areas' product and norm, row by row
+        a = np.concatenate([0.5 * np.linalg.norm(face_cross[i:i + _BLOCK], axis=1) for i in range(0, len(F), _BLOCK)])
     # unique edges by one int64 key, min * nv + max (the same sorted rows as np.unique(axis=0),
     # 10-20x faster; the keys straight from min/max, not from sorting each pair)
     nv = max(len(V), int(F.max()) + 1)

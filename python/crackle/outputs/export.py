@@ -25,7 +25,7 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 
 from crackle.base.files import atomic_write, raw_bytes
-from crackle.base.geometry import vertex_normals
+from crackle.base.geometry import face_normals, vertex_normals
 from crackle.base.threads import Beside
 from crackle.base.version import __version__
 from crackle.outputs import axes, looks, post
@@ -38,9 +38,11 @@ Z_UP_TO_Y_UP = [-(0.5 ** 0.5), 0.0, 0.0, 0.5 ** 0.5]
 
 def part(name: str, vertices: np.ndarray, faces: np.ndarray, colors: np.ndarray | None = None,
          attributes: Mapping[str, np.ndarray] | None = None, material: Mapping[str, Any] | None = None,
-         normals: np.ndarray | None = None, compact: bool = True) -> dict[str, Any]:
+         normals: np.ndarray | None = None, compact: bool = True, face_cross: np.ndarray | None = None) -> dict[str, Any]:
     """One mesh of a GLB/OBJ: the vertices ``faces`` uses (``compact``: unused ones dropped and
-    faces renumbered), per-vertex colours (float [0, 1] RGB(A) or uint8) and attributes."""
+    faces renumbered), per-vertex colours (float [0, 1] RGB(A) or uint8) and attributes.
+    ``face_cross``: the faces' ``face_normals(vertices, faces, unit=False)`` where the caller has
+    them (the smooth normals from them: the same bits, as the compaction moves no coordinate)."""
     v = np.asarray(vertices, dtype=np.float64).reshape(-1, 3)
     f = np.asarray(faces, dtype=np.int64).reshape(-1, 3)
     keep = np.arange(len(v))
@@ -58,15 +60,18 @@ def part(name: str, vertices: np.ndarray, faces: np.ndarray, colors: np.ndarray 
         keep = keep[:0]
     out: dict[str, Any] = {"name": name, "vertices": v[keep], "faces": f,
                            "material": dict(material or {}), "attributes": {}}
-    out["normals"] = (vertex_normals(v[keep], f) if normals is None
+    out["normals"] = (vertex_normals(v[keep], f, face_cross) if normals is None
                       else np.asarray(normals, dtype=np.float64).reshape(-1, 3)[keep])
     if colors is not None:
-        c = np.asarray(colors)
+        c = np.asarray(colors)[keep]  # the kept rows only: each row converts alone
         if c.dtype != np.uint8:
             c = np.round(np.clip(np.asarray(c, dtype=np.float64), 0.0, 1.0) * 255.0).astype(np.uint8)
         if c.shape[1] == 3:
-            c = np.c_[c, np.full(len(c), 255, np.uint8)]
-        out["colors"] = c[keep]
+            rgba = np.empty((len(c), 4), dtype=np.uint8)
+            rgba[:, :3] = c
+            rgba[:, 3] = 255
+            c = rgba
+        out["colors"] = c
     for key, val in (attributes or {}).items():
         out["attributes"][key] = np.asarray(val, dtype=np.float64).reshape(len(v), -1)[keep]
     return out
@@ -274,11 +279,12 @@ def _attrs(mesh: Mapping[str, Any]) -> dict[str, np.ndarray]:
     return out
 
 
-def layer_parts(mesh: Mapping[str, Any], look: str, name: str, colour: str = "surface") -> list[dict[str, Any]]:
+def layer_parts(mesh: Mapping[str, Any], look: str, name: str, colour: str = "surface",
+                face_cross: np.ndarray | None = None) -> list[dict[str, Any]]:
     """GLB/OBJ parts of a post-processed mesh (``post.widen``/``post.curl`` dicts, or the shaded
     result, which has no walls): the surface, coloured by the glaze falloff (or plainly with
     ``colour`` = "under"), and its walls, shading from the wall colour at the top to the crack
-    colour at the bottom."""
+    colour at the bottom. ``face_cross``: the mesh's face cross products (:func:`part`)."""
     lk = looks.get(look)
     v = np.asarray(mesh["vertices"], dtype=np.float64).reshape(-1, 3)
     f = np.asarray(mesh["faces"], dtype=np.int64).reshape(-1, 3)
@@ -288,15 +294,18 @@ def layer_parts(mesh: Mapping[str, Any], look: str, name: str, colour: str = "su
     else:
         surf_col = looks.surface_colors(look, mesh.get("glaze"), len(v))
     surface = part_of == 0
-    parts = [part(f"{name}-surface", v, f if surface.all() else f[surface], colors=surf_col, attributes=_attrs(mesh),
-                  material=_material(look, "surface"))]
+    whole = surface.all()
+    parts = [part(f"{name}-surface", v, f if whole else f[surface], colors=surf_col, attributes=_attrs(mesh),
+                  material=_material(look, "surface"),
+                  face_cross=None if face_cross is None else face_cross if whole else face_cross[surface])]
     if (part_of == 1).any():
         n_top = int(mesh.get("n_top", len(v)))
-        depth = np.zeros(len(v))
-        depth[n_top:] = 1.0
-        wall_col = np.asarray(lk["wall"])[None, :] * (1 - depth[:, None]) + np.asarray(lk["crack"])[None, :] * depth[:, None]
-        parts.append(part(f"{name}-walls", v, f[part_of == 1], colors=wall_col, attributes=_attrs(mesh),
-                          material=_material(look, "walls")))
+        depth = np.array([0.0, 1.0])  # 0 at the top vertices, 1 at the bottoms: two colours
+        pair = np.asarray(lk["wall"])[None, :] * (1 - depth[:, None]) + np.asarray(lk["crack"])[None, :] * depth[:, None]
+        wall_col = pair[(np.arange(len(v)) >= n_top).view(np.uint8)]
+        walls = part_of == 1
+        parts.append(part(f"{name}-walls", v, f[walls], colors=wall_col, attributes=_attrs(mesh),
+                          material=_material(look, "walls"), face_cross=None if face_cross is None else face_cross[walls]))
     return parts
 
 
@@ -323,12 +332,14 @@ def layer_ply_pieces(mesh: Mapping[str, Any]) -> list:
 
 
 def write_post(out, shaded: Mapping[str, Any], config: Mapping[str, Any], z_up: bool = False, curl: bool = False,
-               obj: bool = False, up: str | None = None, on_ply=None) -> dict[str, Any]:
+               obj: bool = False, up: str | None = None, on_ply=None, face_cross: np.ndarray | None = None) -> dict[str, Any]:
     """Writes cracked.glb, widened.ply/.glb, with ``curl`` curled.* and underlayer.*, with
     ``obj`` an OBJ of each; returns {file name: path}. ``up``: the mesh's up axis, GLBs being
     rotated from it to y (without it the configuration's ``up``, as ``crackle run --up`` sets
-    it, else z with ``z_up``, else y). ``on_ply(name, path)`` is called as each PLY is written
-    (the output folder checks it meanwhile)."""
+    it, else z with ``z_up``, else y). ``on_ply(name, path, vertices, faces, face_cross)`` is
+    called as each PLY is written, with the arrays written and the faces' cross products (the
+    output folder checks the mesh meanwhile). ``face_cross``: the shaded mesh's face cross
+    products where the caller has them (its GLB's normals and the widening's untangling)."""
     from pathlib import Path
 
     out = Path(out)
@@ -338,26 +349,37 @@ def write_post(out, shaded: Mapping[str, Any], config: Mapping[str, Any], z_up: 
     paths: dict[str, Any] = {}
 
     def write(stem: str, mesh: Mapping[str, Any] | None, parts_of) -> dict[str, Any]:
+        """The layer's files; ``parts_of(face_cross)`` its GLB parts."""
         done: dict[str, Any] = {}
+        cross = None
         if mesh is not None:
             done[f"{stem}.ply"] = atomic_write(out / f"{stem}.ply", layer_ply_pieces(mesh))
+            # one product per face for the mesh check and the GLB's normals (#16)
+            cross = face_normals(np.asarray(mesh["vertices"], dtype=np.float64).reshape(-1, 3),
+                                 np.asarray(mesh["faces"]).reshape(-1, 3), unit=False)
             if on_ply is not None:
-                on_ply(f"{stem}.ply", done[f"{stem}.ply"])
-        parts = parts_of()
+                on_ply(f"{stem}.ply", done[f"{stem}.ply"], mesh["vertices"], mesh["faces"], cross)
+        parts = parts_of(cross)
+        del cross
         done[f"{stem}.glb"] = atomic_write(out / f"{stem}.glb", glb_pieces(parts, z_up=z_up, up=up))
         if obj:
             done[f"{stem}.obj"] = atomic_write(out / f"{stem}.obj", obj_bytes(parts))
         return done
 
-    # cracked.glb beside the widening (both mostly numpy, which releases the GIL)
-    cracked = Beside(write, "cracked", None, lambda: layer_parts(shaded, look, "cracked"), name="crackle-glb")
+    # cracked.glb beside the widening (both mostly numpy, which releases the GIL); the shaded
+    # mesh's cross products are held by the GLB's job (bound as a default) and the widening
+    # only, not by this frame after it: they go once both are done (peak memory, #16)
+    cracked = Beside(write, "cracked", None, lambda _, fc=face_cross: layer_parts(shaded, look, "cracked", face_cross=fc),
+                     name="crackle-glb")
     try:
-        widened = post.widen(shaded, params)
-        later = write("widened", widened, lambda: layer_parts(widened, look, "widened"))
+        widened = post.widen(shaded, params, face_cross=face_cross)
+        face_cross = None
+        later = write("widened", widened, lambda c: layer_parts(widened, look, "widened", face_cross=c))
         if curl:
             curled, under = post.curl(shaded, widened, params)
-            later.update(write("curled", curled, lambda: layer_parts(curled, look, "curled")))
-            later.update(write("underlayer", under, lambda: layer_parts(under, look, "underlayer", colour="under")))
+            later.update(write("curled", curled, lambda c: layer_parts(curled, look, "curled", face_cross=c)))
+            later.update(write("underlayer", under, lambda c: layer_parts(under, look, "underlayer", colour="under",
+                                                                            face_cross=c)))
         paths.update(cracked.result())
         paths.update(later)
     finally:

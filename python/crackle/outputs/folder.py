@@ -36,7 +36,7 @@ from typing import Any, Mapping
 import numpy as np
 
 from crackle.base.errors import InputError
-from crackle.base.geometry import degenerate_counts
+from crackle.base.geometry import degenerate_counts, face_normals
 from crackle.base.files import (atomic_path, atomic_write, fsync_dir, is_temporary,  # noqa: F401
                                 remove_stale_temporaries, swap_dirs, temporary_name)
 from crackle.base.threads import Beside as _Beside
@@ -266,10 +266,16 @@ def _params_text(config, seed, mesh, result, params_extra) -> str:
     return _records._PARAMS_HEADER + tomli_w.dumps(data)
 
 
-def _ply_quality(path: Path) -> dict[str, int]:
-    """{degenerate_faces, vanishing_edges} of a PLY file (read back as written)."""
-    d = degenerate_counts(*read_ply_mesh(path))
+def _mesh_check(vertices, faces, face_cross=None) -> dict[str, int]:
+    """{degenerate_faces, vanishing_edges} of a mesh (``face_cross``: its faces' cross products,
+    where the caller has them)."""
+    d = degenerate_counts(vertices, faces, face_cross)
     return {"degenerate_faces": d["faces"], "vanishing_edges": d["edges"]}
+
+
+def _ply_quality(path: Path) -> dict[str, int]:
+    """:func:`_mesh_check` of a PLY file, read back."""
+    return _mesh_check(*read_ply_mesh(path))
 
 
 def mesh_quality(folder: Path, known: Mapping[str, Mapping[str, int]] | None = None) -> dict[str, dict[str, int]]:
@@ -277,7 +283,8 @@ def mesh_quality(folder: Path, known: Mapping[str, Mapping[str, int]] | None = N
     (faces with area <= 1e-10 x the median, edges <= 1e-6 x the median edge:
     ``crackle.base.geometry.degenerate_counts``, the core's ``Mesh::validate`` rule). Both are 0
     for every mesh crackle makes from a clean input; a warning names any that is not.
-    ``known``: the counts of files already checked (by :func:`_ply_quality`)."""
+    ``known``: the counts of files already checked (by :func:`_mesh_check` of the arrays they
+    were written from: float64 positions and uint32 faces, what reading them back gives)."""
     import warnings
 
     out = {}
@@ -328,14 +335,21 @@ def _write_files(stage: Path, result, config, seed, mesh, seconds, curl, obj, t0
     # parents (48 + 4 B a face): dropped from the folder's own dict before the meshes still to
     # write, whose temporaries make the folder's peak (#16)
     shaded = {k: v for k, v in shaded.items() if k not in ("face_stress", "face_parent")}
-    # each PLY's mesh check (read back as written) beside the meshes still to write
-    quality = {"cracked.ply": _Beside(_ply_quality, paths["cracked.ply"])}
+    # each PLY's mesh check, of the arrays it was written from, beside the meshes still to
+    # write. The cracked mesh's face cross products are computed once, for its check, its GLB's
+    # normals and the widening's untangling (#16); this frame hands them on and keeps none
+    V = np.asarray(shaded["vertices"], dtype=np.float64).reshape(-1, 3)
+    F = np.asarray(shaded["faces"]).reshape(-1, 3)
+    cracked = {"face_cross": face_normals(V, F, unit=False)}
+    quality = {"cracked.ply": _Beside(_mesh_check, V, F, cracked["face_cross"])}
+    del V, F
     try:
         paths["params.toml"] = atomic_write(stage / "params.toml",
                                             _params_text(config, seed, mesh, result, params_extra))
         _step("params.toml")
-        paths.update(export.write_post(stage, shaded, config, z_up=str(mesh).startswith("builtin:"), curl=curl,
-                                       obj=obj, on_ply=lambda name, p: quality.setdefault(name, _Beside(_ply_quality, p))))
+        paths.update(export.write_post(stage, shaded, config, z_up=str(mesh).startswith("builtin:"), curl=curl, obj=obj,
+                                       on_ply=lambda name, p, *mesh: quality.setdefault(name, _Beside(_mesh_check, *mesh)),
+                                       face_cross=cracked.pop("face_cross")))
         _step("post")
     finally:
         for job in quality.values():

@@ -253,20 +253,23 @@ def _wrapped(p: np.ndarray, period) -> np.ndarray:
 
 
 def widening_offset(result: Mapping[str, Any], params: Mapping[str, Any] | None = None,
-                    scale: float | None = None, faces: np.ndarray | None = None) -> np.ndarray:
+                    scale: float | None = None, faces: np.ndarray | None = None,
+                    face_cross: np.ndarray | None = None) -> np.ndarray:
     """(V, 3) offset s·D of each vertex copy (eq. 6.2; s from :func:`widening_scale` unless
     given), with inverted triangles untangled (:func:`untangle`). ``faces``: the result's faces
-    as (F, 3) int64 where the caller has them already (no second copy; issue #16)."""
+    as (F, 3) int64 where the caller has them already (no second copy; issue #16);
+    ``face_cross``: their ``face_normals(vertices, faces, unit=False)``, likewise."""
     d = np.asarray(result["displacement"], dtype=np.float64).reshape(-1, 3)
     s = widening_scale(result, params) if scale is None else float(scale)
     if s == 0:
         return np.zeros_like(d)
     v = np.asarray(result["vertices"], dtype=np.float64).reshape(-1, 3)
     f = np.asarray(result["faces"], dtype=np.int64).reshape(-1, 3) if faces is None else faces
-    return untangle(v, f, s * d)
+    return untangle(v, f, s * d, face_cross=face_cross)
 
 
-def untangle(v: np.ndarray, f: np.ndarray, offset: np.ndarray, rounds: int = 50) -> np.ndarray:
+def untangle(v: np.ndarray, f: np.ndarray, offset: np.ndarray, rounds: int = 50,
+             face_cross: np.ndarray | None = None) -> np.ndarray:
     """Offsets with no inverted triangle: the vertices of each triangle that ``v + offset`` turns
     over get the mean offset of their inverted triangles (a triangle moved rigidly cannot invert;
     a triangle never spans a crack, so this never closes a gap); repeated until none is left,
@@ -275,7 +278,7 @@ def untangle(v: np.ndarray, f: np.ndarray, offset: np.ndarray, rounds: int = 50)
     off = np.array(offset, dtype=np.float64)
     f = np.asarray(f, dtype=np.int64)
     v = np.asarray(v, dtype=np.float64)
-    n0 = face_normals(v, f, unit=False)
+    n0 = face_normals(v, f, unit=False) if face_cross is None else face_cross  # the caller's: the same bits
 
     def inverted(cand: np.ndarray) -> np.ndarray:
         # only faces with a moved corner can change their state, and every inverted face is one
@@ -328,11 +331,13 @@ def _walls(f: np.ndarray, sides: np.ndarray, nv: int, bottom: np.ndarray) -> np.
 
 
 def widen(result: Mapping[str, Any], params: Mapping[str, Any] | None = None,
-          offset: np.ndarray | None = None) -> dict[str, np.ndarray]:
+          offset: np.ndarray | None = None, face_cross: np.ndarray | None = None) -> dict[str, np.ndarray]:
     """Widened surface with side walls (§6.2, Fig. 6.5). Returns vertices (top copies first, in
     the result's order, then one bottom vertex per crack node), faces (surface faces first,
     then walls), face ``part`` (0 surface, 1 wall), per-vertex ``origin`` and ``offset``, and
-    ``crack_distance``/``glaze`` where ``result`` has them (0 and 1 on the bottoms)."""
+    ``crack_distance``/``glaze`` where ``result`` has them (0 and 1 on the bottoms).
+    ``face_cross``: the result's ``face_normals(vertices, faces, unit=False)`` where the caller
+    has them (:func:`untangle`)."""
     v = np.asarray(result["vertices"], dtype=np.float64).reshape(-1, 3)
     f = np.asarray(result["faces"], dtype=np.int64).reshape(-1, 3)
     origin = np.asarray(result["origin"], dtype=np.int64)
@@ -340,7 +345,8 @@ def widen(result: Mapping[str, Any], params: Mapping[str, Any] | None = None,
     normals = np.asarray(result["normals"], dtype=np.float64).reshape(-1, 3)
     sides = np.asarray(result["crack_sides"], dtype=np.int64).reshape(-1, 4)
     nv = len(v)
-    offset = widening_offset(result, params, faces=f) if offset is None else np.asarray(offset, dtype=np.float64)
+    offset = (widening_offset(result, params, faces=f, face_cross=face_cross) if offset is None
+              else np.asarray(offset, dtype=np.float64))
     top = v + offset
     mask = crack_vertex_mask(result)
     depth = _param(params, "crack_depth") * mean_edge(result)
@@ -352,12 +358,12 @@ def widen(result: Mapping[str, Any], params: Mapping[str, Any] | None = None,
         per = np.r_[np.asarray(period, dtype=np.float64)[:2], 1.0]
         k = np.round((v[cverts] - nodes[corig]) / per)[:, :2].astype(np.int64)
         corig = corig * 9 + (k[:, 0] + 1) * 3 + (k[:, 1] + 1)
-    uorig, first, copies = np.unique(corig, return_index=True, return_counts=True)
+    uorig, where, copies = np.unique(corig, return_inverse=True, return_counts=True)
+    where = where.reshape(-1)  # corig = uorig[where]
     bottom = np.arange(nv)  # identity: a tip's bottom is itself
     deep = copies >= 2
     bid = np.full(len(uorig), -1)
     bid[deep] = nv + np.arange(deep.sum())
-    where = np.searchsorted(uorig, corig)
     sel = deep[where]
     bottom[cverts[sel]] = bid[where[sel]]
     bot_orig = uorig[deep]
