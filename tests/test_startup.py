@@ -69,7 +69,7 @@ def test_coercion_errors_read_as_before():
 NOT_FOR_A_RUN = ("pydantic", "scipy", "trimesh", "matplotlib", "rich", "gpytoolbox", "numpy.ma",
                  "crackle.analysis", "crackle.cli.analyze", "crackle.cli.fit", "crackle.cli.batch",
                  "crackle.cli.bench", "crackle.outputs.render", "crackle.outputs.animation",
-                 "crackle.outputs.textures", "mitsuba")
+                 "crackle.outputs.textures", "mitsuba", "crackle.mesh.read", "crackle.sim.carry", "crackle.sim.frames")
 
 
 @needs_core

@@ -22,13 +22,13 @@ from crackle.base.errors import InputError
 from crackle.base.progress import progress_callback
 from crackle.config import params as _params
 from crackle.mesh import meshes
-from crackle.mesh.read import load
-from crackle.outputs import folder as _folder
-from crackle.sim import carry as _carry
 from crackle.sim import driver as _driver
 from crackle.sim import scale as _scale
-from crackle.sim.frames import capture, snapshot
 from crackle.sim.selection import fixed_mask
+
+# imported where used, so that a run imports only what it uses (start-up time, #16): the mesh
+# reader (mesh files), the output folder (saving: `crackle run` imports it during the
+# simulation), carrying onto a finer mesh, frames
 
 #: the keys of a core result (crackle/_core.pyi, class Result)
 RESULT_KEYS = (
@@ -46,6 +46,8 @@ def as_mesh(mesh: Any):
         text = os.fspath(mesh)
         if text.startswith("builtin:"):
             return meshes.from_spec(text)
+        from crackle.mesh.read import load
+
         return load(text)
     if isinstance(mesh, tuple) and len(mesh) == 2:
         v = np.ascontiguousarray(mesh[0], dtype=np.float64)
@@ -117,6 +119,8 @@ class Result(Mapping):
         params.toml, summary.json, crackmap.png; with ``curl`` curled.* and underlayer.*, with
         ``obj`` OBJ files, with ``frames`` the animation); returns {file name: path}."""
         import json
+
+        from crackle.outputs import folder as _folder
 
         paths = _folder.save(out_dir, self, self.config, self.seed, self.mesh_source, self.timings, curl=curl, obj=obj)
         # the timings now include writing the files (what summary.json says)
@@ -223,6 +227,8 @@ class Simulation:
             else:
                 if int(frames) < 1:
                     raise InputError(f"frames must be at least 1, got {frames}")
+                from crackle.sim.frames import capture
+
                 self._frames = capture(self._stepper, int(frames), cb, total=int(self.config["params"]["iterations"]),
                                        core=self._sim)
         return self
@@ -234,6 +240,8 @@ class Simulation:
             raise InputError("this build of the core has no finishing phase (rebuild with `make build`)")
         rounds = int(self._stepper.finish(max_rounds=max_rounds))  # joint sets: before re-opening
         if getattr(self, "_frames", None):
+            from crackle.sim.frames import snapshot
+
             self._frames.append((self._sim.iteration, snapshot(self._sim)))
         return rounds
 
@@ -261,6 +269,8 @@ class Simulation:
 
     def _carried(self, data: Mapping[str, Any]) -> dict[str, Any]:
         """The simulated result ``data`` carried onto the user's mesh (crackle.sim.carry)."""
+        from crackle.sim import carry as _carry
+
         core = _params.core()
         V, pairs, masks, its = _carry.carry(data, self.mesh.vertices, self.mesh.faces)
         params = dict(_params.as_core_params(self.config))

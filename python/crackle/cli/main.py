@@ -70,7 +70,6 @@ def run_job(mesh: Optional[str], preset: Optional[str], params_file: Optional[Pa
     """Resolves, runs and saves one simulation; prints warnings first and a summary after."""
     from crackle.api.simulation import Simulation  # lazy: the core loads only for a run
     from crackle.outputs import axes as _axes
-    from crackle.outputs import folder as _folder
 
     up = _axes.check(up)
     config = _params.resolve(preset=preset, params_file=params_file, sets=sets)
@@ -94,7 +93,8 @@ def run_job(mesh: Optional[str], preset: Optional[str], params_file: Optional[Pa
         typer.echo(f"crackle: warning: {text}" if not kind else f"crackle: note: {note}", err=True)
     for w in sim.warnings:
         typer.echo(f"crackle: warning: {w}", err=True)
-    _prefetch("PIL.Image", "PIL.ImageDraw", "tomli_w", "glob")  # what writing the folder imports
+    # what writing the folder imports (crackle's writers, Pillow, tomli_w), while the core simulates
+    _prefetch("crackle.outputs.folder", "PIL.Image", "PIL.ImageDraw", "tomli_w", "glob")
     sim.run(frames=frames)
     if finish or config.get("finish"):
         # recorded in params.toml, so that --params re-runs it
@@ -103,6 +103,7 @@ def run_job(mesh: Optional[str], preset: Optional[str], params_file: Optional[Pa
     result = sim.result()
     mesh_source = sim.mesh_source
     del sim, loaded  # the core's state (and the input mesh) are not needed to write the folder: freed first
+    from crackle.outputs import folder as _folder
     # loading or generating the mesh is part of the run's time
     result.timings["mesh"] = result.timings.get("mesh", 0.0) + t_load
     if up is not None:  # the GLBs' orientation (crackle.outputs.export), which crackle render then reads
@@ -130,8 +131,8 @@ def run_job(mesh: Optional[str], preset: Optional[str], params_file: Optional[Pa
 
 def _prefetch(*modules: str) -> None:
     """Imports ``modules`` in a thread while the core simulates (it releases the GIL), so that
-    writing the outputs finds them loaded (Pillow and tomli_w: 15-25 ms of CPU off the run's
-    critical path). A module that fails to import is left to fail where it is used."""
+    writing the outputs finds them loaded (crackle's writers, Pillow and tomli_w: 30-50 ms of CPU
+    off the run's critical path). A module that fails to import is left to fail where it is used."""
     from crackle.base.threads import Beside
 
     def work() -> None:
