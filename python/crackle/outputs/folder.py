@@ -314,36 +314,30 @@ def _write_all(stage: Path, result, config, seed, mesh, seconds, curl, obj, t0, 
 def _write_files(stage: Path, result, config, seed, mesh, seconds, curl, obj, t0, started,
                  extra_summary, params_extra, crackmap_png: _Beside) -> dict[str, Path]:
     paths: dict[str, Path] = {}
-    if "crack_distance" in result and "glaze" in result:
-        shaded = dict(result)
-    else:  # post.shaded, the crack distances (the core's segment grid, without the GIL) beside cracks.json
-        shaded = post.shade_split(result)
-        shading = _Beside(post.shading, shaded, config)
-        try:
-            paths["cracks.json"] = write_cracks_json(stage / "cracks.json", shaded)  # needs no distances
-            _step("cracks.json")
-            shaded.update(shading.result())
-        finally:
-            shading.wait()
-    _step("shaded")
-    if "cracks.json" not in paths:
-        paths["cracks.json"] = write_cracks_json(stage / "cracks.json", shaded)
-        _step("cracks.json")
-    paths["cracked.ply"] = write_ply(stage / "cracked.ply", shaded)
-    _step("cracked.ply")
-    # cracked.ply is the only file with the per-face stress and the shading split's face
-    # parents (48 + 4 B a face): dropped from the folder's own dict before the meshes still to
-    # write, whose temporaries make the folder's peak (#16)
-    shaded = {k: v for k, v in shaded.items() if k not in ("face_stress", "face_parent")}
-    # each PLY's mesh check, of the arrays it was written from, beside the meshes still to
-    # write. The cracked mesh's face cross products are computed once, for its check, its GLB's
-    # normals and the widening's untangling (#16); this frame hands them on and keeps none
-    V = np.asarray(shaded["vertices"], dtype=np.float64).reshape(-1, 3)
-    F = np.asarray(shaded["faces"]).reshape(-1, 3)
-    cracked = {"face_cross": face_normals(V, F, unit=False)}
-    quality = {"cracked.ply": _Beside(_mesh_check, V, F, cracked["face_cross"])}
-    del V, F
+    shaded = dict(result) if "crack_distance" in result and "glaze" in result else post.shade_split(result)
+    # cracks.json needs no distances: written beside everything up to the summary (numpy, which
+    # releases the GIL, and the core's segment grid beside it); each job beside is waited for
+    # before anything can remove the stage
+    cracks_json = _Beside(write_cracks_json, stage / "cracks.json", dict(shaded), name="crackle-json")
+    quality: dict[str, _Beside] = {}
     try:
+        if "crack_distance" not in shaded or "glaze" not in shaded:  # post.shaded's distances and glaze
+            shaded.update(post.shading(shaded, config))
+        _step("shaded")
+        paths["cracked.ply"] = write_ply(stage / "cracked.ply", shaded)
+        _step("cracked.ply")
+        # cracked.ply is the only file with the per-face stress and the shading split's face
+        # parents (48 + 4 B a face): dropped from the folder's own dict before the meshes still to
+        # write, whose temporaries make the folder's peak (#16)
+        shaded = {k: v for k, v in shaded.items() if k not in ("face_stress", "face_parent")}
+        # each PLY's mesh check, of the arrays it was written from, beside the meshes still to
+        # write. The cracked mesh's face cross products are computed once, for its check, its GLB's
+        # normals and the widening's untangling (#16); this frame hands them on and keeps none
+        V = np.asarray(shaded["vertices"], dtype=np.float64).reshape(-1, 3)
+        F = np.asarray(shaded["faces"]).reshape(-1, 3)
+        cracked = {"face_cross": face_normals(V, F, unit=False)}
+        quality["cracked.ply"] = _Beside(_mesh_check, V, F, cracked["face_cross"])
+        del V, F
         paths["params.toml"] = atomic_write(stage / "params.toml",
                                             _params_text(config, seed, mesh, result, params_extra))
         _step("params.toml")
@@ -351,7 +345,10 @@ def _write_files(stage: Path, result, config, seed, mesh, seconds, curl, obj, t0
                                        on_ply=lambda name, p, *mesh: quality.setdefault(name, _Beside(_mesh_check, *mesh)),
                                        face_cross=cracked.pop("face_cross")))
         _step("post")
+        paths["cracks.json"] = cracks_json.result()
+        _step("cracks.json")
     finally:
+        cracks_json.wait()
         for job in quality.values():
             job.wait()
     paths["crackmap.png"] = crackmap_png.result()
