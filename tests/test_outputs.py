@@ -334,3 +334,17 @@ def test_mesh_checks_and_normals_from_shared_cross_products_are_the_read_back_on
         cross = face_normals(mesh["vertices"], mesh["faces"], unit=False)
         assert (b"".join(export.glb_pieces(export.layer_parts(mesh, "mud", "m", face_cross=cross)))
                 == b"".join(export.glb_pieces(export.layer_parts(mesh, "mud", "m"))))
+
+
+def test_shade_split_children_sit_where_their_parent_was_and_tile_it(results):
+    """The split's faces are placed at their parents' running counts (no sort): parents in
+    order, and each parent's children cover its area."""
+    from crackle.base.geometry import face_areas
+
+    for r in results:
+        s = post.shade_split(r)
+        parent = s["face_parent"].astype(np.int64)
+        assert (np.diff(parent) >= 0).all() and parent[0] == 0 and parent[-1] == len(r["faces"]) - 1
+        got = np.bincount(parent, weights=face_areas(s["vertices"], s["faces"]), minlength=len(r["faces"]))
+        assert np.allclose(got, face_areas(np.asarray(r["vertices"]), np.asarray(r["faces"])), rtol=1e-9, atol=1e-15)
+        assert np.array_equal(s["face_stress"], np.asarray(r["face_stress"]).reshape(-1, 6)[parent])

@@ -96,24 +96,39 @@ def shade_split(result: Mapping[str, Any]) -> dict[str, Any]:
     sides = np.asarray(result["crack_sides"], dtype=np.int64).reshape(-1, 4)
     crack_keys = np.sort(np.minimum(sides[:, 0], sides[:, 1]) * nv + np.maximum(sides[:, 0], sides[:, 1]))
     a, b = f, f[:, [1, 2, 0]]  # edge j of a face runs from corner j to corner j+1
-    key = np.minimum(a, b) * nv + np.maximum(a, b)
     both = is_crack[a] & is_crack[b]  # only these can be crack edges (a side's ends are crack vertices)
+    a, b = a[both], b[both]
+    key = np.minimum(a, b) * nv + np.maximum(a, b)  # of those edges only, in the order of f's (#16)
+    on = in_sorted(crack_keys, key)
     on_crack = np.zeros(f.shape, dtype=bool)
-    on_crack[both] = in_sorted(crack_keys, key[both])
+    on_crack[both] = on
     split = both & ~on_crack
     centre = on_crack.all(axis=1)
     if not split.any() and not centre.any():
         return out
     # one new vertex per split edge (shared by the faces on both sides), one per centred face
-    ukeys, inv = np.unique(key[split], return_inverse=True)
+    ukeys, inv = np.unique(key[~on], return_inverse=True)  # key[~on]: the split edges' keys in f's order
     mids = np.full(f.shape, -1, dtype=np.int64)
     mids[split] = nv + inv
     ends = np.stack([ukeys // nv, ukeys % nv], axis=1)
     cfaces = np.flatnonzero(centre)
     cids = nv + len(ukeys) + np.arange(len(cfaces))
 
-    new_faces, parent = [f[~split.any(axis=1) & ~centre]], [np.flatnonzero(~split.any(axis=1) & ~centre)]
+    # each face's children where it was, in the order of its pattern below: face i's start at
+    # the sum of the counts before it (what a stable sort by parent of the patterns' blocks gave)
     k = split.sum(axis=1)
+    count = np.array([1, 2, 3, 4])[k]
+    count[centre] = 3
+    start = np.cumsum(count) - count
+    faces = np.empty((int(count.sum()), 3), dtype=np.uint32)
+    parent = np.repeat(np.arange(len(f)), count)
+    kept = np.flatnonzero((k == 0) & ~centre)
+    faces[start[kept]] = f[kept]
+
+    def place(rows: np.ndarray, *children: np.ndarray) -> None:
+        at = start[rows]
+        for j, child in enumerate(children):
+            faces[at + j] = child
 
     def rotated(rows: np.ndarray, r: np.ndarray):
         idx = (r[:, None] + np.arange(3)[None, :]) % 3
@@ -122,28 +137,19 @@ def shade_split(result: Mapping[str, Any]) -> dict[str, Any]:
     rows = np.flatnonzero(k == 1)  # edge 0 split: (c0 m0 c2) (m0 c1 c2)
     if len(rows):
         c, m = rotated(rows, np.argmax(split[rows], axis=1))
-        new_faces += [np.c_[c[:, 0], m[:, 0], c[:, 2]], np.c_[m[:, 0], c[:, 1], c[:, 2]]]
-        parent += [rows, rows]
+        place(rows, np.c_[c[:, 0], m[:, 0], c[:, 2]], np.c_[m[:, 0], c[:, 1], c[:, 2]])
     rows = np.flatnonzero(k == 2)  # edges 0, 1 split: (m0 c1 m1) (c0 m0 m1) (c0 m1 c2)
     if len(rows):
         c, m = rotated(rows, (np.argmin(split[rows], axis=1) + 1) % 3)
-        new_faces += [np.c_[m[:, 0], c[:, 1], m[:, 1]], np.c_[c[:, 0], m[:, 0], m[:, 1]],
-                      np.c_[c[:, 0], m[:, 1], c[:, 2]]]
-        parent += [rows, rows, rows]
+        place(rows, np.c_[m[:, 0], c[:, 1], m[:, 1]], np.c_[c[:, 0], m[:, 0], m[:, 1]], np.c_[c[:, 0], m[:, 1], c[:, 2]])
     rows = np.flatnonzero(k == 3)
     if len(rows):
         c, m = f[rows], mids[rows]
-        new_faces += [np.c_[c[:, 0], m[:, 0], m[:, 2]], np.c_[m[:, 0], c[:, 1], m[:, 1]],
-                      np.c_[m[:, 2], m[:, 1], c[:, 2]], np.c_[m[:, 0], m[:, 1], m[:, 2]]]
-        parent += [rows] * 4
+        place(rows, np.c_[c[:, 0], m[:, 0], m[:, 2]], np.c_[m[:, 0], c[:, 1], m[:, 1]],
+              np.c_[m[:, 2], m[:, 1], c[:, 2]], np.c_[m[:, 0], m[:, 1], m[:, 2]])
     if len(cfaces):
         c = f[cfaces]
-        new_faces += [np.c_[c[:, 0], c[:, 1], cids], np.c_[c[:, 1], c[:, 2], cids], np.c_[c[:, 2], c[:, 0], cids]]
-        parent += [cfaces] * 3
-    parent = np.concatenate(parent)
-    order = np.argsort(parent, kind="stable")  # children where their parent was
-    faces = np.concatenate(new_faces)[order]
-    parent = parent[order]
+        place(cfaces, np.c_[c[:, 0], c[:, 1], cids], np.c_[c[:, 1], c[:, 2], cids], np.c_[c[:, 2], c[:, 0], cids])
 
     # new vertices: positions, nodes, normals, displacement interpolated
     def interp(arr: np.ndarray) -> np.ndarray:
@@ -159,7 +165,7 @@ def shade_split(result: Mapping[str, Any]) -> dict[str, Any]:
     node_normals = unit_rows(np.concatenate([normals[origin[ends]].sum(axis=1), normals[origin[f[cfaces]]].sum(axis=1)]))
     out.update(
         vertices=vertices,
-        faces=faces.astype(np.uint32),
+        faces=faces,
         origin=np.concatenate([origin, new_origin]).astype(np.uint32),
         face_stress=np.asarray(result["face_stress"], dtype=np.float64).reshape(-1, 6)[parent],
         nodes=np.concatenate([nodes, _wrapped(vertices[nv:], result.get("period"))]),
