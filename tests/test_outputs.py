@@ -348,3 +348,18 @@ def test_shade_split_children_sit_where_their_parent_was_and_tile_it(results):
         got = np.bincount(parent, weights=face_areas(s["vertices"], s["faces"]), minlength=len(r["faces"]))
         assert np.allclose(got, face_areas(np.asarray(r["vertices"]), np.asarray(r["faces"])), rtol=1e-9, atol=1e-15)
         assert np.array_equal(s["face_stress"], np.asarray(r["face_stress"]).reshape(-1, 6)[parent])
+
+
+def test_row_norms_are_numpys_bit_for_bit():
+    from crackle.base.geometry import row_norms
+
+    rng = np.random.default_rng(11)
+    x = rng.standard_normal((100_000, 3)) * 10.0 ** rng.uniform(-160, 160, (100_000, 1))
+    x[::7, 1] = -0.0
+    x[:12] = [[np.inf, 1, 2], [np.nan, 0, 0], [5e-324, 5e-324, 0], [1e200, 1e200, 1e200], [0, 0, 0],
+              [-1e-170, 3e-170, 1e-300], [1.0, 1e-17, 1e-17], [3.0, 4.0, 12.0], [-np.inf, np.nan, 1],
+              [2.0**-1074, 0, 2.0**1023], [1, 2, 3], [1e-8, 1e8, 1.0]]
+    with np.errstate(over="ignore", invalid="ignore"):
+        want = np.linalg.norm(x, axis=1)
+        assert np.array_equal(row_norms(x).view(np.int64), want.view(np.int64))
+        assert np.array_equal(row_norms(x[:, :2]), np.linalg.norm(x[:, :2], axis=1), equal_nan=True)  # numpy's

@@ -29,6 +29,20 @@ def cross_rows(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return out
 
 
+def row_norms(a: np.ndarray) -> np.ndarray:
+    """``np.linalg.norm(a, axis=1)`` of an (n, 3) float64 array, bit for bit (its reduction adds
+    the squares left to right: (x² + y²) + z²), from the columns: 2x faster, without the
+    (n, 3) square's temporary. Other shapes go to numpy (tests/test_outputs.py checks it)."""
+    a = np.asarray(a)
+    if a.ndim != 2 or a.shape[1] != 3 or a.dtype != np.float64:
+        return np.linalg.norm(a, axis=1)
+    x, y, z = a[:, 0], a[:, 1], a[:, 2]
+    s = x * x
+    s += y * y
+    s += z * z
+    return np.sqrt(s, out=s)
+
+
 def face_normals(V: np.ndarray, F: np.ndarray, unit: bool = True, areas: bool = False):
     """Normals of the faces by their winding: unit vectors (``unit``) or the raw cross products
     (length twice the area). With ``areas`` returns (normals, areas)."""
@@ -56,7 +70,7 @@ def _cross_of_faces(V: np.ndarray, F: np.ndarray) -> np.ndarray:
 
 def face_areas(V: np.ndarray, F: np.ndarray) -> np.ndarray:
     """Area of each face."""
-    return 0.5 * np.linalg.norm(face_normals(V, F, unit=False), axis=1)
+    return 0.5 * row_norms(face_normals(V, F, unit=False))
 
 
 def vertex_normals(V: np.ndarray, F: np.ndarray, face_cross: np.ndarray | None = None) -> np.ndarray:
@@ -72,7 +86,7 @@ def vertex_normals(V: np.ndarray, F: np.ndarray, face_cross: np.ndarray | None =
         idx = np.asarray(F, dtype=np.intp).T.ravel()
         for c in range(3):
             n[:, c] = np.bincount(idx, weights=np.tile(fn[:, c], 3), minlength=len(V))[:len(V)]
-    return n / np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-300)
+    return n / np.maximum(row_norms(n), 1e-300)[:, None]
 
 
 def unit_rows(a: np.ndarray) -> np.ndarray:
@@ -278,7 +292,7 @@ def degenerate_counts(V: np.ndarray, F: np.ndarray, face_cross: np.ndarray | Non
     if face_cross is None:
         a = np.concatenate([face_areas(V, F[i:i + _BLOCK]) for i in range(0, len(F), _BLOCK)])
     else:  # face_areas' product and norm, row by row
-        a = np.concatenate([0.5 * np.linalg.norm(face_cross[i:i + _BLOCK], axis=1) for i in range(0, len(F), _BLOCK)])
+        a = np.concatenate([0.5 * row_norms(face_cross[i:i + _BLOCK]) for i in range(0, len(F), _BLOCK)])
     # unique edges by one int64 key, min * nv + max (the same sorted rows as np.unique(axis=0),
     # 10-20x faster; the keys straight from min/max, not from sorting each pair)
     nv = max(len(V), int(F.max()) + 1)
@@ -292,7 +306,7 @@ def degenerate_counts(V: np.ndarray, F: np.ndarray, face_cross: np.ndarray | Non
     ln = np.empty(len(key))
     for i in range(0, len(key), _BLOCK):
         k = key[i:i + _BLOCK]
-        ln[i:i + _BLOCK] = np.linalg.norm(V[k // nv] - V[k % nv], axis=1)
+        ln[i:i + _BLOCK] = row_norms(V[k // nv] - V[k % nv])
     del key
     ma, me = median(a), median(ln)
     return {"faces": int(np.sum(a <= DEGENERATE_AREA * ma)), "edges": int(np.sum(ln <= DEGENERATE_EDGE * me)),
