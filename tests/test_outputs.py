@@ -363,3 +363,20 @@ def test_row_norms_are_numpys_bit_for_bit():
         want = np.linalg.norm(x, axis=1)
         assert np.array_equal(row_norms(x).view(np.int64), want.view(np.int64))
         assert np.array_equal(row_norms(x[:, :2]), np.linalg.norm(x[:, :2], axis=1), equal_nan=True)  # numpy's
+
+
+def test_crackmap_lines_are_image_draws_lines(results):
+    """The crack map's lines by Pillow's C call are ImageDraw.line's, pixel for pixel."""
+    from PIL import Image, ImageDraw
+
+    from crackle.outputs import crackmap
+
+    rng = np.random.default_rng(2)
+    rows = (rng.uniform(-20, 420, (3000, 4))).tolist() + [[5.5, 5.5, 5.5, 5.5], [10, 10, 300, 10], [7, 3, 7, 390]]
+    for width in (1, 3, 4):
+        a, b = Image.new("L", (400, 400), 255), Image.new("L", (400, 400), 255)
+        crackmap._lines(ImageDraw.Draw(a), rows, 0, width)
+        d = ImageDraw.Draw(b)
+        for x0, y0, x1, y1 in rows:
+            d.line([(x0, y0), (x1, y1)], fill=0, width=width)
+        assert a.tobytes() == b.tobytes(), width

@@ -61,16 +61,29 @@ def _drawing(result: Mapping[str, Any], size: int = SIZE):
             pts = [tuple(q) for q in px[np.r_[ids, ids[:1]]].tolist()]
             d.line(pts, fill=150, width=outline_w)
     crack_w = max(1, int(round(1.5 * SUPERSAMPLE)))
-    line = d.line
     ends = px[edges[:, 1]]
     if result.get("period") is not None and len(edges):  # a tile: each edge at its true length
         from crackle.base.geometry import network_segments
 
         seg = network_segments(result)
         ends = ends + (seg[:, 1, :2] - nodes[edges[:, 1], :2]) * np.array([k, -k])
-    for x0, y0, x1, y1 in np.c_[px[edges[:, 0]], ends].tolist():
-        line([(x0, y0), (x1, y1)], fill=0, width=crack_w)
+    _lines(d, np.c_[px[edges[:, 0]], ends].tolist(), 0, crack_w)
     return img
+
+
+def _lines(d, rows: list, fill: int, width: int) -> None:
+    """``d.line([(x0, y0), (x1, y1)], fill=fill, width=width)`` for each row [x0, y0, x1, y1]:
+    the C call that ImageDraw.line makes, without its Python per line (4,000 lines: 5 -> 1 ms;
+    #16). Where Pillow lacks it, ImageDraw.line itself."""
+    draw_lines = getattr(getattr(d, "draw", None), "draw_lines", None)
+    getink = getattr(d, "_getink", None)
+    if draw_lines is None or getink is None:
+        for x0, y0, x1, y1 in rows:
+            d.line([(x0, y0), (x1, y1)], fill=fill, width=width)
+        return
+    ink = getink(fill)[0]
+    for row in rows:
+        draw_lines(row, ink, width)
 
 
 def _small_size(img) -> tuple[int, int]:
