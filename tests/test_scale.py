@@ -63,6 +63,36 @@ def test_the_default_spacing_is_the_presets_fraction_of_the_object_and_eta_count
     assert scale.scaled_config(cfg, sz)["params"]["cracks_per_iteration"] == eta
 
 
+def test_eta_follows_the_cells_smoothly_with_its_fraction_spread_over_the_iterations():
+    cfg = params.finish(_config("mud"))
+    plane = meshes.plane(triangles=2000)
+    eta = cfg["params"]["cracks_per_iteration"]
+    sz = scale.sizing(plane, {**cfg, "spacing": scale.sizing(plane, cfg).spacing / 1.25 ** 0.5})
+    assert sz.cells == pytest.approx(1.25)
+    p = scale.scaled_config(cfg, sz)["params"]
+    whole = int(eta * 1.25)
+    assert p["cracks_per_iteration"] == whole  # not rounded: the rest is the fraction
+    assert p["cracks_fraction"] == pytest.approx(eta * 1.25 - whole)
+
+
+@needs_core
+@pytest.mark.parametrize("fraction", [0.0, 0.25, 0.6])
+def test_the_core_cracks_eta_plus_one_on_the_fractions_share_of_iterations(fraction):
+    # every node far above τ and a large plane: each iteration makes exactly its η_k events,
+    # η_k = η + ⌊(k+1)φ⌋ − ⌊kφ⌋
+    cfg = {"units": "thesis", "params": {"toughness": 1e-4, "initial_shrinkage": 1.0, "iterations": 12,
+                                         "cracks_per_iteration": 2, "cracks_fraction": fraction,
+                                         "relax_steps": 1, "relax_rate": 0.01}, "finish": False}
+    sim = crackle.Simulation("builtin:plane?triangles=20000", cfg, seed=0)
+    made = []
+    for _ in range(12):
+        before = sim.result()["counts"]["crack_events"]
+        sim.step()
+        made.append(sim.result()["counts"]["crack_events"] - before)
+    expected = [2 + int(np.floor((k + 1) * fraction) - np.floor(k * fraction)) for k in range(12)]
+    assert made == expected
+
+
 @pytest.mark.parametrize("spacing, message", [
     (0.0, "must be the mean crack spacing"), (-1.0, "must be the mean crack spacing"),
     (float("nan"), "must be the mean crack spacing"), (5.0, "too large for this mesh"),

@@ -67,6 +67,7 @@ params! {
     toughness: f64 = 0.5, "τ", "5.2", "material toughness threshold: a node fails when v⁺ > τ";
     iterations: u32 = 200, "N_T", "", "total number of iterations";
     cracks_per_iteration: u32 = 3, "η", "", "cracks created per iteration";
+    cracks_fraction: f64 = 0.0, "", "", "fractional part of η: one crack more on this share of the iterations, spread evenly (set by the spacing sizing, which scales η by the cells a surface holds; 0: η exactly)";
     relax_steps: u32 = 5, "R", "4.1", "relaxation steps per iteration";
     relax_rate: f64 = 0.01, "Δt", "4.1", "relaxation rate (time step of the explicit relaxation)";
     initial_shrinkage: f64 = 0.1, "initial c", "4.8", "uniform shrinkage added once at the start";
@@ -212,6 +213,9 @@ impl Params {
         }
         if !(self.relief_radius >= 0.0 && self.relief_radius <= 1e3) {
             return bad("relief_radius", "must be in [0, 1000] mean edges");
+        }
+        if !(0.0..1.0).contains(&self.cracks_fraction) {
+            return bad("cracks_fraction", "must be in [0, 1)");
         }
         if !(0.0..0.5).contains(&self.edge_snap) {
             return bad("edge_snap", "must be in [0, 0.5)");

@@ -154,7 +154,9 @@ def _builtin_with_triangles(source: str, triangles: int) -> str | None:
 
 def scaled_config(config: Mapping[str, Any], sz: Sizing) -> dict[str, Any]:
     """``config`` with η (cracks_per_iteration) scaled by the cells the surface holds, in the
-    top level and in each joint set's own parameters."""
+    top level and in each joint set's own parameters: its whole part in ``cracks_per_iteration``
+    (at least 1), its fraction in ``cracks_fraction`` (one crack more on that share of the
+    iterations), so the count follows the cells smoothly instead of in whole steps."""
     out = dict(config)
     if sz.units == "thesis" or sz.cells == 1.0:
         return out
@@ -162,7 +164,13 @@ def scaled_config(config: Mapping[str, Any], sz: Sizing) -> dict[str, Any]:
     def scale(params: Mapping[str, Any]) -> dict[str, Any]:
         p = dict(params)
         if "cracks_per_iteration" in p:
-            p["cracks_per_iteration"] = max(1, int(round(p["cracks_per_iteration"] * sz.cells)))
+            eta = (p["cracks_per_iteration"] + p.get("cracks_fraction", 0.0)) * sz.cells
+            whole = int(math.floor(eta + 1e-9))  # an η that lands on a whole number stays one
+            if whole < 1:
+                p["cracks_per_iteration"], p["cracks_fraction"] = 1, 0.0
+            else:
+                p["cracks_per_iteration"] = whole
+                p["cracks_fraction"] = min(max(eta - whole, 0.0), 0.999999)
         return p
 
     out["params"] = scale(config["params"])

@@ -428,7 +428,21 @@ impl Simulation {
     }
 
     pub(super) fn attempt_cap(&self) -> u32 {
-        4 * self.params.cracks_per_iteration + 16
+        4 * (self.params.cracks_per_iteration + u32::from(self.params.cracks_fraction > 0.0)) + 16
+    }
+
+    /// η of this iteration: `cracks_per_iteration`, plus one on a `cracks_fraction` share of
+    /// the iterations spread evenly (⌊(k+1)φ⌋ − ⌊kφ⌋, k counted from the set's start), so a
+    /// spacing-scaled η need not be rounded to a whole number (an integer η: η exactly).
+    pub(super) fn eta_now(&self) -> u32 {
+        let phi = self.params.cracks_fraction;
+        let extra = if phi > 0.0 {
+            let k = self.iteration.saturating_sub(self.set_start) as f64;
+            ((k + 1.0) * phi).floor() - (k * phi).floor()
+        } else {
+            0.0
+        };
+        self.params.cracks_per_iteration + extra as u32
     }
 
     /// Cracks up to η failing nodes, most stressed first (Chapter 5). A crack relieves the
@@ -438,7 +452,7 @@ impl Simulation {
     /// own crack), so a batch of η never holds twin cracks side by side.
     pub(super) fn crack_phase(&mut self) -> u32 {
         let t0 = Instant::now();
-        let eta = self.params.cracks_per_iteration;
+        let eta = self.eta_now();
         let cap = self.attempt_cap();
         let settings = self.settings();
         let tag = CrackTag {
