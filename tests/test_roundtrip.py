@@ -90,14 +90,15 @@ def rendered_round_trip(preset, spacing, seed, width, tmp, spp=4):
     return summary(analyze_network(cracks_dict(res))), summary(analyze(photo)), photo
 
 
-@pytest.mark.xfail(reason="glaze's Mitsuba render (1600 px, spp 4, from above) reads T 0.85 / Y 0.14 against the "
-                          "network's 0.97 / 0.03: the look draws each crack as a dim fuzzy band (the glaze falloff) "
-                          "around a thin core, whose junction blobs read T's as Y's; corners (+2.5%) and spacing "
-                          "(-4%) are within 10% (known gap, #14)", strict=False)
 @pytest.mark.parametrize("preset,spacing,width,seed", [("glaze", 0.18, 1600, 0)])
 def test_rendered_round_trip(preset, spacing, width, seed, tmp_path):
     """Slow (a path-traced 1600 x 1600 picture, about a minute and a half): the round trip through
-    a Mitsuba render of the glaze look instead of the drawing."""
+    a Mitsuba render of the glaze look instead of the drawing. The look draws each crack as a dim
+    fuzzy band (the glaze falloff) around a thin core, whose junction blobs put the nodes a crack
+    width off; the T's are read on the branches past the blob (docs/junctions.md). The mud and
+    crackle-glass looks are not here: they do not pass yet (the mud render loses the thin last
+    stretch of a crack before its junction; crackle-glass draws a light band split by a dark
+    core, which the extraction takes for two cracks)."""
     pytest.importorskip("mitsuba")
     net, img, _ = rendered_round_trip(preset, spacing, seed, width, tmp_path)
     for k in ("T", "Y", "X"):
