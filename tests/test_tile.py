@@ -90,16 +90,29 @@ def test_tile_textures_wrap_seamlessly(tile_folder, tmp_path):
         f = seamless.seam_figures(a)
         assert f["ratio"] <= 1.5, (name, f)
     mask = textures.read_png(tmp_path / "crack_mask.png")
-    for first, last in ((mask[:, 0], mask[:, -1]), (mask[0], mask[-1]), (mask[:, -1], mask[:, 0]), (mask[-1], mask[0])):
-        # a crack texel (over half covered) at one edge has a covered texel (a quarter or more)
-        # within 2 texels at the other: a shallow crossing spreads its coverage along the seam
-        hits, other = np.flatnonzero(first > 0.5), np.flatnonzero(last > 0.25)
-        assert len(hits)
-        assert all(np.abs(other - i).min() <= 2 for i in hits)
+    # a crack texel (over half covered) in the first column has one within 2 texels in the last
+    # (and rows, both ways) no less often than between the worst pair of adjacent interior
+    # columns: where a crack's edge crosses a line of texels at a shallow angle it moves more than
+    # 2 texels per texel, at a seam as between any two columns (docs/scale.md, "The maps' seams")
+    for m in (mask, mask.T):
+        for a, b in ((m[:, 0], m[:, -1]), (m[:, -1], m[:, 0])):
+            bad, hits = _unmatched(a, b)
+            worst = max(_unmatched(m[:, k + i], m[:, k + 1 - i])[0] for k in range(1, m.shape[1] - 2) for i in (0, 1))
+            assert hits > 10 and bad <= worst, (bad, hits, worst)
     tile = textures.read_png(tmp_path / "tile.png")
     assert tile.shape == mask.shape
     meta = json.loads((tmp_path / "textures.json").read_text())
     assert meta["seamless"] and meta["normal_convention"].startswith("DirectX")
+
+
+def _unmatched(a, b):
+    """(texels of the line ``a`` over half covered with none over half within 2 texels along the
+    line in ``b``, texels of ``a`` over half covered)."""
+    a, b = a > 0.5, b > 0.5
+    near = np.zeros_like(b)
+    for k in range(-2, 3):
+        near |= np.roll(b, k)
+    return int((a & ~near).sum()), int(a.sum())
 
 
 def test_tile_maps_move_with_the_network(tile_folder):
@@ -301,7 +314,7 @@ def test_frames_on_a_tile_keep_the_seams(framed_tile):
     assert len(res.frames) >= 3
     merged_lines = 0
     for _, st in res.frames:
-        assert tuple(st["period"]) == (2.0, 2.0)
+        assert st["period"] == pytest.approx((2.0, 2.0), rel=1e-12)  # through the core's scale and back
         seg = network_segments(st)
         if len(seg):
             assert np.linalg.norm(seg[:, 1] - seg[:, 0], axis=1).max() < 0.5
@@ -339,10 +352,10 @@ def test_curl_wraps_on_a_tile(framed_tile):
 
 #: seeds of the comparison, and the tolerances on the difference of their means: 3x the seed
 #: scatter of a difference of two 3-seed means, from the single-run standard deviations measured
-#: on other seeds (4-10, spacing 0.15; tile / plane: T 0.0051 / 0.0053 (interior), corners
-#: 0.034 / 0.030 (interior), area CV 0.071 / 0.061 (interior), spacing 1.6% / 1.6% (whole))
+#: on other seeds (4-10, spacing 0.15; tile / plane: T 0.0049 / 0.0053 (interior), corners
+#: 0.031 / 0.030 (interior), area CV 0.037 / 0.061 (interior), spacing 2.4% / 1.6% (whole))
 MATERIAL_SEEDS = (1, 2, 3)
-MATERIAL_TOL = {"T": 0.013, "corners": 0.08, "spacing_rel": 0.039, "area_cv": 0.16}
+MATERIAL_TOL = {"T": 0.013, "corners": 0.075, "spacing_rel": 0.05, "area_cv": 0.12}
 
 
 def _wrapped_length_points(d, step=0.002):
@@ -370,12 +383,11 @@ def test_mud_on_a_tile_is_the_planes_material(tmp_path):
     Why the spacing is the whole plane's (docs/scale.md, "On a tile"): η, the cracks started per
     iteration, is one count for the whole surface, and for ~150 iterations mud uses all of it on
     both (crack edges per iteration, seeds 1-6: tile 13.84 +- 0.04, plane 14.02 +- 0.08). Mud's
-    sliding outline takes more than its band's share of that count and the interior gets less at
-    every depth: 3-7% sparser than the tile at margins 1 to 8, on planes 13, 18 and 27 spacings
-    across; a free outline takes less and the interior near it is denser (within 1.4% of the tile
-    at every margin 27 spacings across). No margin of the plane is out of the outline's reach;
-    the whole plane and the tile get the same count over the same area: their spacings agree
-    within 2%, and both are within 2% of the requested spacing."""
+    sliding outline takes more than its band's share, and the plane's interior is sparser than
+    the tile at every margin, no nearer at 4 spacings in than at 1 (spacing 0.11, seeds 1-6:
+    2.2-3.9%; 0.15, seeds 1-10: 1.3-2.0%); with the outline free the interior near it is denser
+    instead. No margin of the plane is out of the outline's reach; the whole plane and the tile
+    get the same count over the same area, and their spacings agree within 2.3%."""
     import crackle
     from crackle.analysis import network
 
@@ -409,8 +421,8 @@ def test_mud_on_a_tile_is_the_planes_material(tmp_path):
     assert abs(t[1] - pl[1]) <= MATERIAL_TOL["corners"], report
     assert abs(t[2] / pl[2] - 1.0) <= MATERIAL_TOL["spacing_rel"], report
     assert abs(t[3] - pl[3]) <= MATERIAL_TOL["area_cv"], report
-    # no excess: blocks measured 1.21 +- 0.05 x the mean (6 seeds); the seams 1.05 +- 0.06, as
-    # interior lines (0.99, 1.04, 0.98); the plane's outline, the same way, 1.1-1.3
+    # no excess: blocks measured 1.22 +- 0.05 x the mean (seeds 1-10, at most 1.32); the seams
+    # 1.05 +- 0.04, as interior lines (0.99, 1.04, 0.98); the plane's outline, the same way, 1.1-1.3
     assert max(blocks) <= 1.45, blocks
     assert np.mean(seams) <= 1.15, seams
 

@@ -2,8 +2,13 @@
 
 A rectangle of area 4 (``aspect=1:1``: the square [-1, 1)², like ``builtin:plane``) whose opposite
 edges are identified: there is no outline, and a crack that leaves on the right enters on the
-left. The mesh is a periodic Delaunay triangulation of points spread by periodic Lloyd-like
-(ODT) relaxation, so it is as isotropic as the other built-ins and has no seam of its own.
+left. The mesh is a periodic Delaunay triangulation of points cut from ``builtin:plane``'s
+vertices (a plane a little larger than the tile), relaxed by periodic ODT steps: it has the
+plane's mesh statistics (edge-length CV 0.09, valence s.d. 0.52 at
+10,840 triangles), which a pattern depends on — random points relaxed by ODT alone gave 0.16 and
+0.73, and mud cracked 1.5% (spacing 0.15, seeds 1–10) to 2.1% (0.11, seeds 1–6) denser on them
+(docs/scale.md, "On a tile") — and, relaxed, no seam of its own (as many points along a seam as
+along any line).
 
 The :class:`~crackle.mesh.meshes.Mesh` it returns is *unwrapped*: every face is whole in the
 plane (a face across a seam uses a vertex's image one period away), and ``mesh.period`` says
@@ -28,8 +33,14 @@ from crackle.mesh import meshes
 MAX_ASPECT = 16.0
 #: the largest triangle count accepted (the simulation's own limit is far below it)
 MAX_TRIANGLES = 4_000_000
-#: relaxation rounds (periodic ODT steps) of the random start
+#: relaxation rounds (periodic ODT steps) of the start points (they even out the seams, where
+#: the points cut from the plane meet)
 _ROUNDS = 10
+#: the plane the start points are cut from, as a multiple of the tile's size (its outline rows
+#: stay outside the tile)
+_GROW = 1.15
+#: the construction's version in the mesh cache's key (the spec stays the user's)
+_CACHE_KEY = "#plane-cut"
 
 
 def parse_aspect(text: str | float) -> tuple[float, float]:
@@ -101,12 +112,29 @@ def _odt(P: np.ndarray, px: float, py: float, band: float) -> np.ndarray:
     return (Pn + 0.5 * per) % per - 0.5 * per
 
 
+def _start_points(n: int, px: float, py: float, seed: int) -> np.ndarray:
+    """``n`` points in the base cell spread as ``builtin:plane`` spreads its vertices: the plane's
+    vertices for this rectangle grown by :data:`_GROW` (its outline and the rows it aligns lie
+    outside the cell), cut to the cell; the count made exact by dropping or adding random
+    points. The cut's two sides do not match across a seam (a gap or a crowding there, under a
+    mesh edge): the ODT rounds of :func:`build` even it out."""
+    g2 = _GROW * _GROW
+    plane = meshes.plane(triangles=2 * max(8, int(round(n * g2))), seed=seed, aspect=px / py)
+    P = plane.vertices[:, :2] * _GROW
+    P = P[(P[:, 0] >= -0.5 * px) & (P[:, 0] < 0.5 * px) & (P[:, 1] >= -0.5 * py) & (P[:, 1] < 0.5 * py)]
+    rng = np.random.default_rng(seed)
+    if len(P) > n:
+        P = P[np.sort(rng.choice(len(P), n, replace=False))]
+    elif len(P) < n:
+        P = np.concatenate([P, rng.uniform([-0.5 * px, -0.5 * py], [0.5 * px, 0.5 * py], size=(n - len(P), 2))])
+    return np.ascontiguousarray(P, dtype=np.float64)
+
+
 def build(triangles: int, aspect: str, seed: int) -> tuple[np.ndarray, np.ndarray, tuple[float, float]]:
     """Unwrapped vertices, faces and periods of the tile (module doc)."""
     px, py = periods(aspect)
     n = max(3, int(triangles) // 2)
-    rng = np.random.default_rng(seed)
-    P = rng.uniform([-0.5 * px, -0.5 * py], [0.5 * px, 0.5 * py], size=(n, 2))
+    P = _start_points(n, px, py, seed)
     h = math.sqrt(4.0 * px * py / (math.sqrt(3.0) * 2 * n))
     band = 4.0 * h
     for _ in range(_ROUNDS):
@@ -136,10 +164,10 @@ def tile(triangles: int = 19602, aspect: str = "1:1", seed: int = 0) -> meshes.M
     seed = int(seed)
     spec = f"builtin:tile?triangles={triangles}" + ("" if w == h else f"&aspect={aspect_text}") + \
         ("" if seed == 0 else f"&seed={seed}")
-    cached = meshes._cache_load(spec)
+    cached = meshes._cache_load(spec + _CACHE_KEY)
     if cached is None:
         V, F, _ = build(triangles, aspect_text, seed)
-        cached = meshes.Mesh(V, F, spec)
+        cached = meshes.Mesh(V, F, spec + _CACHE_KEY)
         meshes._cache_store(cached)
     period = periods(aspect_text)
     # texture coordinates over one period (u = 0 at x = −Px/2, v = 0 at y = −Py/2), unwrapped
