@@ -87,7 +87,7 @@ def test_bad_input(tmp_path, cli):
     assert r.exit_code == 2 and _one_line(r) and [p.name for p in full.iterdir()] == ["mine.txt"]
 
 
-def _target_photo(path, preset="glaze", spacing=0.18, seeds=(0, 1, 2), width=1600):
+def _target_photo(path, preset="glaze", spacing=0.18, seeds=(0, 1, 2, 3, 4, 5), width=1600):
     """A crackle-rendered target with known parameters: the preset at `spacing` (model units, on
     the fit's own patch of area 4; 45-70 cells) photographed as the round trip does (120 px per
     spacing, tests/test_roundtrip.py); (path, the network's own summary for each seed, seed 0's
@@ -110,16 +110,21 @@ def _target_photo(path, preset="glaze", spacing=0.18, seeds=(0, 1, 2), width=160
 @needs_core
 def test_fit_recovers_a_rendered_target(tmp_path):
     photo, own = _target_photo(tmp_path / "target.png")
-    mean = {k: float(np.mean([o[k] for o in own])) for k in ("T", "Y", "corners", "spacing")}
+    keys = ("T", "Y", "corners", "spacing")
+    mean = {k: float(np.mean([o[k] for o in own])) for k in keys}
+    # the seed scatter of the known pattern's own statistics (six seeds): what one seed may differ by
+    sd = {k: float(np.std([o[k] for o in own], ddof=1)) for k in keys}
     r = F.fit(photo, "glaze", tmp_path / "fit", budget=8, vary="spacing", workers=2, progress=False)
     t, b = r["target"], r["best"]["stats"]
     # the photo's statistics are the network's own (the round trip) ...
     assert t["T"] == pytest.approx(own[0]["T"], abs=0.1) and t["spacing"] == pytest.approx(own[0]["spacing"], rel=0.1)
-    # ... and the fit's best pattern is near the known network's own statistics: fractions within
-    # 0.1, corners within 0.6, spacing within 15% (the seed scatter is smaller: see the note)
+    # ... and the fit's best pattern has the known network's own statistics within the seed scatter
+    # (three of its standard deviations: T ~0.02, corners ~0.6, spacing ~5%), and within the fit's
+    # targets for a photo (fractions 0.1, corners 0.6)
+    for k in keys:
+        assert abs(b[k] - mean[k]) <= 3 * sd[k], (k, b[k], mean[k], sd[k])
     assert b["T"] == pytest.approx(mean["T"], abs=0.1) and b["Y"] == pytest.approx(mean["Y"], abs=0.1)
     assert b["corners"] == pytest.approx(mean["corners"], abs=0.6)
-    assert b["spacing"] == pytest.approx(mean["spacing"], rel=0.15)
     assert r["best"]["distance"] < r["default"]["distance"]
     assert len(r["evaluations"]) == 8 and r["evaluations"][0]["params"] == {}
     for name in ("params.toml", "fit.json", "side-by-side.png"):
