@@ -89,7 +89,7 @@ def test_bad_input(tmp_path, cli):
 
 def _target_photo(path, preset="glaze", spacing=0.18, seeds=(0, 1, 2, 3, 4, 5), width=1600):
     """A crackle-rendered target with known parameters: the preset at `spacing` (model units, on
-    the fit's own patch of area 4; 45-70 cells) photographed as the round trip does (120 px per
+    the fit's own patch of area 4; about 42 cells) photographed as the round trip does (120 px per
     spacing, tests/test_roundtrip.py); (path, the network's own summary for each seed, seed 0's
     photographed)."""
     import crackle

@@ -5,7 +5,7 @@ takes far longer than a test may), analysed as an image; its statistics match th
 T/Y/X fractions within 0.10, corners per cell and spacing (relative to the picture) within 10%.
 
 Every preset on three seeds (0, 1, 2: the first three, not picked), each at a spacing that gives
-45-90 interior cells (a mean of corners over a dozen cells moves by 10% from one cell to the
+40-95 interior cells (a mean of corners over a dozen cells moves by 10% from one cell to the
 next), photographed with 120-160 px per spacing and cracks 2-4 px wide: two T's facing across a
 crack half a mesh edge apart (0.08 spacing, what a clean network allows) are then 10 px or more
 apart, which the picture resolves; at 640 px (40-80 px per spacing) they are one blob, read as a
@@ -18,7 +18,7 @@ from conftest import needs_core
 
 pytestmark = needs_core
 
-#: preset -> (spacing in preview units: 45-90 cells on the patch, photo width: 120-160 px per spacing)
+#: preset -> (spacing in preview units: 40-95 cells on the patch, photo width: 120-160 px per spacing)
 SETUP = {"mud": (0.25, 1280), "glaze": (0.18, 1600), "crackle-glass": (0.2, 1280)}
 CASES = [(p, sp, w, seed) for p, (sp, w) in SETUP.items() for seed in (0, 1, 2)]
 
