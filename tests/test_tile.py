@@ -380,14 +380,14 @@ def test_mud_on_a_tile_is_the_planes_material(tmp_path):
     whole plane's; and the tile has no crack density excess anywhere: no block of a 4 x 4 grid
     far above the mean, no excess along the seams (where a cut patch has its outline).
 
-    Why the spacing is the whole plane's (docs/scale.md, "On a tile"): η, the cracks started per
-    iteration, is one count for the whole surface, and for ~150 iterations mud uses all of it on
-    both (crack edges per iteration, seeds 1-6: tile 13.84 +- 0.04, plane 14.02 +- 0.08). Mud's
-    sliding outline takes more than its band's share, and the plane's interior is sparser than
-    the tile at every margin, no nearer at 4 spacings in than at 1 (spacing 0.11, seeds 1-6:
-    2.2-3.9%; 0.15, seeds 1-10: 1.3-2.0%); with the outline free the interior near it is denser
-    instead. No margin of the plane is out of the outline's reach; the whole plane and the tile
-    get the same count over the same area, and their spacings agree within 2.3%."""
+    Why the spacing is the whole plane's (docs/scale.md, "On a tile"): on a plane 27 spacings
+    across (spacing 0.075) the interior has the tile's spacing within 1.1% at every margin from
+    1 to 8; on smaller planes mud's sliding outline still leaves it sparser at every margin
+    (1.3-2.0% at 13 spacings across, 2.2-4.0% at 18), a finite-size effect (η, the cracks
+    started per iteration, is one count for the whole surface; the outline band takes more than
+    its share), and at margin 1 on 3 seeds it scatters by more than that. The whole plane gets
+    the same count over the same area: its spacing is within 2.3% of the tile's at 13, 18 and
+    27 spacings across. This test runs 13 across (spacing 0.15), for time."""
     import crackle
     from crackle.analysis import network
 
