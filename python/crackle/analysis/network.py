@@ -14,8 +14,11 @@ Definitions (the parameters used are echoed in the result's `params`):
   crack length, below), at least `DIR_RES` (2) x its resolution (a mesh's median edge length, a
   picture's crack width): the same length, relative to the pattern, on a mesh and on its
   photograph (docs/junctions.md). On images the directions start at arc `dir_skip` = the crack
-  width from the node (the skeleton's junction blob), and the node itself is first moved onto
-  its branches' meeting point (`crackle.analysis.image._refine_junctions`).
+  width from the node (the skeleton's junction blob), the node itself is first moved onto its
+  branches' meeting point (`crackle.analysis.image._refine_junctions`), a branch's direction is
+  the principal axis of its points past the blob (`_Paths.directions`), and a short piece between
+  two junctions takes the direction of the branch continuing it (`_continue_links`): the node
+  stays uncertain by about a crack width, and these do not depend on where it is.
 * Nodes of degree 2 are interior points of segments, not junctions. A node on the outline (within
   `border_tol`) is a **border junction** whatever its degree: a crack ending on the surface's
   boundary makes a junction with the boundary, not a free end; border junctions are reported apart
