@@ -90,7 +90,7 @@ def rendered_round_trip(preset, spacing, seed, width, tmp, spp=4):
     return summary(analyze_network(cracks_dict(res))), summary(analyze(photo)), photo
 
 
-@pytest.mark.parametrize("preset,spacing,width,seed", [("glaze", 0.18, 1600, 0)])
+@pytest.mark.parametrize("preset,spacing,width,seed", [("glaze", 0.18, 1600, 0), ("glaze", 0.18, 1600, 1)])
 def test_rendered_round_trip(preset, spacing, width, seed, tmp_path):
     """Slow (a path-traced 1600 x 1600 picture, about a minute and a half): the round trip through
     a Mitsuba render of the glaze look instead of the drawing. The look draws each crack as a dim
