@@ -352,10 +352,10 @@ def test_curl_wraps_on_a_tile(framed_tile):
 
 #: seeds of the comparison, and the tolerances on the difference of their means: 3x the seed
 #: scatter of a difference of two 3-seed means, from the single-run standard deviations measured
-#: on other seeds (4-10, spacing 0.15; tile / plane: T 0.0049 / 0.0053 (interior), corners
-#: 0.031 / 0.030 (interior), area CV 0.037 / 0.061 (interior), spacing 2.4% / 1.6% (whole))
+#: on other seeds (4-10, spacing 0.15; tile / plane: T 0.0049 / 0.0061 (interior), corners
+#: 0.031 / 0.035 (interior), area CV 0.037 / 0.073 (interior), spacing 2.4% / 1.8% (whole))
 MATERIAL_SEEDS = (1, 2, 3)
-MATERIAL_TOL = {"T": 0.013, "corners": 0.075, "spacing_rel": 0.05, "area_cv": 0.12}
+MATERIAL_TOL = {"T": 0.014, "corners": 0.08, "spacing_rel": 0.05, "area_cv": 0.14}
 
 
 def _wrapped_length_points(d, step=0.002):
@@ -381,13 +381,13 @@ def test_mud_on_a_tile_is_the_planes_material(tmp_path):
     far above the mean, no excess along the seams (where a cut patch has its outline).
 
     Why the spacing is the whole plane's (docs/scale.md, "On a tile"): on a plane 27 spacings
-    across (spacing 0.075) the interior has the tile's spacing within 1.1% at every margin from
-    1 to 8; on smaller planes mud's sliding outline still leaves it sparser at every margin
-    (1.3-2.0% at 13 spacings across, 2.2-4.0% at 18), a finite-size effect (η, the cracks
+    across (spacing 0.075) the interior has the tile's spacing within 2% at every margin from 1
+    to 8; on smaller planes mud's sliding outline still leaves it sparser at every margin
+    (3.1-5.4% at 13 spacings across, 2.2-5.2% at 18), a finite-size effect (η, the cracks
     started per iteration, is one count for the whole surface; the outline band takes more than
-    its share), and at margin 1 on 3 seeds it scatters by more than that. The whole plane gets
-    the same count over the same area: its spacing is within 2.3% of the tile's at 13, 18 and
-    27 spacings across. This test runs 13 across (spacing 0.15), for time."""
+    its share). The whole plane gets the same count over the same area: its spacing is within
+    0.9% of the tile's at 13, 18 and 27 spacings across. This test runs 13 across (spacing
+    0.15), for time."""
     import crackle
     from crackle.analysis import network
 

@@ -4,11 +4,10 @@ A rectangle of area 4 (``aspect=1:1``: the square [-1, 1)², like ``builtin:plan
 edges are identified: there is no outline, and a crack that leaves on the right enters on the
 left. The mesh is a periodic Delaunay triangulation of points cut from ``builtin:plane``'s
 vertices (a plane a little larger than the tile), relaxed by periodic ODT steps: it has the
-plane's mesh statistics (edge-length CV 0.09, valence s.d. 0.52 at
-10,840 triangles), which a pattern depends on — random points relaxed by ODT alone gave 0.16 and
-0.73, and mud cracked 1.5% (spacing 0.15, seeds 1–10) to 2.1% (0.11, seeds 1–6) denser on them
-(docs/scale.md, "On a tile") — and, relaxed, no seam of its own (as many points along a seam as
-along any line).
+plane's mesh statistics (edge-length CV 0.09, valence s.d. 0.54 at 10,840 triangles; the plane
+0.09, 0.52), which a pattern depends on — random points relaxed by ODT alone gave 0.16 and 0.73,
+and mud cracked 2.1% denser on them (spacing 0.11, seeds 1–6; docs/scale.md, "On a tile") —
+and, relaxed, no seam of its own (as many points along a seam as along any other line).
 
 The :class:`~crackle.mesh.meshes.Mesh` it returns is *unwrapped*: every face is whole in the
 plane (a face across a seam uses a vertex's image one period away), and ``mesh.period`` says
