@@ -315,9 +315,10 @@ def _write_files(stage: Path, result, config, seed, mesh, seconds, curl, obj, t0
                  extra_summary, params_extra, crackmap_png: _Beside) -> dict[str, Path]:
     paths: dict[str, Path] = {}
     shaded = dict(result) if "crack_distance" in result and "glaze" in result else post.shade_split(result)
-    # cracks.json needs no distances: written beside everything up to the summary (numpy, which
-    # releases the GIL, and the core's segment grid beside it); each job beside is waited for
-    # before anything can remove the stage
+    # cracks.json needs no distances: written beside the distances (the core's segment grid,
+    # without the GIL), cracked.ply and its check (numpy, which releases the GIL), and done
+    # before the widening, whose temporaries make the folder's peak (#16); each job beside is
+    # waited for before anything can remove the stage
     cracks_json = _Beside(write_cracks_json, stage / "cracks.json", dict(shaded), name="crackle-json")
     quality: dict[str, _Beside] = {}
     try:
@@ -341,12 +342,12 @@ def _write_files(stage: Path, result, config, seed, mesh, seconds, curl, obj, t0
         paths["params.toml"] = atomic_write(stage / "params.toml",
                                             _params_text(config, seed, mesh, result, params_extra))
         _step("params.toml")
+        paths["cracks.json"] = cracks_json.result()
+        _step("cracks.json")
         paths.update(export.write_post(stage, shaded, config, z_up=str(mesh).startswith("builtin:"), curl=curl, obj=obj,
                                        on_ply=lambda name, p, *mesh: quality.setdefault(name, _Beside(_mesh_check, *mesh)),
                                        face_cross=cracked.pop("face_cross")))
         _step("post")
-        paths["cracks.json"] = cracks_json.result()
-        _step("cracks.json")
     finally:
         cracks_json.wait()
         for job in quality.values():
