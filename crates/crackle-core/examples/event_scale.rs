@@ -7,27 +7,9 @@
 //! phase (pops, surgery, local refresh, queue rebuilds), and per iteration the relaxation,
 //! separation refresh and the vertex → corner index (CSR) rebuild, in ns per face.
 use crackle_core::physics::relax::Csr;
+use crackle_core::bench::thread_cpu_seconds;
 use crackle_core::{testing, Simulation};
 use std::time::Instant;
-
-#[repr(C)]
-struct Timespec {
-    sec: i64,
-    nsec: i64,
-}
-extern "C" {
-    fn clock_gettime(clock: i32, tp: *mut Timespec) -> i32;
-}
-
-/// CPU seconds of the calling thread (Linux's CLOCK_THREAD_CPUTIME_ID). The main thread runs
-/// the crack phase and the index and queue upkeep; relaxation and the separation gathers run
-/// on the pool's thread.
-fn thread_cpu_seconds() -> f64 {
-    let mut t = Timespec { sec: 0, nsec: 0 };
-    // SAFETY: clock_gettime writes one timespec into the valid pointer it is given.
-    unsafe { clock_gettime(3, &mut t) };
-    t.sec as f64 + 1e-9 * t.nsec as f64
-}
 
 /// CPU seconds of this process so far, all threads (Linux; 0 elsewhere): on a shared machine
 /// wall clocks mostly measure the neighbours.

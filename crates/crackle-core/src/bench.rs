@@ -3,6 +3,31 @@
 use rayon::prelude::*;
 use std::time::Instant;
 
+#[cfg(target_os = "linux")]
+#[repr(C)]
+struct Timespec {
+    sec: i64,
+    nsec: i64,
+}
+#[cfg(target_os = "linux")]
+extern "C" {
+    fn clock_gettime(clock: i32, tp: *mut Timespec) -> i32;
+}
+
+/// CPU seconds of the calling thread (Linux's CLOCK_THREAD_CPUTIME_ID; 0 elsewhere): on a
+/// shared machine a wall clock mostly measures the neighbours.
+pub fn thread_cpu_seconds() -> f64 {
+    #[cfg(target_os = "linux")]
+    {
+        let mut t = Timespec { sec: 0, nsec: 0 };
+        // SAFETY: clock_gettime writes one timespec into the valid pointer it is given.
+        unsafe { clock_gettime(3, &mut t) };
+        t.sec as f64 + 1e-9 * t.nsec as f64
+    }
+    #[cfg(not(target_os = "linux"))]
+    0.0
+}
+
 /// STREAM-like triad a = b + s·c over arrays of `n` doubles, best of `reps`, on `threads`
 /// threads (0: all). Returns GB/s counting 24 bytes per element (two reads, one write), as
 /// STREAM does.

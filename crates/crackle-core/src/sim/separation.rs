@@ -5,8 +5,9 @@
 
 use super::queue::{safe_bound, EXACT};
 use super::Simulation;
-use crate::math::{add3, eigenvalue_bound, max_eigenvalue, Sym3};
-use crate::physics::stress::{self, SeparationAcc};
+use crate::math::{add3, eigenvalue_bound, max_eigenvalue, Sym2, Sym3};
+use crate::physics::element::Element;
+use crate::physics::stress::{self, corner_term, has_minus, CornerTerm, SeparationAcc};
 use rayon::prelude::*;
 use std::time::Instant;
 
@@ -15,6 +16,35 @@ use std::time::Instant;
 const SIGMA_EPS: f64 = 1e-13;
 /// How many times an iteration's attempt cap of failing nodes the queue keeps.
 const QUEUE_KEEP: usize = 4;
+
+/// What a face's cached corner terms hold (`face_terms`).
+const TENSILE: u8 = 0;
+/// The f⁻ terms; the f⁺ are exactly zero, and adding them would change no bit.
+const COMPRESSIVE: u8 = 1;
+/// The f⁺ terms; the node pass takes f⁻ from the snapshot's split (few faces: 33 of 20k in
+/// a mud run).
+const MIXED: u8 = 2;
+
+/// The terms of eq. 3.3 a face's corners add to their nodes, from σ's split (eqs. 3.4–3.5),
+/// into `out`: f⁺ where σ⁻ = 0 (a corner adds no f⁻ then), f⁻ where every f⁺ is zero, else
+/// f⁺. Returns what `out` holds. (Written in place: an array `map` here cost 3× the pass.)
+#[inline]
+fn face_terms(e: &Element, s: &Sym2, out: &mut [CornerTerm; 3]) -> u8 {
+    let (p, m) = stress::split(s);
+    for (j, t) in out.iter_mut().enumerate() {
+        *t = corner_term(e, &p, j);
+    }
+    if !has_minus(&m) {
+        TENSILE
+    } else if out.iter().all(|t| t[0] == 0.0 && t[1] == 0.0 && t[2] == 0.0) {
+        for (j, t) in out.iter_mut().enumerate() {
+            *t = corner_term(e, &m, j);
+        }
+        COMPRESSIVE
+    } else {
+        MIXED
+    }
+}
 
 impl Simulation {
     /// Effective separation tensor s_n ς_n + ρ_n of vertex v, from its fan (eq. 3.3).
@@ -45,19 +75,22 @@ impl Simulation {
         let at = &mut self.at;
         let (sigma, el, sep_scale, rho) = (&at.sigma, &at.el, &at.sep_scale, &at.rho);
         let c = &mut at.cache;
-        let (split, changed, snap) = (&mut c.split, &mut c.changed, &mut c.sigma_snap);
+        let (terms, kind) = (&mut c.terms, &mut c.term_kind);
+        let (changed, snap) = (&mut c.changed, &mut c.sigma_snap);
         let vplus = &mut c.vplus;
         let pending = &mut self.queue.pending;
         pending.resize(vplus.len(), [EXACT; 6]);
         self.pool.install(|| {
-            // The snapshot of a changed face is taken here: the node pass reads only
-            // `changed` and `split`.
-            split
+            // Face pass: the snapshot and corner terms of a changed face (each corner's square
+            // root and division once); the node pass reads `changed`, the terms and, at mixed
+            // faces, the snapshot.
+            terms
                 .par_iter_mut()
+                .zip(kind.par_iter_mut())
                 .zip(changed.par_iter_mut())
                 .zip(snap.par_iter_mut())
                 .enumerate()
-                .for_each(|(f, ((sp, ch), sn))| {
+                .for_each(|(f, (((te, k), ch), sn))| {
                     let s = &sigma[f];
                     *ch = match sn {
                         None => true,
@@ -68,10 +101,11 @@ impl Simulation {
                         }
                     };
                     if *ch {
-                        *sp = stress::split(s);
+                        *k = face_terms(&el[f], s, te);
                         *sn = Some(*s);
                     }
                 });
+            let (terms, kind, changed, snap) = (&*terms, &*kind, &*changed, &*snap);
             vplus
                 .par_iter_mut()
                 .zip(pending.par_iter_mut())
@@ -81,10 +115,21 @@ impl Simulation {
                     if !corners.iter().any(|&c| changed[(c / 3) as usize]) {
                         return;
                     }
+                    // Corners in CSR order (ascending), as `add_split_corner` would sum them.
                     let mut acc = SeparationAcc::default();
                     for &c in corners {
-                        let f = (c / 3) as usize;
-                        acc.add_split_corner(&el[f], &split[f].0, &split[f].1, (c % 3) as usize);
+                        let (f, j) = ((c / 3) as usize, (c % 3) as usize);
+                        let t = &terms[f][j];
+                        match kind[f] {
+                            TENSILE => acc.add_plus(t),
+                            COMPRESSIVE => acc.add_minus(t),
+                            _ => {
+                                acc.add_plus(t);
+                                let s = snap[f].as_ref().expect("a refreshed face's snapshot");
+                                let (_, m) = stress::split(s);
+                                acc.add_minus(&corner_term(&el[f], &m, j));
+                            }
+                        }
                     }
                     let mut t = acc.finish();
                     let s = sep_scale[v];
@@ -127,8 +172,14 @@ impl Simulation {
         dirty.dedup();
         for &f in &dirty {
             let e = self.at.el[f as usize];
-            self.at.el[f as usize] =
-                crate::physics::element::build(&self.mesh.face_pos(f), e.u, e.v, self.zeta);
+            let e = crate::physics::element::build(&self.mesh.face_pos(f), e.u, e.v, self.zeta);
+            self.at.el[f as usize] = e;
+            // The cached corner terms follow the element (a face without a snapshot takes
+            // them at the next refresh).
+            let c = &mut self.at.cache;
+            if let Some(s) = &c.sigma_snap[f as usize] {
+                c.term_kind[f as usize] = face_terms(&e, s, &mut c.terms[f as usize]);
+            }
             self.at.touched.extend(self.mesh.face(f));
         }
         let mut touched = std::mem::take(&mut self.at.touched);
