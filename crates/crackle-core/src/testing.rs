@@ -58,6 +58,28 @@ pub fn grid_plane(n: usize, jitter: f64, seed: u64) -> Soup {
 /// A periodic soup: positions, faces, per face corner its translation in periods, periods.
 pub type PeriodicSoup = (Vec<[f64; 3]>, Vec<[i64; 3]>, Vec<[[i32; 2]; 3]>, [f64; 2]);
 
+/// A periodic soup unwrapped (one vertex per corner, at its translated place), as Python gives
+/// it to `Simulation::periodic`.
+pub fn unwrapped(soup: &PeriodicSoup) -> Soup {
+    let (v, f, off, p) = soup;
+    let mut pos = Vec::new();
+    let mut faces = Vec::new();
+    for (t, o) in f.iter().zip(off) {
+        let mut face = [0i64; 3];
+        for k in 0..3 {
+            let q = v[t[k] as usize];
+            pos.push([
+                q[0] + o[k][0] as f64 * p[0],
+                q[1] + o[k][1] as f64 * p[1],
+                q[2],
+            ]);
+            face[k] = (pos.len() - 1) as i64;
+        }
+        faces.push(face);
+    }
+    (pos, faces)
+}
+
 /// A flat torus: the square [−1, 1)² of period 2 in x and y as n×n quads, each split along a
 /// random diagonal, every point jittered by `jitter` × spacing; quads across the seams take
 /// the first row's and column's vertices with a translation of one period.

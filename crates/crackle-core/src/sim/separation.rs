@@ -198,3 +198,130 @@ impl Simulation {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::super::{Inputs, Simulation};
+    use crate::math::{add3, eigenvalue_bound, max_eigenvalue, Sym2, Sym3};
+    use crate::physics::stress::{split, SeparationAcc};
+    use crate::testing;
+    use rand::{Rng, SeedableRng};
+
+    /// Node v's effective tensor (eq. 3.3) straight from the elements: every corner split
+    /// on the fly from the σ the refreshes took for its face (its snapshot), in CSR order —
+    /// the refresh before its face pass.
+    fn reference(s: &Simulation, v: usize) -> Sym3 {
+        let mut acc = SeparationAcc::default();
+        for &c in s.csr.of(v) {
+            let f = (c / 3) as usize;
+            let (p, m) = split(&s.at.cache.sigma_snap[f].expect("a snapshot"));
+            acc.add_split_corner(&s.at.el[f], &p, &m, (c % 3) as usize);
+        }
+        let mut t = acc.finish();
+        t.iter_mut().for_each(|x| *x *= s.at.sep_scale[v]);
+        add3(&mut t, &s.at.rho[v], 1.0);
+        t
+    }
+
+    /// Every node the last refresh recomputed (a face of it changed) holds the reference's
+    /// v⁺ bit for bit: the bound below τ, the exact eigenvalue above (pending or not).
+    /// Returns how many were checked.
+    fn check(s: &mut Simulation, when: &str) -> usize {
+        let tau = s.params.toughness;
+        let mut n = 0;
+        for v in 0..s.mesh.n_vertices() {
+            let changed = &s.at.cache.changed;
+            if !s.csr.of(v).iter().any(|&c| changed[(c / 3) as usize]) {
+                continue;
+            }
+            n += 1;
+            let t = reference(s, v);
+            let b = eigenvalue_bound(&t);
+            let (got, want) = if b <= tau {
+                (s.at.cache.vplus[v], b)
+            } else {
+                (s.queue.exact(&mut s.at.cache.vplus, v as u32), max_eigenvalue(&t))
+            };
+            assert_eq!(got.to_bits(), want.to_bits(), "node {v} {when}: {got} vs {want}");
+        }
+        n
+    }
+
+    /// A random stress: tension, compression, mixed, zero, one zero entry.
+    fn stress(rng: &mut impl Rng) -> Sym2 {
+        let mut s: Sym2 = [0.0; 3].map(|_: f64| rng.gen_range(-1.0..1.0));
+        match rng.gen_range(0..6) {
+            0 => s = [s[0].abs() + 1.0, 0.1 * s[1], s[2].abs() + 1.0],
+            1 => s = [-s[0].abs() - 1.0, 0.1 * s[1], -s[2].abs() - 1.0],
+            2 => s = [0.0; 3],
+            3 => s[rng.gen_range(0..3)] = 0.0,
+            _ => {}
+        }
+        s
+    }
+
+    /// The refresh (face pass, cached corner terms, node sums) against the reference on a
+    /// plane and on a periodic tile: on random stress fields, residuals and separation
+    /// scales, τ at the median (nodes below, pending and exact above), then after crack
+    /// events (elements rebuilt under unchanged σ) with only some faces' σ moved, so that
+    /// recomputed nodes read cached terms of faces whose elements changed.
+    #[test]
+    fn refresh_matches_the_element_gather() {
+        let (pv, pf) = testing::grid_plane(14, 0.4, 3);
+        let tile = testing::periodic_grid(14, 0.4, 3);
+        let (tv, tf) = testing::unwrapped(&tile);
+        let p = testing::mud_params(50, 6);
+        let sims = [
+            Simulation::new(&pv, &pf, p.clone(), 1, None, 1).unwrap(),
+            Simulation::periodic(&tv, &tf, Some(tile.3), p, 1, Inputs::default(), 2).unwrap(),
+        ];
+        let mut rng = rand_pcg::Pcg64::seed_from_u64(5);
+        for (k, mut s) in sims.into_iter().enumerate() {
+            for _ in 0..4 {
+                s.step().unwrap();
+            }
+            assert!(s.crack_events > 0, "mesh {k}: cracked before the fields");
+            for round in 0..4 {
+                let when = format!("mesh {k} round {round}");
+                for x in s.at.sigma.iter_mut() {
+                    *x = stress(&mut rng);
+                }
+                for r in s.at.rho.iter_mut() {
+                    *r = [0.0; 6].map(|_: f64| 0.01 * rng.gen_range(-1.0..1.0));
+                }
+                for x in s.at.sep_scale.iter_mut() {
+                    *x = rng.gen_range(0.5..2.0);
+                }
+                s.refresh_all();
+                let mut b: Vec<f64> = (0..s.mesh.n_vertices())
+                    .map(|v| eigenvalue_bound(&reference(&s, v)))
+                    .collect();
+                b.sort_by(f64::total_cmp);
+                s.params.toughness = b[b.len() / 2];
+                // Every face moved: every node recomputed against the new τ.
+                s.at.sigma.iter_mut().for_each(|x| x[0] += 1e-9);
+                s.refresh_all();
+                assert_eq!(check(&mut s, &when), s.mesh.n_vertices(), "{when}");
+                let mixed = (0..s.mesh.n_faces())
+                    .filter(|&f| {
+                        let (p, m) = split(&s.at.cache.sigma_snap[f].unwrap());
+                        p.iter().any(|&x| x != 0.0) && m.iter().any(|&x| x != 0.0)
+                    })
+                    .count();
+                assert!(mixed > 0 && mixed < s.mesh.n_faces(), "{when}: mixed faces");
+                // Events: split faces and rebuilt elements, σ as it was.
+                let (e0, f0) = (s.crack_events, s.mesh.n_faces());
+                s.crack_phase();
+                assert!(s.crack_events > e0 && s.mesh.n_faces() > f0, "{when}: events");
+                for x in s.at.sigma.iter_mut() {
+                    if rng.gen_bool(0.3) {
+                        x[1] += 1e-6;
+                    }
+                }
+                s.refresh_all();
+                let n = check(&mut s, &format!("{when}, after events"));
+                assert!(n > 0 && n < s.mesh.n_vertices(), "{when}: some nodes recomputed");
+            }
+        }
+    }
+}
