@@ -6,8 +6,8 @@
 //! scenes (22 per 19,602 triangles), 1 thread. Per size: µs per crack event of the crack
 //! phase (pops, surgery, local refresh, queue rebuilds), and per iteration the relaxation,
 //! separation refresh and the vertex → corner index (CSR) rebuild, in ns per face.
-use crackle_core::physics::relax::Csr;
 use crackle_core::bench::thread_cpu_seconds;
+use crackle_core::physics::relax::Csr;
 use crackle_core::{testing, Simulation};
 use std::time::Instant;
 

@@ -93,8 +93,8 @@ impl SeparationAcc {
     #[inline(always)]
     pub fn add_plus(&mut self, t: &CornerTerm) {
         let f = [t[0], t[1], t[2]];
-        for i in 0..3 {
-            self.fp[i] += f[i];
+        for (a, x) in self.fp.iter_mut().zip(f) {
+            *a += x;
         }
         add3(&mut self.sum, &m_outer_scaled(&f, t[3]), 0.5);
     }
@@ -102,8 +102,8 @@ impl SeparationAcc {
     #[inline(always)]
     pub fn add_minus(&mut self, t: &CornerTerm) {
         let f = [t[0], t[1], t[2]];
-        for i in 0..3 {
-            self.fm[i] += f[i];
+        for (a, x) in self.fm.iter_mut().zip(f) {
+            *a += x;
         }
         add3(&mut self.sum, &m_outer_scaled(&f, t[3]), -0.5);
     }

@@ -36,7 +36,10 @@ fn face_terms(e: &Element, s: &Sym2, out: &mut [CornerTerm; 3]) -> u8 {
     }
     if !has_minus(&m) {
         TENSILE
-    } else if out.iter().all(|t| t[0] == 0.0 && t[1] == 0.0 && t[2] == 0.0) {
+    } else if out
+        .iter()
+        .all(|t| t[0] == 0.0 && t[1] == 0.0 && t[2] == 0.0)
+    {
         for (j, t) in out.iter_mut().enumerate() {
             *t = corner_term(e, &m, j);
         }
@@ -44,6 +47,129 @@ fn face_terms(e: &Element, s: &Sym2, out: &mut [CornerTerm; 3]) -> u8 {
     } else {
         MIXED
     }
+}
+
+/// Whether the face pass takes tensile faces four at a time in AVX2 (checked once per
+/// process by the standard library; the same bits either way).
+#[inline]
+fn simd_available() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        std::is_x86_feature_detected!("avx2")
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    false
+}
+
+/// `face_terms` of four faces in AVX2, one face per lane, for the faces in pure tension
+/// (λ₂ ≥ 0 in `stress::split`: σ⁺ = σ, σ⁻ = 0, so `TENSILE`); returns the mask of faces
+/// written (the others take the scalar path). Per lane the same IEEE operations in the same
+/// order as `split`'s test and `corner_term` (multiplies and adds, no FMA, which would round
+/// once where the scalar code rounds twice; a correctly rounded square root and division),
+/// so the same bits.
+///
+/// # Safety
+/// The CPU must have AVX2; `el`, `sigma` and `out` hold four faces.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+#[allow(clippy::needless_range_loop)] // j indexes the elements' b and the output alike
+unsafe fn tensile_terms_avx2(el: &[Element], sigma: &[Sym2], out: &mut [[CornerTerm; 3]]) -> u8 {
+    use std::arch::x86_64::*;
+    let (e, s) = (&el[..4], &sigma[..4]);
+    let ld = |x: [f64; 4]| _mm256_loadu_pd(x.as_ptr());
+    // a vector of lanes l = 0..4 of an expression in l
+    macro_rules! lanes {
+        (|$l:ident| $x:expr) => {
+            ld([
+                {
+                    let $l = 0;
+                    $x
+                },
+                {
+                    let $l = 1;
+                    $x
+                },
+                {
+                    let $l = 2;
+                    $x
+                },
+                {
+                    let $l = 3;
+                    $x
+                },
+            ])
+        };
+    }
+    let (a, b, c) = (
+        lanes!(|l| s[l][0]),
+        lanes!(|l| s[l][1]),
+        lanes!(|l| s[l][2]),
+    );
+    // split's λ₂ = mean − r, r = √(¼(a−c)(a−c) + b²)
+    let mean = _mm256_mul_pd(_mm256_set1_pd(0.5), _mm256_add_pd(a, c));
+    let d = _mm256_sub_pd(a, c);
+    let q = _mm256_mul_pd(_mm256_mul_pd(_mm256_set1_pd(0.25), d), d);
+    let r = _mm256_sqrt_pd(_mm256_add_pd(q, _mm256_mul_pd(b, b)));
+    let l2 = _mm256_sub_pd(mean, r);
+    let mask = _mm256_movemask_pd(_mm256_cmp_pd::<_CMP_GE_OQ>(l2, _mm256_setzero_pd())) as u8;
+    if mask == 0 {
+        return 0;
+    }
+    let area = lanes!(|l| -(e[l].area));
+    let u = [
+        lanes!(|l| e[l].u[0]),
+        lanes!(|l| e[l].u[1]),
+        lanes!(|l| e[l].u[2]),
+    ];
+    let v = [
+        lanes!(|l| e[l].v[0]),
+        lanes!(|l| e[l].v[1]),
+        lanes!(|l| e[l].v[2]),
+    ];
+    let zero = _mm256_setzero_pd();
+    for j in 0..3 {
+        let b0 = lanes!(|l| e[l].b[j][0]);
+        let b1 = lanes!(|l| e[l].b[j][1]);
+        // corner_force
+        let x = _mm256_mul_pd(
+            area,
+            _mm256_add_pd(_mm256_mul_pd(a, b0), _mm256_mul_pd(b, b1)),
+        );
+        let y = _mm256_mul_pd(
+            area,
+            _mm256_add_pd(_mm256_mul_pd(b, b0), _mm256_mul_pd(c, b1)),
+        );
+        let fi = |i: usize| _mm256_add_pd(_mm256_mul_pd(u[i], x), _mm256_mul_pd(v[i], y));
+        let f = [fi(0), fi(1), fi(2)];
+        // corner_term: k = 1/|f|, 0 where |f| = 0
+        let n2 = _mm256_add_pd(
+            _mm256_add_pd(_mm256_mul_pd(f[0], f[0]), _mm256_mul_pd(f[1], f[1])),
+            _mm256_mul_pd(f[2], f[2]),
+        );
+        let n = _mm256_sqrt_pd(n2);
+        let k = _mm256_blendv_pd(
+            _mm256_div_pd(_mm256_set1_pd(1.0), n),
+            zero,
+            _mm256_cmp_pd::<_CMP_EQ_OQ>(n, zero),
+        );
+        // one [fx, fy, fz, k] row per lane
+        let t0 = _mm256_unpacklo_pd(f[0], f[1]);
+        let t1 = _mm256_unpackhi_pd(f[0], f[1]);
+        let t2 = _mm256_unpacklo_pd(f[2], k);
+        let t3 = _mm256_unpackhi_pd(f[2], k);
+        let rows = [
+            _mm256_permute2f128_pd::<0x20>(t0, t2),
+            _mm256_permute2f128_pd::<0x20>(t1, t3),
+            _mm256_permute2f128_pd::<0x31>(t0, t2),
+            _mm256_permute2f128_pd::<0x31>(t1, t3),
+        ];
+        for (l, row) in rows.iter().enumerate() {
+            if mask & (1 << l) != 0 {
+                _mm256_storeu_pd(out[l][j].as_mut_ptr(), *row);
+            }
+        }
+    }
+    mask
 }
 
 impl Simulation {
@@ -84,25 +210,46 @@ impl Simulation {
             // Face pass: the snapshot and corner terms of a changed face (each corner's square
             // root and division once); the node pass reads `changed`, the terms and, at mixed
             // faces, the snapshot.
+            let simd = simd_available();
             terms
-                .par_iter_mut()
-                .zip(kind.par_iter_mut())
-                .zip(changed.par_iter_mut())
-                .zip(snap.par_iter_mut())
+                .par_chunks_mut(4)
+                .zip(kind.par_chunks_mut(4))
+                .zip(changed.par_chunks_mut(4))
+                .zip(snap.par_chunks_mut(4))
                 .enumerate()
-                .for_each(|(f, (((te, k), ch), sn))| {
-                    let s = &sigma[f];
-                    *ch = match sn {
-                        None => true,
-                        Some(o) => {
-                            (s[0] - o[0]).abs() > SIGMA_EPS
-                                || (s[1] - o[1]).abs() > SIGMA_EPS
-                                || (s[2] - o[2]).abs() > SIGMA_EPS
+                .for_each(|(q, (((te, k), ch), sn))| {
+                    let f0 = 4 * q;
+                    let mut all = te.len() == 4;
+                    for (i, (ch, sn)) in ch.iter_mut().zip(sn.iter_mut()).enumerate() {
+                        let s = &sigma[f0 + i];
+                        *ch = match sn {
+                            None => true,
+                            Some(o) => {
+                                (s[0] - o[0]).abs() > SIGMA_EPS
+                                    || (s[1] - o[1]).abs() > SIGMA_EPS
+                                    || (s[2] - o[2]).abs() > SIGMA_EPS
+                            }
+                        };
+                        if *ch {
+                            *sn = Some(*s);
                         }
-                    };
-                    if *ch {
-                        *k = face_terms(&el[f], s, te);
-                        *sn = Some(*s);
+                        all &= *ch;
+                    }
+                    // Four changed faces: the tensile ones in AVX2, the rest below.
+                    let mut done = 0u8;
+                    #[cfg(target_arch = "x86_64")]
+                    if all && simd {
+                        // SAFETY: the CPU has AVX2 (`simd_available`); four faces.
+                        done =
+                            unsafe { tensile_terms_avx2(&el[f0..f0 + 4], &sigma[f0..f0 + 4], te) };
+                    }
+                    let _ = (all, simd);
+                    for (i, (te, k)) in te.iter_mut().zip(k.iter_mut()).enumerate() {
+                        if done & (1 << i) != 0 {
+                            *k = TENSILE;
+                        } else if ch[i] {
+                            *k = face_terms(&el[f0 + i], &sigma[f0 + i], te);
+                        }
                     }
                 });
             let (terms, kind, changed, snap) = (&*terms, &*kind, &*changed, &*snap);
@@ -240,9 +387,16 @@ mod tests {
             let (got, want) = if b <= tau {
                 (s.at.cache.vplus[v], b)
             } else {
-                (s.queue.exact(&mut s.at.cache.vplus, v as u32), max_eigenvalue(&t))
+                (
+                    s.queue.exact(&mut s.at.cache.vplus, v as u32),
+                    max_eigenvalue(&t),
+                )
             };
-            assert_eq!(got.to_bits(), want.to_bits(), "node {v} {when}: {got} vs {want}");
+            assert_eq!(
+                got.to_bits(),
+                want.to_bits(),
+                "node {v} {when}: {got} vs {want}"
+            );
         }
         n
     }
@@ -312,7 +466,10 @@ mod tests {
                 // Events: split faces and rebuilt elements, σ as it was.
                 let (e0, f0) = (s.crack_events, s.mesh.n_faces());
                 s.crack_phase();
-                assert!(s.crack_events > e0 && s.mesh.n_faces() > f0, "{when}: events");
+                assert!(
+                    s.crack_events > e0 && s.mesh.n_faces() > f0,
+                    "{when}: events"
+                );
                 for x in s.at.sigma.iter_mut() {
                     if rng.gen_bool(0.3) {
                         x[1] += 1e-6;
@@ -320,7 +477,10 @@ mod tests {
                 }
                 s.refresh_all();
                 let n = check(&mut s, &format!("{when}, after events"));
-                assert!(n > 0 && n < s.mesh.n_vertices(), "{when}: some nodes recomputed");
+                assert!(
+                    n > 0 && n < s.mesh.n_vertices(),
+                    "{when}: some nodes recomputed"
+                );
             }
         }
     }
