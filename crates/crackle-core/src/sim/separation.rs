@@ -49,6 +49,9 @@ fn face_terms(e: &Element, s: &Sym2, out: &mut [CornerTerm; 3]) -> u8 {
     }
 }
 
+/// Faces per task of the face pass (a multiple of 4).
+const FACE_CHUNK: usize = 256;
+
 /// Whether the face pass takes tensile faces four at a time in AVX2 (checked once per
 /// process by the standard library; the same bits either way).
 #[inline]
@@ -212,14 +215,14 @@ impl Simulation {
             // faces, the snapshot.
             let simd = simd_available();
             terms
-                .par_chunks_mut(4)
-                .zip(kind.par_chunks_mut(4))
-                .zip(changed.par_chunks_mut(4))
-                .zip(snap.par_chunks_mut(4))
+                .par_chunks_mut(FACE_CHUNK)
+                .zip(kind.par_chunks_mut(FACE_CHUNK))
+                .zip(changed.par_chunks_mut(FACE_CHUNK))
+                .zip(snap.par_chunks_mut(FACE_CHUNK))
                 .enumerate()
                 .for_each(|(q, (((te, k), ch), sn))| {
-                    let f0 = 4 * q;
-                    let mut all = te.len() == 4;
+                    let f0 = q * FACE_CHUNK;
+                    let mut moved = 0usize;
                     for (i, (ch, sn)) in ch.iter_mut().zip(sn.iter_mut()).enumerate() {
                         let s = &sigma[f0 + i];
                         *ch = match sn {
@@ -232,23 +235,33 @@ impl Simulation {
                         };
                         if *ch {
                             *sn = Some(*s);
+                            moved += 1;
                         }
-                        all &= *ch;
                     }
-                    // Four changed faces: the tensile ones in AVX2, the rest below.
-                    let mut done = 0u8;
-                    #[cfg(target_arch = "x86_64")]
-                    if all && simd {
-                        // SAFETY: the CPU has AVX2 (`simd_available`); four faces.
-                        done =
-                            unsafe { tensile_terms_avx2(&el[f0..f0 + 4], &sigma[f0..f0 + 4], te) };
+                    if moved == 0 {
+                        return;
                     }
-                    let _ = (all, simd);
-                    for (i, (te, k)) in te.iter_mut().zip(k.iter_mut()).enumerate() {
-                        if done & (1 << i) != 0 {
-                            *k = TENSILE;
-                        } else if ch[i] {
-                            *k = face_terms(&el[f0 + i], &sigma[f0 + i], te);
+                    let quads = te
+                        .chunks_mut(4)
+                        .zip(k.chunks_mut(4))
+                        .zip(ch.chunks(4))
+                        .enumerate();
+                    for (g, ((te, k), ch)) in quads {
+                        let f = f0 + 4 * g;
+                        // Four changed faces: the tensile ones in AVX2, the rest below.
+                        let mut done = 0u8;
+                        #[cfg(target_arch = "x86_64")]
+                        if simd && ch.len() == 4 && ch.iter().all(|&c| c) {
+                            // SAFETY: the CPU has AVX2 (`simd_available`); four faces.
+                            done =
+                                unsafe { tensile_terms_avx2(&el[f..f + 4], &sigma[f..f + 4], te) };
+                        }
+                        for (i, (te, k)) in te.iter_mut().zip(k.iter_mut()).enumerate() {
+                            if done & (1 << i) != 0 {
+                                *k = TENSILE;
+                            } else if ch[i] {
+                                *k = face_terms(&el[f + i], &sigma[f + i], te);
+                            }
                         }
                     }
                 });
