@@ -21,32 +21,52 @@ const QUEUE_KEEP: usize = 4;
 const TENSILE: u8 = 0;
 /// The f⁻ terms; the f⁺ are exactly zero, and adding them would change no bit.
 const COMPRESSIVE: u8 = 1;
-/// The f⁺ terms; the node pass takes f⁻ from the snapshot's split (few faces: 33 of 20k in
-/// a mud run).
+/// No terms but σ's split (`pack_split`): the node pass sums such a corner from its element
+/// as the refresh did before the face pass. Caching both f⁺ and f⁻ (192 B a face written and
+/// read back) made glaze, where most faces have both parts, 1.2-1.45× slower than that.
 const MIXED: u8 = 2;
 
 /// The terms of eq. 3.3 a face's corners add to their nodes, from σ's split (eqs. 3.4–3.5),
 /// into `out`: f⁺ where σ⁻ = 0 (a corner adds no f⁻ then), f⁻ where every f⁺ is zero, else
-/// f⁺. Returns what `out` holds. (Written in place: an array `map` here cost 3× the pass.)
+/// the split itself. Returns what `out` holds. (Written in place: an array `map` here cost 3×
+/// the pass.)
 #[inline]
 fn face_terms(e: &Element, s: &Sym2, out: &mut [CornerTerm; 3]) -> u8 {
     let (p, m) = stress::split(s);
-    for (j, t) in out.iter_mut().enumerate() {
-        *t = corner_term(e, &p, j);
-    }
-    if !has_minus(&m) {
-        TENSILE
-    } else if out
-        .iter()
-        .all(|t| t[0] == 0.0 && t[1] == 0.0 && t[2] == 0.0)
-    {
+    let tensile = !has_minus(&m);
+    if tensile || p.iter().all(|&x| x == 0.0) {
         for (j, t) in out.iter_mut().enumerate() {
-            *t = corner_term(e, &m, j);
+            *t = corner_term(e, &p, j);
         }
-        COMPRESSIVE
-    } else {
-        MIXED
+        if tensile {
+            return TENSILE;
+        }
+        if out
+            .iter()
+            .all(|t| t[0] == 0.0 && t[1] == 0.0 && t[2] == 0.0)
+        {
+            for (j, t) in out.iter_mut().enumerate() {
+                *t = corner_term(e, &m, j);
+            }
+            return COMPRESSIVE;
+        }
     }
+    pack_split(&p, &m, out);
+    MIXED
+}
+
+/// σ⁺ and σ⁻ in a face's term slot (a `MIXED` face's; the rest of the slot is left as it is).
+#[inline(always)]
+fn pack_split(p: &Sym2, m: &Sym2, out: &mut [CornerTerm; 3]) {
+    out[0] = [p[0], p[1], p[2], m[0]];
+    out[1][0] = m[1];
+    out[1][1] = m[2];
+}
+
+/// The split `pack_split` stored.
+#[inline(always)]
+fn unpack_split(t: &[CornerTerm; 3]) -> (Sym2, Sym2) {
+    ([t[0][0], t[0][1], t[0][2]], [t[0][3], t[1][0], t[1][1]])
 }
 
 /// Faces per task of the face pass (a multiple of 4).
@@ -66,7 +86,7 @@ fn simd_available() -> bool {
 
 /// `face_terms` of four faces in AVX2, one face per lane, for the faces in pure tension
 /// (λ₂ ≥ 0 in `stress::split`: σ⁺ = σ, σ⁻ = 0, so `TENSILE`); returns the mask of faces
-/// written (the others take the scalar path). Per lane the same IEEE operations in the same
+/// written, all four or none (then all take the scalar path). Per lane the same IEEE operations in the same
 /// order as `split`'s test and `corner_term` (multiplies and adds, no FMA, which would round
 /// once where the scalar code rounds twice; a correctly rounded square root and division),
 /// so the same bits.
@@ -115,7 +135,9 @@ unsafe fn tensile_terms_avx2(el: &[Element], sigma: &[Sym2], out: &mut [[CornerT
     let r = _mm256_sqrt_pd(_mm256_add_pd(q, _mm256_mul_pd(b, b)));
     let l2 = _mm256_sub_pd(mean, r);
     let mask = _mm256_movemask_pd(_mm256_cmp_pd::<_CMP_GE_OQ>(l2, _mm256_setzero_pd())) as u8;
-    if mask == 0 {
+    if mask != 0b1111 {
+        // some face with a compressive part: all four take the scalar path (mixed quads are
+        // most of a glaze's, where lane work for a few tensile faces cost more than it saved)
         return 0;
     }
     let area = lanes!(|l| -(e[l].area));
@@ -265,7 +287,7 @@ impl Simulation {
                         }
                     }
                 });
-            let (terms, kind, changed, snap) = (&*terms, &*kind, &*changed, &*snap);
+            let (terms, kind, changed) = (&*terms, &*kind, &*changed);
             vplus
                 .par_iter_mut()
                 .zip(pending.par_iter_mut())
@@ -279,15 +301,12 @@ impl Simulation {
                     let mut acc = SeparationAcc::default();
                     for &c in corners {
                         let (f, j) = ((c / 3) as usize, (c % 3) as usize);
-                        let t = &terms[f][j];
                         match kind[f] {
-                            TENSILE => acc.add_plus(t),
-                            COMPRESSIVE => acc.add_minus(t),
+                            TENSILE => acc.add_plus(&terms[f][j]),
+                            COMPRESSIVE => acc.add_minus(&terms[f][j]),
                             _ => {
-                                acc.add_plus(t);
-                                let s = snap[f].as_ref().expect("a refreshed face's snapshot");
-                                let (_, m) = stress::split(s);
-                                acc.add_minus(&corner_term(&el[f], &m, j));
+                                let (p, m) = unpack_split(&terms[f]);
+                                acc.add_split_corner(&el[f], &p, &m, j);
                             }
                         }
                     }
