@@ -27,12 +27,7 @@ pub fn m_outer(x: &[f64; 3]) -> Sym3 {
     if n == 0.0 {
         return [0.0; 6];
     }
-    m_outer_scaled(x, 1.0 / n)
-}
-
-/// x xᵀ · k: m(x) of eq. 3.3 given k = 1/|x| (the same products as `m_outer`).
-#[inline(always)]
-pub fn m_outer_scaled(x: &[f64; 3], k: f64) -> Sym3 {
+    let k = 1.0 / n;
     [
         x[0] * x[0] * k,
         x[0] * x[1] * k,

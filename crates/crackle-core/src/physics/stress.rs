@@ -1,7 +1,7 @@
 //! Forces, the tensile/compressive split and the separation tensor (thesis §3.3–3.4).
 
 use super::element::Element;
-use crate::math::{add3, m_outer, m_outer_scaled, norm, Sym2, Sym3};
+use crate::math::{add3, m_outer, Sym2, Sym3};
 
 /// Force on corner j of a triangle from its stress σ (eq. 3.1). At rest Σ_j p_j β_jl is
 /// column l of E, so eq. 3.1 reduces to f_j = −A · E · σ · b_j (a world-space vector).
@@ -39,25 +39,8 @@ pub fn split(s: &Sym2) -> (Sym2, Sym2) {
     (plus, [a - plus[0], b - plus[1], c - plus[2]])
 }
 
-/// A corner's share of eq. 3.3: its force f (eq. 3.1) and k = 1/|f| (0 where |f| = 0), so
-/// m(f) = f fᵀ k. The square root and division, most of a corner's cost, are taken once per
-/// face in the separation refresh's face pass, not in the node sums.
-pub type CornerTerm = [f64; 4];
-
-/// Corner j's term for the stress part s (σ⁺ or σ⁻) of a triangle.
-#[inline(always)]
-pub fn corner_term(e: &Element, s: &Sym2, j: usize) -> CornerTerm {
-    let f = corner_force(e, s, j);
-    let n = norm(&f);
-    [f[0], f[1], f[2], if n == 0.0 { 0.0 } else { 1.0 / n }]
-}
-
 /// Accumulates one node's separation tensor (eq. 3.3) from the tensile and compressive
 /// forces of its corners: ς = ½(−m(F⁺) + Σ m(f⁺) + m(F⁻) − Σ m(f⁻)).
-///
-/// A zero term (k = 0) adds ±0 to the sum, which leaves every entry as it was (the entries
-/// start at +0 and a sum in round-to-nearest is −0 only when both operands are): the sums are
-/// the bits of skipping it, as `m_outer` does.
 #[derive(Default)]
 pub struct SeparationAcc {
     fp: [f64; 3],
@@ -84,28 +67,18 @@ impl SeparationAcc {
     /// Adds corner j of a triangle whose stress is already split into σ⁺, σ⁻.
     #[inline(always)]
     pub fn add_split_corner(&mut self, e: &Element, plus: &Sym2, minus: &Sym2, j: usize) {
-        self.add_plus(&corner_term(e, plus, j));
-        if has_minus(minus) {
-            self.add_minus(&corner_term(e, minus, j));
+        let fp = corner_force(e, plus, j);
+        for i in 0..3 {
+            self.fp[i] += fp[i];
         }
-    }
-    /// Adds a tensile corner term f⁺.
-    #[inline(always)]
-    pub fn add_plus(&mut self, t: &CornerTerm) {
-        let f = [t[0], t[1], t[2]];
-        for (a, x) in self.fp.iter_mut().zip(f) {
-            *a += x;
+        add3(&mut self.sum, &m_outer(&fp), 0.5);
+        if minus.iter().any(|&x| x != 0.0) {
+            let fm = corner_force(e, minus, j);
+            for i in 0..3 {
+                self.fm[i] += fm[i];
+            }
+            add3(&mut self.sum, &m_outer(&fm), -0.5);
         }
-        add3(&mut self.sum, &m_outer_scaled(&f, t[3]), 0.5);
-    }
-    /// Adds a compressive corner term f⁻.
-    #[inline(always)]
-    pub fn add_minus(&mut self, t: &CornerTerm) {
-        let f = [t[0], t[1], t[2]];
-        for (a, x) in self.fm.iter_mut().zip(f) {
-            *a += x;
-        }
-        add3(&mut self.sum, &m_outer_scaled(&f, t[3]), -0.5);
     }
     #[inline(always)]
     pub fn finish(mut self) -> Sym3 {
@@ -113,12 +86,6 @@ impl SeparationAcc {
         add3(&mut self.sum, &m_outer(&self.fm), 0.5);
         self.sum
     }
-}
-
-/// Whether σ⁻ has a nonzero entry: a corner adds f⁻ only then (eq. 3.3).
-#[inline(always)]
-pub fn has_minus(minus: &Sym2) -> bool {
-    minus.iter().any(|&x| x != 0.0)
 }
 
 #[cfg(test)]

@@ -9,7 +9,6 @@ use crate::math::{bilinear, cross, dot, lerp, norm, normalize, sub, Sym2, Sym3};
 use crate::mesh::{next, prev, Mesh, MeshObserver};
 use crate::physics::element::Element;
 use crate::physics::relax::Csr;
-use crate::physics::stress::CornerTerm;
 
 /// Per-face and per-vertex simulation data; grows with the mesh through `MeshObserver`.
 #[derive(Clone, Debug, Default)]
@@ -54,10 +53,8 @@ pub(crate) struct Caches {
     /// Per face: σ at the last full refresh that saw it change; `None` where never taken
     /// (the face counts as changed at the next refresh).
     pub sigma_snap: Vec<Option<Sym2>>,
-    /// Per face: its corners' terms of eq. 3.3 from the snapshot's split (eqs. 3.4–3.5) and
-    /// the current element, and what they hold (`sim::separation::face_terms`).
-    pub terms: Vec<[CornerTerm; 3]>,
-    pub term_kind: Vec<u8>,
+    /// Per face: the tensile/compressive split of σ (eqs. 3.4–3.5) at that refresh.
+    pub split: Vec<(Sym2, Sym2)>,
     /// Per face: whether σ moved at the last full refresh (scratch of `refresh_all`).
     pub changed: Vec<bool>,
     /// The vertex → corner index (CSR) no longer matches the mesh.
@@ -80,8 +77,7 @@ impl Caches {
             vplus: vec![0.0; vertices],
             dormant: vec![f64::NEG_INFINITY; vertices],
             sigma_snap: vec![None; faces],
-            terms: vec![[[0.0; 4]; 3]; faces],
-            term_kind: vec![0; faces],
+            split: vec![([0.0; 3], [0.0; 3]); faces],
             changed: vec![true; faces],
             csr_stale: true,
             csr_rebuild: true,
@@ -117,8 +113,7 @@ impl Caches {
         self.vplus.reserve(vertices);
         self.dormant.reserve(vertices);
         self.sigma_snap.reserve(faces);
-        self.terms.reserve(faces);
-        self.term_kind.reserve(faces);
+        self.split.reserve(faces);
         self.changed.reserve(faces);
     }
 
@@ -212,9 +207,7 @@ impl MeshObserver for Attrs {
         self.dirty.push(child);
         let c = &mut self.cache;
         c.sigma_snap.push(None);
-        // no snapshot: the child's terms are taken at the next refresh
-        c.terms.push([[0.0; 4]; 3]);
-        c.term_kind.push(0);
+        c.split.push(c.split[parent as usize]);
         c.changed.push(true);
         c.csr_stale = true;
         c.csr_faces.push(parent);

@@ -5,9 +5,8 @@
 
 use super::queue::{safe_bound, EXACT};
 use super::Simulation;
-use crate::math::{add3, eigenvalue_bound, max_eigenvalue, Sym2, Sym3};
-use crate::physics::element::Element;
-use crate::physics::stress::{self, corner_term, has_minus, CornerTerm, SeparationAcc};
+use crate::math::{add3, eigenvalue_bound, max_eigenvalue, Sym3};
+use crate::physics::stress::{self, SeparationAcc};
 use rayon::prelude::*;
 use std::time::Instant;
 
@@ -16,186 +15,6 @@ use std::time::Instant;
 const SIGMA_EPS: f64 = 1e-13;
 /// How many times an iteration's attempt cap of failing nodes the queue keeps.
 const QUEUE_KEEP: usize = 4;
-
-/// What a face's cached corner terms hold (`face_terms`).
-const TENSILE: u8 = 0;
-/// The f⁻ terms; the f⁺ are exactly zero, and adding them would change no bit.
-const COMPRESSIVE: u8 = 1;
-/// No terms but σ's split (`pack_split`): the node pass sums such a corner from its element
-/// as the refresh did before the face pass. Caching both f⁺ and f⁻ (192 B a face written and
-/// read back) made glaze, where most faces have both parts, 1.2-1.45× slower than that.
-const MIXED: u8 = 2;
-
-/// The terms of eq. 3.3 a face's corners add to their nodes, from σ's split (eqs. 3.4–3.5),
-/// into `out`: f⁺ where σ⁻ = 0 (a corner adds no f⁻ then), f⁻ where every f⁺ is zero, else
-/// the split itself. Returns what `out` holds. (Written in place: an array `map` here cost 3×
-/// the pass.)
-#[inline]
-fn face_terms(e: &Element, s: &Sym2, out: &mut [CornerTerm; 3]) -> u8 {
-    let (p, m) = stress::split(s);
-    let tensile = !has_minus(&m);
-    if tensile || p.iter().all(|&x| x == 0.0) {
-        for (j, t) in out.iter_mut().enumerate() {
-            *t = corner_term(e, &p, j);
-        }
-        if tensile {
-            return TENSILE;
-        }
-        if out
-            .iter()
-            .all(|t| t[0] == 0.0 && t[1] == 0.0 && t[2] == 0.0)
-        {
-            for (j, t) in out.iter_mut().enumerate() {
-                *t = corner_term(e, &m, j);
-            }
-            return COMPRESSIVE;
-        }
-    }
-    pack_split(&p, &m, out);
-    MIXED
-}
-
-/// σ⁺ and σ⁻ in a face's term slot (a `MIXED` face's; the rest of the slot is left as it is).
-#[inline(always)]
-fn pack_split(p: &Sym2, m: &Sym2, out: &mut [CornerTerm; 3]) {
-    out[0] = [p[0], p[1], p[2], m[0]];
-    out[1][0] = m[1];
-    out[1][1] = m[2];
-}
-
-/// The split `pack_split` stored.
-#[inline(always)]
-fn unpack_split(t: &[CornerTerm; 3]) -> (Sym2, Sym2) {
-    ([t[0][0], t[0][1], t[0][2]], [t[0][3], t[1][0], t[1][1]])
-}
-
-/// Faces per task of the face pass (a multiple of 4).
-const FACE_CHUNK: usize = 256;
-
-/// Whether the face pass takes tensile faces four at a time in AVX2 (checked once per
-/// process by the standard library; the same bits either way).
-#[inline]
-fn simd_available() -> bool {
-    #[cfg(target_arch = "x86_64")]
-    {
-        std::is_x86_feature_detected!("avx2")
-    }
-    #[cfg(not(target_arch = "x86_64"))]
-    false
-}
-
-/// `face_terms` of four faces in AVX2, one face per lane, for the faces in pure tension
-/// (λ₂ ≥ 0 in `stress::split`: σ⁺ = σ, σ⁻ = 0, so `TENSILE`); returns the mask of faces
-/// written, all four or none (then all take the scalar path). Per lane the same IEEE operations in the same
-/// order as `split`'s test and `corner_term` (multiplies and adds, no FMA, which would round
-/// once where the scalar code rounds twice; a correctly rounded square root and division),
-/// so the same bits.
-///
-/// # Safety
-/// The CPU must have AVX2; `el`, `sigma` and `out` hold four faces.
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
-#[allow(clippy::needless_range_loop)] // j indexes the elements' b and the output alike
-unsafe fn tensile_terms_avx2(el: &[Element], sigma: &[Sym2], out: &mut [[CornerTerm; 3]]) -> u8 {
-    use std::arch::x86_64::*;
-    let (e, s) = (&el[..4], &sigma[..4]);
-    let ld = |x: [f64; 4]| _mm256_loadu_pd(x.as_ptr());
-    // a vector of lanes l = 0..4 of an expression in l
-    macro_rules! lanes {
-        (|$l:ident| $x:expr) => {
-            ld([
-                {
-                    let $l = 0;
-                    $x
-                },
-                {
-                    let $l = 1;
-                    $x
-                },
-                {
-                    let $l = 2;
-                    $x
-                },
-                {
-                    let $l = 3;
-                    $x
-                },
-            ])
-        };
-    }
-    let (a, b, c) = (
-        lanes!(|l| s[l][0]),
-        lanes!(|l| s[l][1]),
-        lanes!(|l| s[l][2]),
-    );
-    // split's λ₂ = mean − r, r = √(¼(a−c)(a−c) + b²)
-    let mean = _mm256_mul_pd(_mm256_set1_pd(0.5), _mm256_add_pd(a, c));
-    let d = _mm256_sub_pd(a, c);
-    let q = _mm256_mul_pd(_mm256_mul_pd(_mm256_set1_pd(0.25), d), d);
-    let r = _mm256_sqrt_pd(_mm256_add_pd(q, _mm256_mul_pd(b, b)));
-    let l2 = _mm256_sub_pd(mean, r);
-    let mask = _mm256_movemask_pd(_mm256_cmp_pd::<_CMP_GE_OQ>(l2, _mm256_setzero_pd())) as u8;
-    if mask != 0b1111 {
-        // some face with a compressive part: all four take the scalar path (mixed quads are
-        // most of a glaze's, where lane work for a few tensile faces cost more than it saved)
-        return 0;
-    }
-    let area = lanes!(|l| -(e[l].area));
-    let u = [
-        lanes!(|l| e[l].u[0]),
-        lanes!(|l| e[l].u[1]),
-        lanes!(|l| e[l].u[2]),
-    ];
-    let v = [
-        lanes!(|l| e[l].v[0]),
-        lanes!(|l| e[l].v[1]),
-        lanes!(|l| e[l].v[2]),
-    ];
-    let zero = _mm256_setzero_pd();
-    for j in 0..3 {
-        let b0 = lanes!(|l| e[l].b[j][0]);
-        let b1 = lanes!(|l| e[l].b[j][1]);
-        // corner_force
-        let x = _mm256_mul_pd(
-            area,
-            _mm256_add_pd(_mm256_mul_pd(a, b0), _mm256_mul_pd(b, b1)),
-        );
-        let y = _mm256_mul_pd(
-            area,
-            _mm256_add_pd(_mm256_mul_pd(b, b0), _mm256_mul_pd(c, b1)),
-        );
-        let fi = |i: usize| _mm256_add_pd(_mm256_mul_pd(u[i], x), _mm256_mul_pd(v[i], y));
-        let f = [fi(0), fi(1), fi(2)];
-        // corner_term: k = 1/|f|, 0 where |f| = 0
-        let n2 = _mm256_add_pd(
-            _mm256_add_pd(_mm256_mul_pd(f[0], f[0]), _mm256_mul_pd(f[1], f[1])),
-            _mm256_mul_pd(f[2], f[2]),
-        );
-        let n = _mm256_sqrt_pd(n2);
-        let k = _mm256_blendv_pd(
-            _mm256_div_pd(_mm256_set1_pd(1.0), n),
-            zero,
-            _mm256_cmp_pd::<_CMP_EQ_OQ>(n, zero),
-        );
-        // one [fx, fy, fz, k] row per lane
-        let t0 = _mm256_unpacklo_pd(f[0], f[1]);
-        let t1 = _mm256_unpackhi_pd(f[0], f[1]);
-        let t2 = _mm256_unpacklo_pd(f[2], k);
-        let t3 = _mm256_unpackhi_pd(f[2], k);
-        let rows = [
-            _mm256_permute2f128_pd::<0x20>(t0, t2),
-            _mm256_permute2f128_pd::<0x20>(t1, t3),
-            _mm256_permute2f128_pd::<0x31>(t0, t2),
-            _mm256_permute2f128_pd::<0x31>(t1, t3),
-        ];
-        for (l, row) in rows.iter().enumerate() {
-            if mask & (1 << l) != 0 {
-                _mm256_storeu_pd(out[l][j].as_mut_ptr(), *row);
-            }
-        }
-    }
-    mask
-}
 
 impl Simulation {
     /// Effective separation tensor s_n ς_n + ρ_n of vertex v, from its fan (eq. 3.3).
@@ -226,68 +45,33 @@ impl Simulation {
         let at = &mut self.at;
         let (sigma, el, sep_scale, rho) = (&at.sigma, &at.el, &at.sep_scale, &at.rho);
         let c = &mut at.cache;
-        let (terms, kind) = (&mut c.terms, &mut c.term_kind);
-        let (changed, snap) = (&mut c.changed, &mut c.sigma_snap);
+        let (split, changed, snap) = (&mut c.split, &mut c.changed, &mut c.sigma_snap);
         let vplus = &mut c.vplus;
         let pending = &mut self.queue.pending;
         pending.resize(vplus.len(), [EXACT; 6]);
         self.pool.install(|| {
-            // Face pass: the snapshot and corner terms of a changed face (each corner's square
-            // root and division once); the node pass reads `changed`, the terms and, at mixed
-            // faces, the snapshot.
-            let simd = simd_available();
-            terms
-                .par_chunks_mut(FACE_CHUNK)
-                .zip(kind.par_chunks_mut(FACE_CHUNK))
-                .zip(changed.par_chunks_mut(FACE_CHUNK))
-                .zip(snap.par_chunks_mut(FACE_CHUNK))
+            // The snapshot of a changed face is taken here: the node pass reads only
+            // `changed` and `split`.
+            split
+                .par_iter_mut()
+                .zip(changed.par_iter_mut())
+                .zip(snap.par_iter_mut())
                 .enumerate()
-                .for_each(|(q, (((te, k), ch), sn))| {
-                    let f0 = q * FACE_CHUNK;
-                    let mut moved = 0usize;
-                    for (i, (ch, sn)) in ch.iter_mut().zip(sn.iter_mut()).enumerate() {
-                        let s = &sigma[f0 + i];
-                        *ch = match sn {
-                            None => true,
-                            Some(o) => {
-                                (s[0] - o[0]).abs() > SIGMA_EPS
-                                    || (s[1] - o[1]).abs() > SIGMA_EPS
-                                    || (s[2] - o[2]).abs() > SIGMA_EPS
-                            }
-                        };
-                        if *ch {
-                            *sn = Some(*s);
-                            moved += 1;
+                .for_each(|(f, ((sp, ch), sn))| {
+                    let s = &sigma[f];
+                    *ch = match sn {
+                        None => true,
+                        Some(o) => {
+                            (s[0] - o[0]).abs() > SIGMA_EPS
+                                || (s[1] - o[1]).abs() > SIGMA_EPS
+                                || (s[2] - o[2]).abs() > SIGMA_EPS
                         }
-                    }
-                    if moved == 0 {
-                        return;
-                    }
-                    let quads = te
-                        .chunks_mut(4)
-                        .zip(k.chunks_mut(4))
-                        .zip(ch.chunks(4))
-                        .enumerate();
-                    for (g, ((te, k), ch)) in quads {
-                        let f = f0 + 4 * g;
-                        // Four changed faces: the tensile ones in AVX2, the rest below.
-                        let mut done = 0u8;
-                        #[cfg(target_arch = "x86_64")]
-                        if simd && ch.len() == 4 && ch.iter().all(|&c| c) {
-                            // SAFETY: the CPU has AVX2 (`simd_available`); four faces.
-                            done =
-                                unsafe { tensile_terms_avx2(&el[f..f + 4], &sigma[f..f + 4], te) };
-                        }
-                        for (i, (te, k)) in te.iter_mut().zip(k.iter_mut()).enumerate() {
-                            if done & (1 << i) != 0 {
-                                *k = TENSILE;
-                            } else if ch[i] {
-                                *k = face_terms(&el[f + i], &sigma[f + i], te);
-                            }
-                        }
+                    };
+                    if *ch {
+                        *sp = stress::split(s);
+                        *sn = Some(*s);
                     }
                 });
-            let (terms, kind, changed) = (&*terms, &*kind, &*changed);
             vplus
                 .par_iter_mut()
                 .zip(pending.par_iter_mut())
@@ -297,18 +81,10 @@ impl Simulation {
                     if !corners.iter().any(|&c| changed[(c / 3) as usize]) {
                         return;
                     }
-                    // Corners in CSR order (ascending), as `add_split_corner` would sum them.
                     let mut acc = SeparationAcc::default();
                     for &c in corners {
-                        let (f, j) = ((c / 3) as usize, (c % 3) as usize);
-                        match kind[f] {
-                            TENSILE => acc.add_plus(&terms[f][j]),
-                            COMPRESSIVE => acc.add_minus(&terms[f][j]),
-                            _ => {
-                                let (p, m) = unpack_split(&terms[f]);
-                                acc.add_split_corner(&el[f], &p, &m, j);
-                            }
-                        }
+                        let f = (c / 3) as usize;
+                        acc.add_split_corner(&el[f], &split[f].0, &split[f].1, (c % 3) as usize);
                     }
                     let mut t = acc.finish();
                     let s = sep_scale[v];
@@ -351,14 +127,8 @@ impl Simulation {
         dirty.dedup();
         for &f in &dirty {
             let e = self.at.el[f as usize];
-            let e = crate::physics::element::build(&self.mesh.face_pos(f), e.u, e.v, self.zeta);
-            self.at.el[f as usize] = e;
-            // The cached corner terms follow the element (a face without a snapshot takes
-            // them at the next refresh).
-            let c = &mut self.at.cache;
-            if let Some(s) = &c.sigma_snap[f as usize] {
-                c.term_kind[f as usize] = face_terms(&e, s, &mut c.terms[f as usize]);
-            }
+            self.at.el[f as usize] =
+                crate::physics::element::build(&self.mesh.face_pos(f), e.u, e.v, self.zeta);
             self.at.touched.extend(self.mesh.face(f));
         }
         let mut touched = std::mem::take(&mut self.at.touched);
@@ -387,8 +157,7 @@ mod tests {
     use rand::{Rng, SeedableRng};
 
     /// Node v's effective tensor (eq. 3.3) straight from the elements: every corner split
-    /// on the fly from the σ the refreshes took for its face (its snapshot), in CSR order —
-    /// the refresh before its face pass.
+    /// on the fly from the σ the refreshes took for its face (its snapshot), in CSR order.
     fn reference(s: &Simulation, v: usize) -> Sym3 {
         let mut acc = SeparationAcc::default();
         for &c in s.csr.of(v) {
@@ -446,11 +215,12 @@ mod tests {
         s
     }
 
-    /// The refresh (face pass, cached corner terms, node sums) against the reference on a
-    /// plane and on a periodic tile: on random stress fields, residuals and separation
+    /// The refresh (the split cache, the node sums, the pending bound) against the reference
+    /// on a plane and on a periodic tile: on random stress fields, residuals and separation
     /// scales, τ at the median (nodes below, pending and exact above), then after crack
     /// events (elements rebuilt under unchanged σ) with only some faces' σ moved, so that
-    /// recomputed nodes read cached terms of faces whose elements changed.
+    /// recomputed nodes read cached splits of faces whose elements changed. A faster refresh
+    /// (a per-face cache of corner terms was tried: docs/performance.md) must pass it too.
     #[test]
     fn refresh_matches_the_element_gather() {
         let (pv, pf) = testing::grid_plane(14, 0.4, 3);
