@@ -76,10 +76,6 @@ pub(crate) struct Queue {
     /// Per vertex (up to the length at the last refresh; later vertices are exact): the
     /// effective tensor of a pending node, `[EXACT, ..]` where v⁺ is exact.
     pub(crate) pending: Vec<Sym3>,
-    /// `rebuild`'s candidates, kept between calls: a fresh buffer of this size (16 B a
-    /// failing node) is a fresh mmap each time under the Python side's 128 KiB mmap
-    /// threshold, paid in page faults at every refresh.
-    cand: Vec<Key>,
 }
 
 impl Queue {
@@ -92,13 +88,10 @@ impl Queue {
     /// next slot is below the keep-th exact v⁺ (a node at that value could still win its tie).
     pub fn rebuild(&mut self, vplus: &mut [f64], dormant: &[f64], tau: f64, keep: usize) {
         let pending = &mut self.pending;
-        let mut cand = std::mem::take(&mut self.cand);
-        cand.clear();
-        cand.extend(
-            (0..vplus.len())
-                .filter(|&v| vplus[v] > tau && vplus[v] > 1.05 * dormant[v])
-                .map(|v| Key(vplus[v], Reverse(v as u32))),
-        );
+        let mut cand: Vec<Key> = (0..vplus.len())
+            .filter(|&v| vplus[v] > tau && vplus[v] > 1.05 * dormant[v])
+            .map(|v| Key(vplus[v], Reverse(v as u32)))
+            .collect();
         let mut top: BinaryHeap<Reverse<Key>> = BinaryHeap::with_capacity(keep + 1);
         let mut failing = 0usize;
         let mut rest = &mut cand[..];
@@ -130,7 +123,6 @@ impl Queue {
             rest = tail;
             batch *= 2;
         }
-        self.cand = cand;
         self.truncated = failing > keep;
         self.heap = top.into_iter().map(|Reverse(k)| k).collect();
     }
