@@ -97,6 +97,27 @@ pub fn periodic_grid(n: usize, jitter: f64, seed: u64) -> PeriodicSoup {
     (v, f, off, [2.0, 2.0])
 }
 
+/// The soup unwrapped (one vertex per corner, at its translated place), as Python gives it.
+pub fn unwrapped(soup: &PeriodicSoup) -> (Vec<[f64; 3]>, Vec<[i64; 3]>) {
+    let (v, f, off, p) = soup;
+    let mut pos = Vec::new();
+    let mut faces = Vec::new();
+    for (t, o) in f.iter().zip(off) {
+        let mut face = [0i64; 3];
+        for k in 0..3 {
+            let q = v[t[k] as usize];
+            pos.push([
+                q[0] + o[k][0] as f64 * p[0],
+                q[1] + o[k][1] as f64 * p[1],
+                q[2],
+            ]);
+            face[k] = (pos.len() - 1) as i64;
+        }
+        faces.push(face);
+    }
+    (pos, faces)
+}
+
 /// Icosahedron subdivided `levels` times, projected to the unit sphere.
 pub fn icosphere(levels: usize) -> Soup {
     let t = (1.0 + 5f64.sqrt()) / 2.0;

@@ -9,29 +9,8 @@ use crackle_core::testing;
 use proptest::prelude::*;
 use rand::{Rng, SeedableRng};
 
-/// The soup unwrapped (one vertex per corner, at its translated place), as Python gives it.
-fn unwrapped(soup: &testing::PeriodicSoup) -> (Vec<[f64; 3]>, Vec<[i64; 3]>) {
-    let (v, f, off, p) = soup;
-    let mut pos = Vec::new();
-    let mut faces = Vec::new();
-    for (t, o) in f.iter().zip(off) {
-        let mut face = [0i64; 3];
-        for k in 0..3 {
-            let q = v[t[k] as usize];
-            pos.push([
-                q[0] + o[k][0] as f64 * p[0],
-                q[1] + o[k][1] as f64 * p[1],
-                q[2],
-            ]);
-            face[k] = (pos.len() - 1) as i64;
-        }
-        faces.push(face);
-    }
-    (pos, faces)
-}
-
 fn sim_with(soup: &testing::PeriodicSoup, seed: u64, p: Params) -> Simulation {
-    let (v, f) = unwrapped(soup);
+    let (v, f) = testing::unwrapped(soup);
     let sim = Simulation::periodic(&v, &f, Some(soup.3), p, seed, Inputs::default(), 1).unwrap();
     assert_eq!(
         sim.mesh.n_vertices(),

@@ -215,18 +215,19 @@ struct Block {
     s: [[f64; L]; 3],
     /// fv[j][lane]: corner j's vertex.
     fv: [[u32; L]; 3],
-    /// slot[j][lane]: corner j's place in its node's CSR list (padding: one past the end).
+    /// slot[j][lane]: corner j's place in the corner forces, in its node's run
+    /// (`Relaxer::run_at`) at the corner's rank in the node's CSR list (padding: slot 0).
     slot: [[u32; L]; 3],
 }
 
-/// The corner forces in CSR order ([x, y, z, 0] each), written by the face pass at each
-/// corner's own slot.
+/// The corner forces ([x, y, z, 0] each), one run of slots per node in its CSR order,
+/// written by the face pass at each corner's own slot.
 #[derive(Clone, Copy)]
 struct ForceSlots(*mut [f64; 4]);
-// SAFETY: every corner has its own slot (the CSR is a permutation of the corners; padding
-// lanes share one slot past the end, all in the last block, which one task handles), so
-// concurrent tasks never write the same place, and nothing reads the slots while the face
-// pass runs.
+// SAFETY: every corner has its own slot (the nodes' runs do not overlap and a run holds its
+// node's corners at their ranks; padding lanes share slot 0, which no run holds: padding is
+// all in the last block, which one task handles), so concurrent tasks never write the same
+// place, and nothing reads the slots while the face pass runs.
 unsafe impl Send for ForceSlots {}
 unsafe impl Sync for ForceSlots {}
 
@@ -506,42 +507,62 @@ impl Schedule {
 }
 
 /// What the first sweep of a run packs into the blocks, tile by tile (the tile is then in
-/// cache for its face pass).
+/// cache for its face pass): everything (`el`: a fresh layout), or the stress alone (a kept
+/// layout, whose elements, vertices and slots are up to date).
 #[derive(Clone, Copy)]
 struct Fill<'a> {
-    el: &'a [Element],
+    el: Option<&'a [Element]>,
     face_vertices: &'a [u32],
     sigma: &'a [Sym2],
     slot_of: &'a [u32],
 }
 
+/// Face f's lane l of a block: its element, corner vertices and slots (not its stress).
+#[inline]
+fn fill_lane(b: &mut Block, l: usize, e: &Element, fv: [u32; 3], slot: [u32; 3]) {
+    for i in 0..3 {
+        b.u[i][l] = e.u[i];
+        b.v[i][l] = e.v[i];
+        b.fv[i][l] = fv[i];
+        b.slot[i][l] = slot[i];
+    }
+    b.area[l] = e.area;
+    for j in 0..3 {
+        b.b[j][0][l] = e.b[j][0];
+        b.b[j][1][l] = e.b[j][1];
+    }
+}
+
 impl Fill<'_> {
-    /// Block `blk`: the faces' elements, stress, vertices and CSR slots; a padded last block
-    /// gets empty faces (zero area and gradients, vertex 0, the slot past the end).
+    /// Block `blk`: the faces' stress, and for a fresh layout their elements, vertices and
+    /// slots; a padded last block gets empty faces (zero area, gradients and stress, vertex
+    /// 0, slot 0).
     #[inline]
     fn block(&self, b: &mut Block, blk: usize) {
-        let nf = self.el.len();
+        let nf = self.sigma.len();
         let f0 = blk * L;
-        if f0 + L > nf {
-            *b = Block::default();
-            for j in 0..3 {
-                b.slot[j] = [3 * nf as u32; L];
+        if let Some(el) = self.el {
+            if f0 + L > nf {
+                *b = Block::default();
+            }
+            for l in 0..L.min(nf - f0) {
+                let f = f0 + l;
+                let c = 3 * f;
+                let fv = &self.face_vertices[c..c + 3];
+                let slot = &self.slot_of[c..c + 3];
+                fill_lane(
+                    b,
+                    l,
+                    &el[f],
+                    [fv[0], fv[1], fv[2]],
+                    [slot[0], slot[1], slot[2]],
+                );
             }
         }
         for l in 0..L.min(nf - f0) {
-            let f = f0 + l;
-            let e = &self.el[f];
+            let s = &self.sigma[f0 + l];
             for i in 0..3 {
-                b.u[i][l] = e.u[i];
-                b.v[i][l] = e.v[i];
-                b.fv[i][l] = self.face_vertices[3 * f + i];
-                b.s[i][l] = self.sigma[f][i];
-                b.slot[i][l] = self.slot_of[3 * f + i];
-            }
-            b.area[l] = e.area;
-            for j in 0..3 {
-                b.b[j][0][l] = e.b[j][0];
-                b.b[j][1][l] = e.b[j][1];
+                b.s[i][l] = s[i];
             }
         }
     }
@@ -578,31 +599,55 @@ pub struct Relaxer {
     /// for tests that both give the same bits).
     pub simd: bool,
     /// Runs of fewer steps than this use the scalar gather (`gather_constrained` and
-    /// `apply_strain`: the same bits): packing costs about a step, so the packed passes only
-    /// gain from 5 steps a call on (measured on a cracked 23k-face mesh: 3 steps 0.98×, 4
-    /// 1.03×, 5 1.10×, 7 1.1–1.2×; most presets relax 3 steps an iteration).
+    /// `apply_strain`: the same bits). Packing from scratch costs about a step, so a fresh
+    /// layout only gains from 5 steps a call on (measured on a cracked 23k-face mesh: 3 steps
+    /// 0.98×, 4 1.03×, 5 1.10×, 7 1.1–1.2×); a kept layout (`keep_layout`) from 1.
     pub packed_from: u32,
+    /// Keep the packed layout between runs (`keep_layout`), and whether it matches the last
+    /// run's mesh but for the changes noted since (`note_changes`).
+    keep: bool,
+    kept: bool,
+    /// Changed since the last run: vertices whose CSR lists changed, faces whose elements
+    /// or corners changed.
+    pending_vertices: Vec<u32>,
+    pending_faces: Vec<u32>,
+    /// Faces in the layout, and the thread count its schedule was built for.
+    packed_faces: usize,
+    sched_threads: usize,
     /// Δp of the scalar path.
     gdp: Vec<[f64; 3]>,
-    /// The packed copies `run` works on: elements with their stress, the corner forces in
-    /// CSR order (one more slot for the padding), Δp per node ([x, y, z, 0]), and per node
-    /// the index of its normals in `normals` (`NO_SLIDE`: none).
+    /// The packed copies `run` works on: elements with their stress, the corner forces (slot
+    /// 0 for the padding, then a run per node: `run_at`, `run_cap`, `fc_used`), Δp per node
+    /// ([x, y, z, 0]), and per node the index of its normals in `normals` (`NO_SLIDE`:
+    /// none).
     blocks: Vec<Block>,
     fc: Vec<[f64; 4]>,
+    /// Per node, where its run of corner-force slots starts and how many it holds (its CSR
+    /// list's length, plus `SLACK` in a kept layout, so that a fan that gains a corner keeps
+    /// its place; one that outgrows it moves to the end).
+    run_at: Vec<u32>,
+    run_cap: Vec<u32>,
+    fc_used: usize,
     dp: Vec<[f64; 4]>,
     /// Δp of the step being summed (swapped with `dp` after each node pass).
     dp_next: Vec<[f64; 4]>,
     slide_of: Vec<u32>,
     normals: Vec<[[f64; 3]; 2]>,
-    /// The sweep's schedule, and each corner's CSR slot.
+    /// The sweep's schedule, and each corner's slot (scratch of a fresh packing).
     sched: Schedule,
     slot_of: Vec<u32>,
 }
+
+/// Spare slots per node's run in a kept layout (an edge split or a flip beside a node adds
+/// one corner to its fan); a run that moves to the end gets twice as many.
+const SLACK: u32 = 1;
 
 const NO_SLIDE: u32 = u32::MAX;
 
 /// The default `Relaxer::packed_from`.
 pub const PACKED_FROM: u32 = 5;
+/// `Relaxer::packed_from` with a kept layout: the first sweep only reads the stress in.
+pub const KEPT_FROM: u32 = 1;
 
 impl Default for Relaxer {
     fn default() -> Relaxer {
@@ -610,9 +655,18 @@ impl Default for Relaxer {
             slide: Vec::new(),
             simd: true,
             packed_from: PACKED_FROM,
+            keep: false,
+            kept: false,
+            pending_vertices: Vec::new(),
+            pending_faces: Vec::new(),
+            packed_faces: 0,
+            sched_threads: 0,
             gdp: Vec::new(),
             blocks: Vec::new(),
             fc: Vec::new(),
+            run_at: Vec::new(),
+            run_cap: Vec::new(),
+            fc_used: 0,
             dp: Vec::new(),
             dp_next: Vec::new(),
             slide_of: Vec::new(),
@@ -651,33 +705,164 @@ impl Relaxer {
         );
     }
 
-    /// Packs the elements, stress and corner vertices into blocks of `LANES` faces (the last
-    /// padded with empty faces: zero area and gradients, vertex 0), gives each corner its
-    /// CSR slot, and indexes the sliding nodes' normals (nodes whose normals are zero share
-    /// one entry: the same arithmetic as `gather_constrained`, 4 bytes a node).
-    fn pack(&mut self, csr: &Csr, el: &[Element], face_vertices: &[u32], sigma: &[Sym2]) {
+    /// A relaxer that keeps its packed layout (`keep_layout`).
+    pub fn kept() -> Relaxer {
+        let mut r = Relaxer::default();
+        r.keep_layout();
+        r
+    }
+
+    /// Keeps the packed layout from one run to the next: a run then packs only what changed
+    /// since the last (`note_changes`, `forget_layout`) and reads the stress in as its first
+    /// sweep goes, so runs of any length take the packed passes (`KEPT_FROM`). The caller
+    /// must note every change of the CSR and of the elements between runs.
+    pub fn keep_layout(&mut self) {
+        self.keep = true;
+        self.kept = false;
+        self.packed_from = KEPT_FROM;
+    }
+
+    /// Notes, for a kept layout, the vertices whose CSR lists changed (`attrs::patch_csr`'s
+    /// vertices: every face with a corner there is packed again) and the faces whose
+    /// elements changed since the last run.
+    pub fn note_changes(&mut self, vertices: &[u32], faces: &[u32]) {
+        if self.kept {
+            self.pending_vertices.extend_from_slice(vertices);
+            self.pending_faces.extend_from_slice(faces);
+        }
+    }
+
+    /// The next run packs from scratch (the CSR was rebuilt: a fresh mesh, a renumbering).
+    pub fn forget_layout(&mut self) {
+        self.kept = false;
+        self.pending_vertices.clear();
+        self.pending_faces.clear();
+    }
+
+    /// Lays out the corner forces: slot 0 for the padding lanes, then per node a run of its
+    /// CSR list's length plus `slack` slots.
+    fn lay_out(&mut self, csr: &Csr, slack: u32) {
+        let nv = csr.n_vertices();
+        self.run_at.clear();
+        self.run_cap.clear();
+        let mut at = 1u32;
+        for v in 0..nv {
+            let n = csr.start[v + 1] - csr.start[v] + slack;
+            self.run_at.push(at);
+            self.run_cap.push(n);
+            at += n;
+        }
+        self.fc_used = at as usize;
+    }
+
+    /// The checks and buffers every run needs: the CSR, faces and stress agree; Δp for
+    /// every node; the schedule for the current thread count.
+    fn check(&mut self, csr: &Csr, el: &[Element], face_vertices: &[u32], sigma: &[Sym2]) {
         let nf = el.len();
-        let nb = nf.div_ceil(L);
-        let nc = csr.corners.len();
         let nv = csr.n_vertices();
         assert!(
-            nc == 3 * nf
+            csr.corners.len() == 3 * nf
                 && face_vertices.len() >= 3 * nf
                 && sigma.len() == nf
                 && face_vertices[..3 * nf].iter().all(|&v| (v as usize) < nv),
             "the CSR, the faces and the stress do not match"
         );
-        // Every entry is written before it is read: resizing needs no clearing. The blocks
-        // are filled by the first sweep (`Fill`), tile by tile.
-        self.blocks.resize(nb, Block::default());
-        self.fc.resize(nc + 1, [0.0; 4]);
+        // Every entry is written before it is read: resizing needs no clearing.
         self.dp.resize(nv, [0.0; 4]);
         self.dp_next.resize(nv, [0.0; 4]);
-        self.slot_of.resize(nc, 0);
-        for (k, &c) in csr.corners.iter().enumerate() {
-            self.slot_of[c as usize] = k as u32;
+    }
+
+    /// Packs from scratch: blocks of `LANES` faces (filled by the first sweep, `Fill`; the
+    /// last padded with empty faces), the corner-force runs (`lay_out`) and each corner's
+    /// slot in its node's run, and the schedule.
+    fn pack(&mut self, csr: &Csr, el: &[Element]) {
+        let nf = el.len();
+        let nv = csr.n_vertices();
+        self.lay_out(csr, if self.keep { SLACK } else { 0 });
+        self.blocks.resize(nf.div_ceil(L), Block::default());
+        self.fc.resize(self.fc_used, [0.0; 4]);
+        self.slot_of.resize(csr.corners.len(), 0);
+        for v in 0..nv {
+            let at = self.run_at[v];
+            for (k, &c) in csr.of(v).iter().enumerate() {
+                self.slot_of[c as usize] = at + k as u32;
+            }
         }
-        self.sched.build(csr, nf, rayon::current_num_threads());
+        self.sched_threads = rayon::current_num_threads();
+        self.sched.build(csr, nf, self.sched_threads);
+        self.kept = self.keep;
+        self.packed_faces = nf;
+        self.pending_vertices.clear();
+        self.pending_faces.clear();
+    }
+
+    /// Brings a kept layout up to the current mesh: the changed nodes' runs (in place where
+    /// they fit, else moved to the end), every face with a corner at a changed node or a
+    /// changed element packed again (elements, vertices, slots; the stress comes with the
+    /// first sweep), appended faces in new blocks, and the schedule where anything moved.
+    /// False where the layout must be packed from scratch instead (fewer faces or nodes than
+    /// it holds, or the moved runs have doubled its corner forces).
+    fn update(&mut self, csr: &Csr, el: &[Element], face_vertices: &[u32]) -> bool {
+        let (nf, nv) = (el.len(), csr.n_vertices());
+        let old_nv = self.run_at.len();
+        if nf < self.packed_faces || nv < old_nv {
+            return false;
+        }
+        let len = |v: usize| csr.start[v + 1] - csr.start[v];
+        let mut verts = std::mem::take(&mut self.pending_vertices);
+        verts.extend(old_nv as u32..nv as u32);
+        verts.sort_unstable();
+        verts.dedup();
+        self.run_at.resize(nv, 0);
+        self.run_cap.resize(nv, 0);
+        for &v in &verts {
+            let v = v as usize;
+            if len(v) > self.run_cap[v] {
+                self.run_at[v] = self.fc_used as u32;
+                self.run_cap[v] = len(v) + 2 * SLACK;
+                self.fc_used += self.run_cap[v] as usize;
+            }
+        }
+        if self.fc_used > 2 * (csr.corners.len() + SLACK as usize * nv + 1) {
+            return false;
+        }
+        self.fc.resize(self.fc_used, [0.0; 4]);
+        let mut faces = std::mem::take(&mut self.pending_faces);
+        for &v in &verts {
+            faces.extend(csr.of(v as usize).iter().map(|&c| c / 3));
+        }
+        faces.extend(self.packed_faces as u32..nf as u32);
+        faces.sort_unstable();
+        faces.dedup();
+        self.blocks.resize(nf.div_ceil(L), Block::default());
+        for &f in faces.iter().take_while(|&&f| (f as usize) < nf) {
+            let f = f as usize;
+            let mut fv = [0u32; 3];
+            let mut slot = [0u32; 3];
+            for j in 0..3 {
+                let c = (3 * f + j) as u32;
+                let w = face_vertices[3 * f + j] as usize;
+                let rank = csr
+                    .of(w)
+                    .binary_search(&c)
+                    .expect("a corner missing from its list");
+                fv[j] = w as u32;
+                slot[j] = self.run_at[w] + rank as u32;
+            }
+            fill_lane(&mut self.blocks[f / L], f % L, &el[f], fv, slot);
+        }
+        let threads = rayon::current_num_threads();
+        if !verts.is_empty() || nf != self.packed_faces || threads != self.sched_threads {
+            self.sched.build(csr, nf, threads);
+            self.sched_threads = threads;
+        }
+        self.packed_faces = nf;
+        // the lists' buffers, for the next changes
+        verts.clear();
+        faces.clear();
+        self.pending_vertices = verts;
+        self.pending_faces = faces;
+        true
     }
 
     /// Sets the sliding nodes' normals (see `slide`) and indexes them: nodes whose normals are
@@ -781,16 +966,19 @@ impl Relaxer {
         assert!(fixed.len() >= nv && disp.as_ref().is_none_or(|d| d.len() >= nv));
         let (dp, simd, sched) = (&self.dp, self.simd, &self.sched);
         let (pb, tpp) = (sched.part_blocks, sched.tiles_per_part);
-        let (slide_of, normals) = (&self.slide_of, &self.normals);
+        let (slide_of, normals, run_at) = (&self.slide_of, &self.normals, &self.run_at);
+        assert!(run_at.len() >= nv);
         let fc = ForceSlots(self.fc.as_mut_ptr());
         let out = NodeOut(self.dp_next.as_mut_ptr(), disp.map(|d| d.as_mut_ptr()));
         let node = move |v: usize| {
             let mut f = [0.0; 3];
             if !fixed[v] {
-                for k in csr.start[v] as usize..csr.start[v + 1] as usize {
-                    // SAFETY: k < corners.len() < fc.len(); this node's slots were written
-                    // before this read (its faces are in this or earlier tiles of the part,
-                    // or in a finished part) and nobody writes them during it.
+                let at = run_at[v] as usize;
+                for k in at..at + (csr.start[v + 1] - csr.start[v]) as usize {
+                    // SAFETY: k < fc.len() (`lay_out` and `update` give every run room for
+                    // its list); this node's slots were written before this read (its faces
+                    // are in this or earlier tiles of the part, or in a finished part) and
+                    // nobody writes them during it.
                     let x = unsafe { *fc.get().add(k) };
                     f[0] += x[0];
                     f[1] += x[1];
@@ -945,10 +1133,14 @@ impl Relaxer {
             }
             return Ok(());
         }
-        self.pack(csr, el, face_vertices, sigma);
+        self.check(csr, el, face_vertices, sigma);
+        let fresh = !(self.kept && self.update(csr, el, face_vertices));
+        if fresh {
+            self.pack(csr, el);
+        }
         let slot_of = std::mem::take(&mut self.slot_of);
         let fill = Fill {
-            el,
+            el: fresh.then_some(el),
             face_vertices,
             sigma,
             slot_of: &slot_of,
@@ -965,7 +1157,8 @@ impl Relaxer {
             Some(fill),
             None,
         );
-        self.slot_of = slot_of;
+        // a kept layout's slots stay in its blocks: the scratch is not kept
+        self.slot_of = if self.keep { Vec::new() } else { slot_of };
         let out = StressOut(sigma.as_mut_ptr(), sigma.len());
         let mut outcome = Ok(());
         let mut written = false;

@@ -431,4 +431,100 @@ mod tests {
         s.merge_sets();
         assert_index_fresh(&mut s, "after merging");
     }
+
+    /// The simulation's kept packed layout, brought up to date after crack events, relaxes
+    /// bit for bit as a layout packed from scratch every call: two runs, one packing afresh,
+    /// the same stress, displacements and events after every iteration, after random events
+    /// (cracks reaching the outline and each other, appended faces and nodes) and flips
+    /// (relaxed before and after their elements are rebuilt), each followed by a relaxation,
+    /// on a plane (sliding outline) and a periodic tile, 2 threads.
+    #[test]
+    fn kept_layout_relaxes_as_a_fresh_pack() {
+        let (v, f) = testing::grid_plane(24, 0.4, 3);
+        let soup = testing::periodic_grid(24, 0.3, 4);
+        let plane = |fresh: bool| {
+            let s = Simulation::new(&v, &f, mud(40), 2, None, 2).unwrap();
+            refresh_every_call(s, fresh)
+        };
+        let tile = |fresh: bool| {
+            let (pv, pf) = testing::unwrapped(&soup);
+            let s = Simulation::periodic(&pv, &pf, Some(soup.3), mud(40), 2, Default::default(), 2);
+            refresh_every_call(s.unwrap(), fresh)
+        };
+        for (name, make) in [
+            ("plane", &plane as &dyn Fn(bool) -> Simulation),
+            ("tile", &tile),
+        ] {
+            let (mut a, mut b) = (make(false), make(true));
+            let same = |a: &Simulation, b: &Simulation, when: &str| {
+                let bits =
+                    |x: &[[f64; 3]]| x.iter().flatten().map(|x| x.to_bits()).collect::<Vec<_>>();
+                assert_eq!(
+                    a.crack_events, b.crack_events,
+                    "{name}: events differ {when}"
+                );
+                assert!(
+                    bits(&a.at.sigma) == bits(&b.at.sigma),
+                    "{name}: σ differs {when}"
+                );
+                assert!(
+                    bits(&a.at.disp) == bits(&b.at.disp),
+                    "{name}: D differs {when}"
+                );
+            };
+            let nf0 = a.mesh.n_faces();
+            loop {
+                let more = a.step().unwrap();
+                assert_eq!(more, b.step().unwrap());
+                same(&a, &b, &format!("after iteration {}", a.iteration));
+                if !more {
+                    break;
+                }
+            }
+            assert!(
+                a.crack_events > 50,
+                "{name}: only {} events",
+                a.crack_events
+            );
+            assert!(a.mesh.n_faces() > nf0, "{name}: no faces appended");
+            let mut rng = rand_pcg::Pcg64::seed_from_u64(6);
+            let tag = CrackTag {
+                set: 0,
+                iteration: a.iteration,
+            };
+            for k in 0..60 {
+                let v = rng.gen_range(0..a.mesh.n_vertices() as u32);
+                a.crack_vertex(v, tag);
+                b.crack_vertex(v, tag);
+                if k % 3 == 0 {
+                    let h = rng.gen_range(0..a.mesh.n_halfedges() as u32);
+                    if a.mesh.can_flip_edge(h, 1e-3) {
+                        a.mesh.flip_edge(h, &mut a.at);
+                        b.mesh.flip_edge(h, &mut b.at);
+                        // relaxed before the flipped faces' elements are rebuilt: the
+                        // rebuild comes after the layout took the CSR's changes
+                        a.relax_phase().unwrap();
+                        b.relax_phase().unwrap();
+                        a.refresh_local();
+                        b.refresh_local();
+                    }
+                }
+                a.relax_phase().unwrap();
+                b.relax_phase().unwrap();
+                same(&a, &b, &format!("after random event {k}"));
+            }
+        }
+    }
+
+    /// `s` with a relaxer that packs from scratch on every call (`fresh`; the sliding
+    /// constraints carried over), or as it is (the kept layout).
+    fn refresh_every_call(mut s: Simulation, fresh: bool) -> Simulation {
+        if fresh {
+            let mut r = crate::physics::relax::Relaxer::default();
+            r.packed_from = 0;
+            r.set_slide(s.relaxer.slide().to_vec());
+            s.relaxer = r;
+        }
+        s
+    }
 }

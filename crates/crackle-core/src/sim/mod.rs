@@ -210,7 +210,7 @@ impl Simulation {
             rng: rand_pcg::Pcg64::seed_from_u64(seed),
             csr: Csr::default(),
             csr_spare: Csr::default(),
-            relaxer: Relaxer::default(),
+            relaxer: Relaxer::kept(),
             queue: queue::Queue::default(),
             quiet: 0,
             external_stress: false,
@@ -303,6 +303,7 @@ impl Simulation {
             c.csr_faces.clear();
             c.csr_verts.clear();
             self.csr = Csr::build(self.mesh.face_vertices(), nv);
+            self.relaxer.forget_layout();
             self.relaxer.set_slide(if slide {
                 (0..nv as u32)
                     .map(|v| crate::mesh::outline_constraint(&self.mesh, v))
@@ -314,6 +315,7 @@ impl Simulation {
             let changed = c.changed_vertices(&self.mesh);
             attrs::patch_csr(&self.csr, &self.mesh, &changed, &mut self.csr_spare);
             std::mem::swap(&mut self.csr, &mut self.csr_spare);
+            self.relaxer.note_changes(&changed, &[]);
             if slide {
                 let mesh = &self.mesh;
                 self.relaxer

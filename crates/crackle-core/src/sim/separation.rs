@@ -131,6 +131,7 @@ impl Simulation {
                 crate::physics::element::build(&self.mesh.face_pos(f), e.u, e.v, self.zeta);
             self.at.touched.extend(self.mesh.face(f));
         }
+        self.relaxer.note_changes(&[], &dirty);
         let mut touched = std::mem::take(&mut self.at.touched);
         touched.sort_unstable();
         touched.dedup();
