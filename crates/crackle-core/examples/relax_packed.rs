@@ -2,7 +2,8 @@
 //! vectorised passes) against the scalar gather formulation it replaced (`gather_constrained` +
 //! `apply_strain`, still in `physics::relax` as the reference), alternated in one process on grid
 //! planes, results compared bit for bit (stress and widening displacement, with fixed and
-//! sliding nodes), on 1 and 2 threads.
+//! sliding nodes), on 1 and 2 threads; and the same packed passes with the layout kept between
+//! calls (`Relaxer::kept`, as the simulation relaxes: only the stress is read in per call).
 //! `cargo run --release --example relax_packed -- [n ...]` (n: grid side; 2n² triangles).
 
 use crackle_core::math::Sym2;
@@ -152,8 +153,30 @@ fn main() {
             let mut r = Relaxer::default();
             r.set_slide(slide.clone());
             r.packed_from = 0; // the packed passes at any steps per call
+            let mut rk = Relaxer::kept();
+            rk.set_slide(slide.clone());
+            let (mut sk, mut dk) = (s.at.sigma.clone(), s.at.disp.clone());
             let mut dp = Vec::new();
-            let (mut ta, mut tb) = (f64::INFINITY, f64::INFINITY);
+            let (mut ta, mut tb, mut tk) = (f64::INFINITY, f64::INFINITY, f64::INFINITY);
+            let calls = |r: &mut Relaxer, sg: &mut [Sym2], d: &mut [[f64; 3]]| {
+                pool.install(|| {
+                    (0..steps.div_ceil(per)).try_for_each(|i| {
+                        r.run(
+                            per.min(steps - i * per),
+                            &csr,
+                            &s.at.el,
+                            &fv,
+                            &fixed,
+                            0.05,
+                            1.0,
+                            sg,
+                            Some(&mut *d),
+                            f64::INFINITY,
+                        )
+                    })
+                })
+                .unwrap()
+            };
             let only = std::env::var("ONLY").unwrap_or_default();
             for _ in 0..5 {
                 let t0 = clock(threads);
@@ -168,36 +191,25 @@ fn main() {
                 tb = tb.min(clock(threads) - t0);
                 let t0 = clock(threads);
                 if only != "ref" {
-                    pool.install(|| {
-                        (0..steps.div_ceil(per)).try_for_each(|i| {
-                            r.run(
-                                per.min(steps - i * per),
-                                &csr,
-                                &s.at.el,
-                                &fv,
-                                &fixed,
-                                0.05,
-                                1.0,
-                                &mut sa,
-                                Some(&mut da),
-                                f64::INFINITY,
-                            )
-                        })
-                    })
-                    .unwrap();
+                    calls(&mut r, &mut sa, &mut da);
                 }
                 ta = ta.min(clock(threads) - t0);
+                let t0 = clock(threads);
+                if only != "ref" {
+                    calls(&mut rk, &mut sk, &mut dk);
+                }
+                tk = tk.min(clock(threads) - t0);
             }
             let same = bits_equal(&sa, &sb) && bits_equal(&da, &db);
-            let (ra, rb) = (
-                nf as f64 * steps as f64 / ta / 1e6,
-                nf as f64 * steps as f64 / tb / 1e6,
-            );
+            let same_kept = bits_equal(&sk, &sb) && bits_equal(&dk, &db);
+            let rate = |t: f64| nf as f64 * steps as f64 / t / 1e6;
+            let (ra, rb, rk) = (rate(ta), rate(tb), rate(tk));
             println!(
-                "{nf:>8} tris, {threads} thr, {steps} steps ({per} per call): packed {ra:7.1} Mtri-steps/s (CPU s on 1 thread, wall on 2) ({:.2}/GB/s), scalar gather {rb:7.1} ({:.2}/GB/s): {:.2}x, bitwise same: {same}",
+                "{nf:>8} tris, {threads} thr, {steps} steps ({per} per call): packed {ra:7.1} Mtri-steps/s (CPU s on 1 thread, wall on 2) ({:.2}/GB/s), scalar gather {rb:7.1} ({:.2}/GB/s): {:.2}x, bitwise same: {same}; kept layout {rk:7.1}: {:.2}x, bitwise same: {same_kept}",
                 ra / bw,
                 rb / bw,
-                ra / rb
+                ra / rb,
+                rk / rb
             );
         }
     }
