@@ -647,7 +647,7 @@ const NO_SLIDE: u32 = u32::MAX;
 /// The default `Relaxer::packed_from`.
 pub const PACKED_FROM: u32 = 5;
 /// `Relaxer::packed_from` with a kept layout: the first sweep only reads the stress in.
-pub const KEPT_FROM: u32 = 1;
+pub const KEPT_FROM: u32 = 2;
 
 impl Default for Relaxer {
     fn default() -> Relaxer {
