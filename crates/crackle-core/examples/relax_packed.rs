@@ -42,23 +42,11 @@ fn reference(
     }
 }
 
-/// CPU seconds of all this process's threads (/proc/self/task/*/schedstat, Linux): on a machine
-/// shared with other work, CPU time does not count the time the kernel ran others.
-fn cpu_seconds() -> f64 {
-    let Ok(dir) = std::fs::read_dir("/proc/self/task") else {
-        return f64::NAN;
-    };
-    dir.filter_map(|t| std::fs::read_to_string(t.ok()?.path().join("schedstat")).ok())
-        .filter_map(|s| s.split_whitespace().next()?.parse::<f64>().ok())
-        .sum::<f64>()
-        * 1e-9
-}
-
 /// CPU seconds on one thread (a machine shared with other work), wall seconds on more (CPU
 /// time would count the pool's idle spinning).
 fn clock(threads: usize) -> f64 {
     if threads == 1 {
-        cpu_seconds()
+        crackle_core::bench::cpu_seconds()
     } else {
         std::time::UNIX_EPOCH.elapsed().unwrap().as_secs_f64()
     }

@@ -53,3 +53,16 @@ mod tests {
         assert!(g.is_finite() && g > 0.0);
     }
 }
+
+/// CPU seconds of all this process's threads so far (`/proc/self/task/*/schedstat`, Linux; NaN
+/// elsewhere): on a machine shared with other work, CPU time does not count the time the
+/// kernel ran others, so A/B examples compare it rather than wall clocks.
+pub fn cpu_seconds() -> f64 {
+    let Ok(dir) = std::fs::read_dir("/proc/self/task") else {
+        return f64::NAN;
+    };
+    dir.filter_map(|t| std::fs::read_to_string(t.ok()?.path().join("schedstat")).ok())
+        .filter_map(|s| s.split_whitespace().next()?.parse::<f64>().ok())
+        .sum::<f64>()
+        * 1e-9
+}

@@ -601,7 +601,7 @@ pub struct Relaxer {
     /// Runs of fewer steps than this use the scalar gather (`gather_constrained` and
     /// `apply_strain`: the same bits). Packing from scratch costs about a step, so a fresh
     /// layout only gains from 5 steps a call on (measured on a cracked 23k-face mesh: 3 steps
-    /// 0.98×, 4 1.03×, 5 1.10×, 7 1.1–1.2×); a kept layout (`keep_layout`) from 1.
+    /// 0.98×, 4 1.03×, 5 1.10×, 7 1.1–1.2×); a kept layout (`keep_layout`) from `KEPT_FROM`.
     pub packed_from: u32,
     /// Keep the packed layout between runs (`keep_layout`), and whether it matches the last
     /// run's mesh but for the changes noted since (`note_changes`).
@@ -646,8 +646,14 @@ const NO_SLIDE: u32 = u32::MAX;
 
 /// The default `Relaxer::packed_from`.
 pub const PACKED_FROM: u32 = 5;
-/// `Relaxer::packed_from` with a kept layout: the first sweep only reads the stress in.
-pub const KEPT_FROM: u32 = 2;
+/// `Relaxer::packed_from` with a kept layout. Its first sweep only reads the stress in, so
+/// in isolation (`relax_packed`, the mesh unchanged between calls) it gains from 2 steps a
+/// call on (2: 1.02–1.15×, 3: 1.17–1.18× at 20k–1M; 1.07× at 3 on a cracked mesh); in a
+/// simulation, where separation and cracking run between the calls and find their own data
+/// pushed out of cache by the packed copy, 3-step runs were 0.90–0.96× the scalar gather
+/// (`relax_kept`: mud at 20k and 100k, 1 and 2 threads), so the kept layout takes the runs
+/// that were packed already and saves their packing.
+pub const KEPT_FROM: u32 = PACKED_FROM;
 
 impl Default for Relaxer {
     fn default() -> Relaxer {
@@ -708,18 +714,19 @@ impl Relaxer {
     /// A relaxer that keeps its packed layout (`keep_layout`).
     pub fn kept() -> Relaxer {
         let mut r = Relaxer::default();
-        r.keep_layout();
+        r.keep_layout(true);
         r
     }
 
     /// Keeps the packed layout from one run to the next: a run then packs only what changed
     /// since the last (`note_changes`, `forget_layout`) and reads the stress in as its first
-    /// sweep goes, so runs of any length take the packed passes (`KEPT_FROM`). The caller
-    /// must note every change of the CSR and of the elements between runs.
-    pub fn keep_layout(&mut self) {
-        self.keep = true;
-        self.kept = false;
-        self.packed_from = KEPT_FROM;
+    /// sweep goes, so runs from `KEPT_FROM` steps on take the packed passes. The caller must
+    /// note every change of the CSR and of the elements between runs.
+    /// Off: every run packs from scratch, from `PACKED_FROM` steps on (the A/B reference).
+    pub fn keep_layout(&mut self, on: bool) {
+        self.keep = on;
+        self.packed_from = if on { KEPT_FROM } else { PACKED_FROM };
+        self.forget_layout();
     }
 
     /// Notes, for a kept layout, the vertices whose CSR lists changed (`attrs::patch_csr`'s
@@ -1103,6 +1110,10 @@ impl Relaxer {
         }
         let check = bound.is_finite();
         if steps < self.packed_from {
+            // changes noted for a kept layout that only scalar runs follow would pile up
+            if self.pending_vertices.len() + self.pending_faces.len() > csr.corners.len() {
+                self.forget_layout();
+            }
             self.gdp.resize(csr.n_vertices(), [0.0; 3]);
             for k in 0..steps {
                 let (slide, dp) = (&self.slide, &mut self.gdp);

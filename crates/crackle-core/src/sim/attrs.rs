@@ -442,13 +442,17 @@ mod tests {
     fn kept_layout_relaxes_as_a_fresh_pack() {
         let (v, f) = testing::grid_plane(24, 0.4, 3);
         let soup = testing::periodic_grid(24, 0.3, 4);
+        // steps enough for the kept layout to be taken
+        let mut p = mud(40);
+        p.relax_steps = crate::physics::relax::KEPT_FROM;
         let plane = |fresh: bool| {
-            let s = Simulation::new(&v, &f, mud(40), 2, None, 2).unwrap();
+            let s = Simulation::new(&v, &f, p.clone(), 2, None, 2).unwrap();
             refresh_every_call(s, fresh)
         };
         let tile = |fresh: bool| {
             let (pv, pf) = testing::unwrapped(&soup);
-            let s = Simulation::periodic(&pv, &pf, Some(soup.3), mud(40), 2, Default::default(), 2);
+            let s =
+                Simulation::periodic(&pv, &pf, Some(soup.3), p.clone(), 2, Default::default(), 2);
             refresh_every_call(s.unwrap(), fresh)
         };
         for (name, make) in [

@@ -327,6 +327,13 @@ impl Simulation {
         c.csr_rebuild = false;
     }
 
+    /// Whether relaxation keeps its packed layout between iterations (the default;
+    /// `Relaxer::keep_layout`): off packs afresh each iteration, or takes the scalar gather
+    /// below 5 steps — the same bits either way, for A/B timings (`examples/relax_kept`).
+    pub fn keep_packed_layout(&mut self, on: bool) {
+        self.relaxer.keep_layout(on);
+    }
+
     /// R explicit relaxation steps (eqs. 4.1–4.7), accumulating D (eq. 6.2). Stops with
     /// `Error::Interrupted` on a stop request and with `Error::Numeric` when the stress grows
     /// past `GROWTH_LIMIT` × the applied stress (divergence).
