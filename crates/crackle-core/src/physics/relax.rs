@@ -650,7 +650,7 @@ pub const PACKED_FROM: u32 = 5;
 /// in isolation (`relax_packed`, the mesh unchanged between calls) it gains from 2 steps a
 /// call on (2: 1.02–1.15×, 3: 1.17–1.18× at 20k–1M; 1.07× at 3 on a cracked mesh); in a
 /// simulation, where separation and cracking run between the calls and find their own data
-/// pushed out of cache by the packed copy, 3-step runs were 0.90–0.96× the scalar gather
+/// pushed out of cache by the packed copy, 3-step runs were 0.79–0.96× the scalar gather
 /// (`relax_kept`: mud at 20k and 100k, 1 and 2 threads), so the kept layout takes the runs
 /// that were packed already and saves their packing.
 pub const KEPT_FROM: u32 = PACKED_FROM;
