@@ -45,15 +45,6 @@ pub fn triad_bandwidth(n: usize, reps: usize, threads: usize) -> f64 {
 pub const RELAX_BYTES_PER_TRI_STEP: f64 =
     104.0 + 24.0 + 104.0 + 48.0 + 12.0 + 0.5 * (24.0 + 48.0 + 48.0);
 
-#[cfg(test)]
-mod tests {
-    #[test]
-    fn triad_reports_a_positive_finite_bandwidth() {
-        let g = super::triad_bandwidth(1 << 16, 2, 1);
-        assert!(g.is_finite() && g > 0.0);
-    }
-}
-
 /// CPU seconds of all this process's threads so far (`/proc/self/task/*/schedstat`, Linux; NaN
 /// elsewhere): on a machine shared with other work, CPU time does not count the time the
 /// kernel ran others, so A/B examples compare it rather than wall clocks.
@@ -65,4 +56,13 @@ pub fn cpu_seconds() -> f64 {
         .filter_map(|s| s.split_whitespace().next()?.parse::<f64>().ok())
         .sum::<f64>()
         * 1e-9
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn triad_reports_a_positive_finite_bandwidth() {
+        let g = super::triad_bandwidth(1 << 16, 2, 1);
+        assert!(g.is_finite() && g > 0.0);
+    }
 }

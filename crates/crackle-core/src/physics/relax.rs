@@ -560,9 +560,8 @@ impl Fill<'_> {
             }
         }
         for l in 0..L.min(nf - f0) {
-            let s = &self.sigma[f0 + l];
-            for i in 0..3 {
-                b.s[i][l] = s[i];
+            for (i, &x) in self.sigma[f0 + l].iter().enumerate() {
+                b.s[i][l] = x;
             }
         }
     }
