@@ -437,7 +437,8 @@ mod tests {
     /// the same stress, displacements and events after every iteration, after random events
     /// (cracks reaching the outline and each other, appended faces and nodes) and flips
     /// (relaxed before and after their elements are rebuilt), each followed by a relaxation,
-    /// on a plane (sliding outline) and a periodic tile, 2 threads.
+    /// after finishing and after a merge of the sets, on a plane (sliding outline) and a
+    /// periodic tile, 2 threads.
     #[test]
     fn kept_layout_relaxes_as_a_fresh_pack() {
         let (v, f) = testing::grid_plane(24, 0.4, 3);
@@ -517,6 +518,16 @@ mod tests {
                 b.relax_phase().unwrap();
                 same(&a, &b, &format!("after random event {k}"));
             }
+            // finishing (its own events), then a merge of the sets: a renumbering, packed anew
+            assert_eq!(a.finish(50).unwrap(), b.finish(50).unwrap());
+            a.relax_phase().unwrap();
+            b.relax_phase().unwrap();
+            same(&a, &b, "after finishing");
+            a.merge_sets();
+            b.merge_sets();
+            a.relax_phase().unwrap();
+            b.relax_phase().unwrap();
+            same(&a, &b, "after merging");
         }
     }
 
