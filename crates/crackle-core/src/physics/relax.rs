@@ -220,10 +220,11 @@ struct Block {
     slot: [[u32; L]; 3],
 }
 
-/// The corner forces ([x, y, z, 0] each), one run of slots per node in its CSR order,
-/// written by the face pass at each corner's own slot.
+/// The corner forces ([x, y, z] each, 24 B: the AVX2 pass stores its rows by a masked
+/// write), one run of slots per node in its CSR order, written by the face pass at each
+/// corner's own slot.
 #[derive(Clone, Copy)]
-struct ForceSlots(*mut [f64; 4]);
+struct ForceSlots(*mut [f64; 3]);
 // SAFETY: every corner has its own slot (the nodes' runs do not overlap and a run holds its
 // node's corners at their ranks; padding lanes share slot 0, which no run holds: padding is
 // all in the last block, which one task handles), so concurrent tasks never write the same
@@ -247,7 +248,7 @@ impl NodeOut {
 }
 
 impl ForceSlots {
-    fn get(self) -> *mut [f64; 4] {
+    fn get(self) -> *mut [f64; 3] {
         self.0
     }
 }
@@ -292,7 +293,6 @@ fn face_blocks_portable(
                         e.u[0][l] * x + e.v[0][l] * y,
                         e.u[1][l] * x + e.v[1][l] * y,
                         e.u[2][l] * x + e.v[2][l] * y,
-                        0.0,
                     ];
                     // SAFETY: `pack` bounds every slot by the buffer; slots are disjoint
                     // between corners (`ForceSlots`).
@@ -323,6 +323,7 @@ unsafe fn face_blocks_avx2(
     let half = _mm256_set1_pd(0.5);
     let zero = _mm256_setzero_pd();
     let sign = _mm256_set1_pd(-0.0);
+    let xyz = _mm256_set_epi64x(0, -1, -1, -1);
     let dpp = dp.as_ptr();
     for e in blocks.iter_mut() {
         let (u0, u1, u2) = (ld(&e.u[0]), ld(&e.u[1]), ld(&e.u[2]));
@@ -387,10 +388,11 @@ unsafe fn face_blocks_avx2(
                 let t3 = _mm256_unpackhi_pd(fz, zero);
                 let slot = &e.slot[j];
                 let out = |k: usize| fc.0.add(slot[k] as usize) as *mut f64;
-                _mm256_storeu_pd(out(0), _mm256_permute2f128_pd(t0, t2, 0x20));
-                _mm256_storeu_pd(out(1), _mm256_permute2f128_pd(t1, t3, 0x20));
-                _mm256_storeu_pd(out(2), _mm256_permute2f128_pd(t0, t2, 0x31));
-                _mm256_storeu_pd(out(3), _mm256_permute2f128_pd(t1, t3, 0x31));
+                // [x, y, z] of each row: its slot holds 3 doubles (24 B)
+                _mm256_maskstore_pd(out(0), xyz, _mm256_permute2f128_pd(t0, t2, 0x20));
+                _mm256_maskstore_pd(out(1), xyz, _mm256_permute2f128_pd(t1, t3, 0x20));
+                _mm256_maskstore_pd(out(2), xyz, _mm256_permute2f128_pd(t0, t2, 0x31));
+                _mm256_maskstore_pd(out(3), xyz, _mm256_permute2f128_pd(t1, t3, 0x31));
             }
         }
     }
@@ -620,7 +622,7 @@ pub struct Relaxer {
     /// ([x, y, z, 0]), and per node the index of its normals in `normals` (`NO_SLIDE`:
     /// none).
     blocks: Vec<Block>,
-    fc: Vec<[f64; 4]>,
+    fc: Vec<[f64; 3]>,
     /// Per node, where its run of corner-force slots starts and how many it holds (its CSR
     /// list's length, plus `SLACK` in a kept layout, so that a fan that gains a corner keeps
     /// its place; one that outgrows it moves to the end).
@@ -786,7 +788,7 @@ impl Relaxer {
         let nv = csr.n_vertices();
         self.lay_out(csr, if self.keep { SLACK } else { 0 });
         self.blocks.resize(nf.div_ceil(L), Block::default());
-        self.fc.resize(self.fc_used, [0.0; 4]);
+        self.fc.resize(self.fc_used, [0.0; 3]);
         self.slot_of.resize(csr.corners.len(), 0);
         for v in 0..nv {
             let at = self.run_at[v];
@@ -832,7 +834,7 @@ impl Relaxer {
         if self.fc_used > 2 * (csr.corners.len() + SLACK as usize * nv + 1) {
             return false;
         }
-        self.fc.resize(self.fc_used, [0.0; 4]);
+        self.fc.resize(self.fc_used, [0.0; 3]);
         let mut faces = std::mem::take(&mut self.pending_faces);
         for &v in &verts {
             faces.extend(csr.of(v as usize).iter().map(|&c| c / 3));
