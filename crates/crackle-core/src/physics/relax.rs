@@ -763,8 +763,8 @@ impl Relaxer {
         self.fc_used = at as usize;
     }
 
-    /// The checks and buffers every run needs: the CSR, faces and stress agree; Δp for
-    /// every node; the schedule for the current thread count.
+    /// What every packed run needs first: the CSR, faces and stress agree, and Δp has room
+    /// for every node.
     fn check(&mut self, csr: &Csr, el: &[Element], face_vertices: &[u32], sigma: &[Sym2]) {
         let nf = el.len();
         let nv = csr.n_vertices();
