@@ -277,6 +277,27 @@ def test_mud_on_the_teapot_stays_bounded(tmp_path):
     assert ext(w) <= 1.2 * ext(c)
 
 
+def test_glaze_on_the_teapot_lowers_dt_when_cracking_lowers_the_stability_limit(tmp_path):
+    """Glaze's Δt 0.05 is stable on the teapot's simulation mesh (limit ≈ 0.09) but cracking
+    adds small triangles and the limit falls below it (≈ 0.04 at iteration 393): the run used
+    to stop with "relaxation diverged". The diverged call is undone and relaxed again under the
+    limit measured on the cracked mesh, with a warning; the stress stays bounded."""
+    teapot = Path("/work/shared/data/teapot-1k.obj")
+    if not teapot.exists():
+        pytest.skip("no teapot")
+    import crackle
+    from crackle.config import presets
+
+    sim = crackle.Simulation(str(teapot), presets.load("glaze"), seed=0)
+    sim.run(progress=False)
+    lowered = [w for w in sim.warnings if "diverged" in w and "stability limit" in w]
+    assert lowered, sim.warnings
+    res = sim.result()
+    s = np.abs(np.asarray(res["face_stress"]))
+    assert np.isfinite(s).all() and s.max() < 1e3
+    assert res["counts"]["iterations"] == presets.load("glaze")["params"]["iterations"]
+
+
 def test_seeds_threads_and_numpy_integers():
     import crackle
     from crackle.base.errors import CrackleError

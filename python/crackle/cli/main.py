@@ -91,7 +91,8 @@ def run_job(mesh: Optional[str], preset: Optional[str], params_file: Optional[Pa
     for note in getattr(sim.mesh, "notes", ()):
         kind, _, text = note.partition("warning: ")
         typer.echo(f"crackle: warning: {text}" if not kind else f"crackle: note: {note}", err=True)
-    for w in sim.warnings:
+    shown = sim.warnings
+    for w in shown:
         typer.echo(f"crackle: warning: {w}", err=True)
     # what writing the folder imports (crackle's writers, Pillow, tomli_w), while the core simulates
     _prefetch("crackle.outputs.folder", "PIL.Image", "PIL.ImageDraw", "tomli_w", "glob")
@@ -100,6 +101,8 @@ def run_job(mesh: Optional[str], preset: Optional[str], params_file: Optional[Pa
         # recorded in params.toml, so that --params re-runs it
         sim.config["finish"] = True
         sim.finish()
+    for w in sim.warnings[len(shown):]:  # from the run itself (e.g. Δt lowered after a divergence)
+        typer.echo(f"crackle: warning: {w}", err=True)
     result = sim.result()
     mesh_source = sim.mesh_source
     del sim, loaded  # the core's state (and the input mesh) are not needed to write the folder: freed first

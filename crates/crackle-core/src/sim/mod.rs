@@ -26,6 +26,7 @@ pub use joints::{MergeReport, ReopenReport, MAX_SETS};
 pub use result::SimResult;
 
 use crate::error::Error;
+use crate::math::Sym2;
 use crate::mesh::{mean_edge_length, LoadReport, Mesh, NONE};
 use crate::params::Params;
 use crate::physics::element::{self, Element};
@@ -49,6 +50,11 @@ pub const DT_SAFETY: f64 = 0.9;
 /// stress applied so far (`Simulation::applied`): a stable relaxation only redistributes
 /// the stress it was given.
 pub const GROWTH_LIMIT: f64 = 1e3;
+/// A run whose Δt is above this fraction of the stability limit keeps σ and D from before
+/// each relaxation call: cracking adds small triangles and lowers the limit (eqs. 4.1–4.7 are
+/// explicit), and a divergence is then undone, the limit measured on the cracked mesh and the
+/// call relaxed again at `DT_SAFETY` × it. Runs far below the limit (mud: 0.24) copy nothing.
+const GUARD_FRACTION: f64 = 0.4;
 
 /// Per-vertex inputs of a run, indexed like the input positions.
 #[derive(Clone, Copy, Default)]
@@ -105,6 +111,9 @@ pub struct Simulation {
     csr: Csr,
     csr_spare: Csr,
     relaxer: Relaxer,
+    /// σ and D before the relaxation call, kept where Δt is near the limit (`GUARD_FRACTION`).
+    guard_sigma: Vec<Sym2>,
+    guard_disp: Vec<[f64; 3]>,
     /// Failing nodes, most stressed first.
     queue: queue::Queue,
     quiet: u32,
@@ -211,6 +220,8 @@ impl Simulation {
             csr: Csr::default(),
             csr_spare: Csr::default(),
             relaxer: Relaxer::default(),
+            guard_sigma: Vec::new(),
+            guard_disp: Vec::new(),
             queue: queue::Queue::default(),
             quiet: 0,
             external_stress: false,
@@ -342,6 +353,56 @@ impl Simulation {
             crate::physics::relax::max_abs(&self.at.sigma)
         };
         let bound = GROWTH_LIMIT * reference.max(1e-300);
+        let guard = dt > GUARD_FRACTION * self.stability_dt;
+        if guard {
+            self.guard_sigma.clone_from(&self.at.sigma);
+            self.guard_disp.clone_from(&self.at.disp);
+        }
+        let mut outcome = self.relax_call(steps, dt, gamma, bound);
+        let mut dt = dt;
+        if guard && matches!(outcome, Err(RelaxStop::Diverged { .. })) {
+            // undone, and relaxed again under the limit of the mesh as cracked so far
+            self.at.sigma.clone_from(&self.guard_sigma);
+            self.at.disp.clone_from(&self.guard_disp);
+            let before = self.stability_dt;
+            self.measure_stability(0x5eed ^ u64::from(self.iteration));
+            if self.relax_dt() < dt {
+                self.warnings.push(format!(
+                    "relaxation at Δt = {dt} diverged at iteration {}: cracking lowered the \
+                     stability limit from ≈ {before:.4} to ≈ {:.4}, so Δt = {:.4} from there on; \
+                     a lower relax_rate (with more relax_steps) avoids the change",
+                    self.iteration,
+                    self.stability_dt,
+                    self.relax_dt()
+                ));
+                dt = self.relax_dt();
+                outcome = self.relax_call(steps, dt, gamma, bound);
+            }
+        }
+        self.timings.relax += t0.elapsed().as_secs_f64();
+        match outcome {
+            Ok(()) => Ok(()),
+            Err(RelaxStop::Interrupted) => {
+                self.done = true;
+                Err(Error::Interrupted)
+            }
+            Err(RelaxStop::Diverged { step, max_abs }) => {
+                self.done = true;
+                Err(Error::Numeric(format!(
+                    "relaxation diverged at iteration {} step {step} (max |σ| = {max_abs:.3e}, over \
+                     {GROWTH_LIMIT:.0e}× the applied stress {:.3e}): lower relax_rate (Δt used {:.4}, \
+                     stability limit as last measured ≈ {:.4})",
+                    self.iteration,
+                    reference,
+                    dt,
+                    self.stability_dt
+                )))
+            }
+        }
+    }
+
+    /// One call of `steps` relaxation steps at `dt` (eqs. 4.1–4.7), counted in the timings.
+    fn relax_call(&mut self, steps: u32, dt: f64, gamma: f64, bound: f64) -> Result<(), RelaxStop> {
         let Simulation {
             relaxer,
             csr,
@@ -366,26 +427,7 @@ impl Simulation {
             )
         });
         self.timings.relax_tri_steps += steps as u64 * self.mesh.n_faces() as u64;
-        self.timings.relax += t0.elapsed().as_secs_f64();
-        match outcome {
-            Ok(()) => Ok(()),
-            Err(RelaxStop::Interrupted) => {
-                self.done = true;
-                Err(Error::Interrupted)
-            }
-            Err(RelaxStop::Diverged { step, max_abs }) => {
-                self.done = true;
-                Err(Error::Numeric(format!(
-                    "relaxation diverged at iteration {} step {step} (max |σ| = {max_abs:.3e}, over \
-                     {GROWTH_LIMIT:.0e}× the applied stress {:.3e}): lower relax_rate (Δt used {:.4}, \
-                     stability limit on the input mesh ≈ {:.4})",
-                    self.iteration,
-                    reference,
-                    dt,
-                    self.stability_dt
-                )))
-            }
-        }
+        outcome
     }
 
     /// One iteration; false once the run is over.
