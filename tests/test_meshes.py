@@ -655,3 +655,41 @@ def test_sphere_delaunay_matches_the_convex_hull():
     X /= np.linalg.norm(X, axis=1, keepdims=True)
     key = lambda T: np.sort((lambda S: S[:, 0] * len(X) ** 2 + S[:, 1] * len(X) + S[:, 2])(np.sort(T, axis=1).astype(np.int64)))
     assert np.array_equal(key(meshes._sphere_delaunay(X)), key(ConvexHull(X).simplices))
+
+
+def _check_manifold_disk(V, F):
+    from crackle.base.geometry import degenerate_counts, face_areas
+
+    E = np.sort(np.concatenate([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]]), axis=1)
+    _, cnt = np.unique(E, axis=0, return_counts=True)
+    assert cnt.max() <= 2
+    d = degenerate_counts(V, F)
+    assert d["faces"] == 0 and d["edges"] == 0
+    assert face_areas(V, F).sum() == pytest.approx(1.0)
+
+
+def test_remesh_drops_a_flat_face_on_the_boundary():
+    """remesh_botsch left dragon-48k (at glaze's spacing) a face whose third vertex sits on its
+    boundary edge (the core refuses zero area): the face goes, its vertex joins the outline."""
+    from crackle.mesh.repair import _drop_degenerate
+
+    V = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0], [0.5, 0.5, 0], [0.5, 0, 0]], float)
+    F = np.array([[0, 5, 4], [5, 1, 4], [1, 2, 4], [2, 3, 4], [3, 0, 4], [0, 1, 5]])
+    V2, F2 = _drop_degenerate(V, F)
+    assert len(F2) == 5 and not any(sorted(f) == [0, 1, 5] for f in F2.tolist())
+    _check_manifold_disk(V2, F2)
+
+
+def test_remesh_merges_a_vanishing_edge():
+    """Two vertices at one point (six of the dragon's remeshed faces): merged, the two faces
+    on their edge go, the fan around the point is whole again."""
+    from crackle.mesh.repair import _drop_degenerate
+
+    V = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0], [0.5, 0.5, 0], [0.5, 0.1, 0],
+                  [0.5, 0.5 + 1e-13, 0]], float)
+    F = np.array([[0, 5, 4], [5, 1, 4], [1, 6, 4], [1, 2, 6], [2, 3, 6], [6, 3, 4], [3, 0, 4], [0, 1, 5]])
+    V2, F2 = _drop_degenerate(V, F)
+    assert len(V2) == 6 and len(F2) == 6
+    _check_manifold_disk(V2, F2)
+    F0 = np.array([[0, 5, 4], [1, 2, 4]])
+    assert _drop_degenerate(V[:6], F0)[1] is F0  # nothing degenerate: returned as it is

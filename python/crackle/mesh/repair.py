@@ -324,6 +324,7 @@ def remesh(vertices: np.ndarray, faces: np.ndarray, edge: float | None = None, c
     remap = np.cumsum(used) - 1
     Vn, Fn = Vn[used], remap[Fn]
     Vn, Fn = _break_regularity(V, F, Vn, Fn, h)
+    Vn, Fn = _drop_degenerate(Vn, Fn)
     uv = None
     if corner_uv is not None:
         S = InputSurface(V, F)
@@ -365,6 +366,46 @@ class _MeshSurface:
     def normal(self, P):
         _, f = self.S._tree.query(P)
         return self.S.normals[f]
+
+
+def _drop_degenerate(V, F):
+    """remesh_botsch can leave faces of zero area (the core's rule, base.geometry.degenerate_
+    counts) on thin parts — dragon-48k at glaze's spacing: six with two vertices at one point,
+    one whose third vertex sits on its boundary edge. A vanishing edge is collapsed by merging
+    its ends (its faces, left with a repeated vertex, go); a flat face on a boundary edge whose
+    third vertex is interior is removed (that vertex joins the outline, which keeps its shape).
+    A mesh with no degenerate face is returned as it is."""
+    from crackle.base.geometry import DEGENERATE_AREA, DEGENERATE_EDGE, degenerate_counts
+
+    if not any(degenerate_counts(V, F)[k] for k in ("faces", "edges")):
+        return V, F
+    E = np.unique(np.sort(np.concatenate([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]]), axis=1), axis=0)
+    L = np.linalg.norm(V[E[:, 0]] - V[E[:, 1]], axis=1)
+    to = np.arange(len(V))
+    for a, b in E[L <= DEGENERATE_EDGE * np.median(L)]:
+        while to[a] != a:
+            a = to[a]
+        while to[b] != b:
+            b = to[b]
+        to[max(a, b)] = min(a, b)
+    while not np.array_equal(to[to], to):  # each vertex to its root
+        to = to[to]
+    F = to[F]
+    F = F[(F[:, 0] != F[:, 1]) & (F[:, 1] != F[:, 2]) & (F[:, 2] != F[:, 0])]
+    a = face_areas(V, F)
+    flat = np.nonzero(a <= DEGENERATE_AREA * np.median(a))[0]
+    if len(flat):
+        H = np.concatenate([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]])
+        key = np.sort(H, axis=1)
+        _, inv, cnt = np.unique(key, axis=0, return_inverse=True, return_counts=True)
+        on_boundary = (cnt[inv.reshape(-1)] == 1).reshape(3, -1).T  # per face: its edges 01, 12, 20
+        bv = boundary_vertices(F, len(V))
+        drop = [f for f in flat
+                if on_boundary[f].sum() == 1 and not bv[F[f][(int(np.argmax(on_boundary[f])) + 2) % 3]]]
+        F = np.delete(F, drop, axis=0)
+    used = np.zeros(len(V), dtype=bool)
+    used[F.ravel()] = True
+    return V[used], (np.cumsum(used) - 1)[F]
 
 
 def _break_regularity(V0, F0, V, F, h, seed=0):
