@@ -45,6 +45,15 @@ def _edge_table(F: np.ndarray, n: int):
     return a, b, eid.reshape(-1), count, uniq
 
 
+def _drop_unused(V: np.ndarray, F: np.ndarray) -> tuple[np.ndarray, np.ndarray, int]:
+    """(V, F) without the vertices no face uses (the rest in order), and how many went."""
+    used = np.zeros(len(V), dtype=bool)
+    used[F.ravel()] = True
+    if used.all():
+        return V, F, 0
+    return V[used], (np.cumsum(used) - 1)[F], int((~used).sum())
+
+
 def _plural(k: int, word: str) -> str:
     return f"{k} {word}" + ("" if k == 1 else "s")
 
@@ -247,12 +256,9 @@ def repair(vertices: np.ndarray, faces: np.ndarray, corner_uv: np.ndarray | None
     V, F, split = _split_fans(V, F)
     if split:
         notes.append(f"split {_plural(split, 'non-manifold vertex')} into one copy per fan of faces".replace("vertexs", "vertices"))
-    used = np.zeros(len(V), dtype=bool)
-    used[F.ravel()] = True
-    if not used.all():
-        remap = np.cumsum(used) - 1
-        notes.append(f"dropped {_plural(int((~used).sum()), 'vertex')} no face uses".replace("vertexs", "vertices"))
-        V, F = V[used], remap[F]
+    V, F, unused = _drop_unused(V, F)
+    if unused:
+        notes.append(f"dropped {_plural(unused, 'vertex')} no face uses".replace("vertexs", "vertices"))
     return V, F, uv, notes
 
 
@@ -319,10 +325,7 @@ def remesh(vertices: np.ndarray, faces: np.ndarray, edge: float | None = None, c
         raise MeshError(f"--remesh failed ({type(exc).__name__}: {exc}); repair the mesh first") from None
     Vn = np.asarray(Vn, dtype=np.float64)
     Fn = np.asarray(Fn, dtype=np.int64)
-    used = np.zeros(len(Vn), dtype=bool)
-    used[Fn.ravel()] = True
-    remap = np.cumsum(used) - 1
-    Vn, Fn = Vn[used], remap[Fn]
+    Vn, Fn, _ = _drop_unused(Vn, Fn)
     Vn, Fn = _break_regularity(V, F, Vn, Fn, h)
     Vn, Fn = _drop_degenerate(Vn, Fn)
     uv = None
@@ -379,10 +382,13 @@ def _drop_degenerate(V, F):
 
     if not any(degenerate_counts(V, F)[k] for k in ("faces", "edges")):
         return V, F
-    E = np.unique(np.sort(np.concatenate([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]]), axis=1), axis=0)
-    L = np.linalg.norm(V[E[:, 0]] - V[E[:, 1]], axis=1)
-    to = np.arange(len(V))
-    for a, b in E[L <= DEGENERATE_EDGE * np.median(L)]:
+    n = len(V)
+    *_, uniq = _edge_table(F, n)
+    ea, eb = uniq // n, uniq % n
+    L = np.linalg.norm(V[ea] - V[eb], axis=1)
+    short = L <= DEGENERATE_EDGE * np.median(L)
+    to = np.arange(n)
+    for a, b in zip(ea[short], eb[short]):
         while to[a] != a:
             a = to[a]
         while to[b] != b:
@@ -395,17 +401,14 @@ def _drop_degenerate(V, F):
     a = face_areas(V, F)
     flat = np.nonzero(a <= DEGENERATE_AREA * np.median(a))[0]
     if len(flat):
-        H = np.concatenate([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]])
-        key = np.sort(H, axis=1)
-        _, inv, cnt = np.unique(key, axis=0, return_inverse=True, return_counts=True)
-        on_boundary = (cnt[inv.reshape(-1)] == 1).reshape(3, -1).T  # per face: its edges 01, 12, 20
-        bv = boundary_vertices(F, len(V))
-        drop = [f for f in flat
+        _, _, eid, count, _ = _edge_table(F, n)
+        on_boundary = (count[eid] == 1).reshape(3, -1).T  # per face: half-edges k -> k+1
+        bv = boundary_vertices(F, n)
+        drop = [f for f in flat  # the third vertex of half-edge k is F[f, (k + 2) % 3]
                 if on_boundary[f].sum() == 1 and not bv[F[f][(int(np.argmax(on_boundary[f])) + 2) % 3]]]
         F = np.delete(F, drop, axis=0)
-    used = np.zeros(len(V), dtype=bool)
-    used[F.ravel()] = True
-    return V[used], (np.cumsum(used) - 1)[F]
+    V, F, _ = _drop_unused(V, F)
+    return V, F
 
 
 def _break_regularity(V0, F0, V, F, h, seed=0):
