@@ -90,25 +90,27 @@ def test_tile_textures_wrap_seamlessly(tile_folder, tmp_path):
         f = seamless.seam_figures(a)
         assert f["ratio"] <= 1.5, (name, f)
     mask = textures.read_png(tmp_path / "crack_mask.png")
-    # a crack texel (over half covered) in the first column has one within 2 texels in the last
-    # (and rows, both ways) no less often than between the worst pair of adjacent interior
-    # columns: where a crack's edge crosses a line of texels at a shallow angle it moves more than
-    # 2 texels per texel, at a seam as between any two columns (docs/scale.md, "The maps' seams")
-    for m in (mask, mask.T):
-        for a, b in ((m[:, 0], m[:, -1]), (m[:, -1], m[:, 0])):
-            bad, hits = _unmatched(a, b)
-            worst = max(_unmatched(m[:, k + i], m[:, k + 1 - i])[0] for k in range(1, m.shape[1] - 2) for i in (0, 1))
-            assert hits > 10 and bad <= worst, (bad, hits, worst)
+    # the issue's literal check: a crack texel in the first column has one within 2 texels in the
+    # last (and rows, both ways), at any coverage taken for "a crack texel". Between two adjacent
+    # columns anywhere it fails for about 1 in 100 crack texels (a crack's edge crossing at a
+    # shallow angle), so the maps start where it holds: place_seam_lines
+    for level in (0.0, 0.5):
+        for m in (mask, mask.T):
+            for a, b in ((m[:, 0], m[:, -1]), (m[:, -1], m[:, 0])):
+                bad, hits = _unmatched(a, b, level)
+                assert hits > 10 and bad == 0, (level, bad, hits)
+    meta = json.loads((tmp_path / "textures.json").read_text())
+    assert meta["seams"]["unmatched"] == [0, 0]
     tile = textures.read_png(tmp_path / "tile.png")
     assert tile.shape == mask.shape
     meta = json.loads((tmp_path / "textures.json").read_text())
     assert meta["seamless"] and meta["normal_convention"].startswith("DirectX")
 
 
-def _unmatched(a, b):
-    """(texels of the line ``a`` over half covered with none over half within 2 texels along the
-    line in ``b``, texels of ``a`` over half covered)."""
-    a, b = a > 0.5, b > 0.5
+def _unmatched(a, b, level=0.5):
+    """(texels of the line ``a`` covered over ``level`` with none within 2 texels along the line
+    in ``b``, texels of ``a`` covered over ``level``)."""
+    a, b = a > level, b > level
     near = np.zeros_like(b)
     for k in range(-2, 3):
         near |= np.roll(b, k)
@@ -118,20 +120,24 @@ def _unmatched(a, b):
 def test_tile_maps_move_with_the_network(tile_folder):
     """The network moved by whole texels (an even number, so that the distance map's coarse
     field keeps its grid) bakes the maps rolled by as many: no line of texels is special, the
-    seam is baked as every interior one. (Why the seam test above reads "a quarter covered":
-    the issue's literal check, a texel over half covered in the first column has one over half
-    within 2 texels in the last, fails wherever a crack's edge crosses the seam at a shallow
-    angle — a crack running along the seam — and as often between adjacent interior columns:
-    docs/scale.md, "The maps' seams".)"""
+    seam is baked as every interior one. With the seams placed (the default) the maps are that
+    bake rolled to start at ``seams.origin_texels``, exactly."""
     from crackle.outputs import seamless, textures
 
     period = json.loads((tile_folder / "cracks.json").read_text())["period"]
     v, _, sides, origin, top = textures._folder_mesh(tile_folder)
-    base = seamless.bake_periodic(v, origin, sides, top, tuple(period), 0.01, 256)
+    base = seamless.bake_periodic(v, origin, sides, top, tuple(period), 0.01, 256, place_seams=False)
     H, W = base["shape"]
+    placed = seamless.bake_periodic(v, origin, sides, top, tuple(period), 0.01, 256)
+    c, r = placed["seams"]["origin_texels"]
+    assert (r, c) != (0, 0) and placed["seams"]["unmatched"] == [0, 0]
+    assert placed["seams"]["origin"] == pytest.approx([-1 + c * base["texel"], 1 - r * base["texel"]])
+    for name in ("mask", "height", "normal", "distance", "cells"):
+        assert np.array_equal(placed[name], np.roll(base[name], (-r, -c), axis=(0, 1))), name
     for kx, ky in ((2, 0), (0, 2), (W // 2 + 2, 2 * (H // 6))):
         shift = np.array([kx, -ky, 0.0]) * base["texel"]  # row 0 is the top (v = 1)
-        moved = seamless.bake_periodic(v + shift, origin, sides, top + shift, tuple(period), 0.01, 256)
+        moved = seamless.bake_periodic(v + shift, origin, sides, top + shift, tuple(period), 0.01, 256,
+                                       place_seams=False)
         for name in ("mask", "distance"):
             diff = np.abs(moved[name] - np.roll(base[name], (ky, kx), axis=(0, 1))).max()
             assert diff < 0.01, (name, kx, ky, diff)

@@ -18,8 +18,10 @@ cross-faded, and no step loops over segments or texels in Python.
 | ``crack_cells.png``    | RGB: one random colour per plate (cells joined across the seams) |
 | ``tile.png``           | the mask repeated 2 × 2 (at half resolution: the size of one map) |
 
-u runs along x and v along y over one period (u = 0 at x = −Px/2, row 0 at v = 1). For a
-non-square tile the longer period spans ``size`` texels and texels stay square.
+u runs along x and v along y over one period. A period has no edge, so where the maps start is
+free: the seam lines are put where no crack runs along them (:func:`place_seam_lines`), and
+``textures.json``'s ``seams.origin`` is the model point at the maps' top-left corner (u = 0,
+v = 1). For a non-square tile the longer period spans ``size`` texels and texels stay square.
 """
 
 from __future__ import annotations
@@ -288,7 +290,8 @@ def _fill_cracks(plates: np.ndarray, limit: int) -> np.ndarray:
 
 def bake_periodic(vertices: np.ndarray, origin: np.ndarray, sides: np.ndarray, top: np.ndarray,
                   period: tuple[float, float], depth: float, size: int, normal_convention: str = "gl",
-                  distance_range: float | None = None, seed: int = 0, bits: int | None = None) -> dict[str, Any]:
+                  distance_range: float | None = None, seed: int = 0, bits: int | None = None,
+                  place_seams: bool = True) -> dict[str, Any]:
     """The maps (module doc): mask, height, normal, distance, cells, tile, and the texel size,
     distance range and image shape. The maps are float32 in [0, 1], or with ``bits`` (8 or 16)
     already quantised as the PNG stores them (uint8 or uint16: a quarter or half the memory).
@@ -300,7 +303,13 @@ def bake_periodic(vertices: np.ndarray, origin: np.ndarray, sides: np.ndarray, t
     within :data:`BAND_TEXELS` of an edge (:func:`_band`) and from a coarse field beyond
     (:func:`_far_field`; the distance map's 8-bit level is 2 texels at 2048²); its coverage,
     trough depth and plate come from the segment whose edge is nearest. No Python loop over
-    segments or texels."""
+    segments or texels.
+
+    ``place_seams``: the maps start where :func:`place_seam_lines` puts the seams (no crack runs
+    along one); ``seams`` gives that start (``origin_texels`` [column, row] of the unshifted
+    bake, ``origin`` the model point at the top-left corner of texel (0, 0)) and the crack texels
+    left unmatched across them (:func:`seam_unmatched`). Off, texel (0, 0) starts at
+    (−Px/2, Py/2)."""
     if normal_convention not in ("gl", "dx"):
         raise CrackleError(f"--normal-convention must be gl or dx, got {normal_convention!r}")
     n = int(size)
@@ -319,7 +328,8 @@ def bake_periodic(vertices: np.ndarray, origin: np.ndarray, sides: np.ndarray, t
                 "normal": np.tile(np.array([0.5, 0.5, 1.0], f32), (H, W, 1)), "distance": np.ones((H, W), f32),
                 "cells": np.tile(np.array([0.5, 0.5, 0.5], f32), (H, W, 1))}
         flat["tile"] = np.tile(flat["mask"][::2, ::2], (2, 2))
-        return {**flat, "texel": texel, "distance_range": drange, "shape": (H, W)}
+        return {**flat, "texel": texel, "distance_range": drange, "shape": (H, W), "plates": 0,
+                "seams": {"origin_texels": [0, 0], "unmatched": [0, 0], "origin": [-0.5 * px, 0.5 * py]}}
     # the crack width at each node: the widest spread of its copies' widened positions, each
     # copy brought to its node's first image (images across a seam are a period apart)
     cv = np.unique(sides[:, :2])
@@ -425,9 +435,75 @@ def bake_periodic(vertices: np.ndarray, origin: np.ndarray, sides: np.ndarray, t
     cells = np.empty((H, W, 3), out_t)
     for r0, r1 in strips:
         cells[r0:r1] = colours[plates[r0:r1]]
-    tile = np.tile(mask[::2, ::2], (2, 2))
-    return {"mask": mask, "height": height, "normal": nrm, "distance": distance, "cells": cells,
-            "tile": tile, "texel": texel, "distance_range": drange, "shape": (H, W), "plates": int(plates.max())}
+    maps = {"mask": mask, "height": height, "normal": nrm, "distance": distance, "cells": cells}
+    seams = {"origin_texels": [0, 0], "unmatched": [0, 0]}
+    if place_seams:
+        (r, c), seams["unmatched"] = place_seam_lines(mask, (height, nrm, distance, cells)), seam_unmatched(mask)
+        if r or c:
+            maps = {k: np.roll(a, (-r, -c), axis=(0, 1)) for k, a in maps.items()}
+            seams = {"origin_texels": [c, r], "unmatched": seam_unmatched(maps["mask"])}
+    seams["origin"] = [-0.5 * px + seams["origin_texels"][0] * texel, 0.5 * py - seams["origin_texels"][1] * texel]
+    maps["tile"] = np.tile(maps["mask"][::2, ::2], (2, 2))
+    return {**maps, "texel": texel, "distance_range": drange, "shape": (H, W), "plates": int(plates.max()),
+            "seams": seams}
+
+
+#: "a crack texel" at each of these coverages; the seam lines are placed so that at every one a
+#: crack texel on one side of a seam has one within :data:`SEAM_REACH` texels on the other
+SEAM_LEVELS = (0.0, 0.25, 0.5, 0.75)
+SEAM_REACH = 2
+
+
+def _unmatched_lines(m: np.ndarray, axis: int = 1) -> np.ndarray:
+    """For each pair of adjacent lines (k−1, k) of the boolean image ``m`` (columns, or rows for
+    ``axis`` 0; wrapping, k = 0 is the seam): the texels of either line with none within
+    :data:`SEAM_REACH` texels along the line in the other."""
+    along = 1 - axis
+    near = m.copy()
+    for k in range(1, SEAM_REACH + 1):
+        near |= np.roll(m, k, axis=along) | np.roll(m, -k, axis=along)
+    left = (m & ~np.roll(near, 1, axis=axis)).sum(axis=along)  # line k against k − 1
+    right = (m & ~np.roll(near, -1, axis=axis)).sum(axis=along)  # line k against k + 1
+    return left + np.roll(right, 1)
+
+
+def _levels(mask: np.ndarray) -> list[np.ndarray]:
+    top = np.iinfo(mask.dtype).max if mask.dtype.kind in "ui" else 1.0
+    return [mask > t * top for t in SEAM_LEVELS]
+
+
+def seam_unmatched(mask: np.ndarray) -> list[int]:
+    """[columns, rows]: the crack texels (at any of :data:`SEAM_LEVELS`) in the first or last
+    column (row) with none within :data:`SEAM_REACH` texels in the other."""
+    ms = _levels(mask)
+    return [int(sum(_unmatched_lines(m[:, [-1, 0]], 1)[0] for m in ms)),
+            int(sum(_unmatched_lines(m[[-1, 0]], 0)[0] for m in ms))]
+
+
+def place_seam_lines(mask: np.ndarray, maps: tuple[np.ndarray, ...] = ()) -> tuple[int, int]:
+    """(row, column) to become row and column 0: where a tile's map starts is a free choice (the
+    network has no edge), and the straight seam lines are put where no crack runs along them.
+    A crack texel next to a line of texels has one within 2 texels across it unless a crack's edge
+    crosses the line at a shallow angle (it moves more than 2 texels per texel), which happens
+    between about 1 in 100 crack texels of adjacent columns wherever they are; the line chosen is
+    one with no such texel at any of :data:`SEAM_LEVELS` (the fewest, where none has none), of
+    those the one whose largest difference across, over ``mask`` and ``maps`` each against its
+    mean between adjacent lines, is least (not down a crack's middle, where the plates part)."""
+    ms = _levels(mask)
+    out = []
+    for axis in (0, 1):  # rows, then columns
+        bad = sum(_unmatched_lines(m, axis) for m in ms)
+        cand = np.flatnonzero(bad == bad.min())
+        cand = cand[np.linspace(0, len(cand) - 1, min(len(cand), 64)).astype(np.int64)]
+        every = np.arange(0, mask.shape[axis], 16)
+        worst = np.zeros(len(cand))
+        for a in (mask, *maps):
+            def step(k, a=a):  # mean |difference| across the lines before k, one per k
+                d = np.abs(np.take(a, k, axis=axis).astype(np.float32) - np.take(a, k - 1, axis=axis))
+                return d.mean(axis=tuple(i for i in range(d.ndim) if i != axis))
+            worst = np.maximum(worst, step(cand) / max(float(step(every).mean()), 1e-12))
+        out.append(int(cand[np.argmin(worst)]))
+    return out[0], out[1]
 
 
 def seam_figures(a: np.ndarray) -> dict[str, float]:

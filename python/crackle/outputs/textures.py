@@ -320,15 +320,16 @@ def _bake_tile(folder: Path, period, size: int, bits: int, out_dir, normal_conve
     paths["tile.png"] = atomic_write(out / "tile.png", png_bytes(tile, 8))
     H, W = maps["shape"]
     meta = {"size": int(size), "width": int(W), "height_px": int(H), "bits": int(bits),
-            "uv": "periodic: u along x, v along y over one period", "period": [float(x) for x in period],
+            "uv": "periodic: u along x, v along y over one period, u = 0 and v = 1 at seams.origin",
+            "period": [float(x) for x in period],
             "seamless": True, "texel": maps["texel"], "depth": depth,
             "normal_convention": _CONVENTIONS[normal_convention],
             "height": "1 = surface, 0 = crack_depth below it",
             "distance_range": maps["distance_range"],
             "distance": "distance to the nearest crack edge / distance_range (input units), 1 beyond",
             "cells": f"{maps.get('plates', 0)} plates, one random colour each",
-            "seams": {name: seamless.seam_figures(maps[name]) for name in ("mask", "height", "normal", "distance",
-                                                                         "cells")}}
+            "seams": {**maps["seams"], **{name: seamless.seam_figures(maps[name])
+                                          for name in ("mask", "height", "normal", "distance", "cells")}}}
     paths["textures.json"] = atomic_write(out / "textures.json", json.dumps(meta, indent=2) + "\n")
     if material:
         from crackle.outputs import material as _material
