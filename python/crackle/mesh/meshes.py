@@ -459,6 +459,15 @@ def _periodic_delaunay(P2: np.ndarray, period_x: float, period_y: float | None) 
     return ids[T[keep]]
 
 
+def gpytoolbox():
+    """The gpytoolbox module, imported without its DeprecationWarnings (its own imports use
+    deprecated scipy/numpy paths)."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", DeprecationWarning)
+        import gpytoolbox as gpy
+    return gpy
+
+
 def _target_edge(area: float, triangles: int) -> float:
     """Edge length of equilateral triangles that tile ``area`` with ``triangles`` of them."""
     return math.sqrt(4.0 * area / (math.sqrt(3.0) * triangles))
@@ -804,9 +813,7 @@ def _build(
     ``target`` must have the parity the topology allows (faces = 2V - B - 2χ is fixed by V and
     the boundary); boundary vertices of the base mesh are kept bit-exactly and never move.
     """
-    with warnings.catch_warnings():  # gpytoolbox's own imports use deprecated scipy/numpy paths
-        warnings.simplefilter("ignore", DeprecationWarning)
-        import gpytoolbox as gpy
+    gpy = gpytoolbox()
 
     boundary = np.zeros(len(V0), dtype=bool)
     for loop in _boundary_loops(F0):
@@ -1161,8 +1168,7 @@ def _fast_delaunay(P2: np.ndarray) -> np.ndarray:
     Delaunay, about five times faster than Qhull here, the same triangles for points in general
     position), Qhull where it is missing or fails."""
     try:
-        import gpytoolbox as gpy
-
+        gpy = gpytoolbox()
         V2, T = gpy.triangulate_polygon(P2, None, 0.0, 0.0)
         if V2.shape != P2.shape or not np.array_equal(V2, P2) or len(T) == 0:
             raise ValueError("CDT changed the points")
@@ -1414,8 +1420,7 @@ def _sphere_delaunay(X: np.ndarray) -> np.ndarray:
 
     n = len(X)
     try:
-        import gpytoolbox as gpy
-
+        gpy = gpytoolbox()
         parts = []
         for sign in (1.0, -1.0):  # pole (0, 0, sign); the region sign * z < 0.25
             ids = np.nonzero(sign * X[:, 2] < 0.25)[0]
@@ -1548,7 +1553,7 @@ def _fast_revolution(surface, r, z, rho, cdf, nb: int, target: int, seed: int, n
 # --------------------------------------------------------------------------------------------
 
 
-def plane(triangles: int = 19602, seed: int = 0, aspect: str = "1:1") -> Mesh:
+def plane(triangles: int = 19602, seed: int = 0, aspect: str = "1:1", fast: bool | None = None) -> Mesh:
     """Square [-1, 1]² in z = 0, normal +z, unstructured isotropic triangles.
 
     19,602 triangles by default, the size of the thesis's planes (99 × 99 × 2). The outline is
@@ -1556,9 +1561,12 @@ def plane(triangles: int = 19602, seed: int = 0, aspect: str = "1:1") -> Mesh:
     The count is exact when ``triangles`` is even (planar meshes with an even boundary can only
     have an even number of faces), otherwise one less. ``aspect`` "W:H" (or one number, W/H)
     makes it a rectangle of that width to height, the same area 4 and the same triangles
-    (``builtin:plane?aspect=3:2``: [-√1.5, √1.5] × [-1/√1.5, 1/√1.5]).
+    (``builtin:plane?aspect=3:2``: [-√1.5, √1.5] × [-1/√1.5, 1/√1.5]). ``fast``: the fast
+    construction (Poisson disk, see _FAST_ABOVE) at any size, or never; by default above
+    _FAST_ABOVE triangles.
     """
     triangles = _check_count("plane", triangles)
+    fast = _fast(triangles) if fast is None else bool(fast)
     seed = int(seed)
     r = _aspect(aspect)
     ax, ay = math.sqrt(r), 1.0 / math.sqrt(r)
@@ -1574,14 +1582,14 @@ def plane(triangles: int = 19602, seed: int = 0, aspect: str = "1:1") -> Mesh:
         # counter-clockwise, starting at each corner, so the four corners are vertices
         outline = np.concatenate([np.c_[tx, -ay * ox], np.c_[ax * oy, ty], np.c_[-tx, ay * ox], np.c_[-ax * oy, -ty]])
         box = None if r == 1.0 else (ax, ay)
-        if _fast(triangles):
+        if fast:
             target = triangles - ((triangles - len(outline)) % 2)
             return _fast_planar(outline, 4.0, target, seed,
                                 lambda P: (np.abs(P[:, 0]) < ax) & (np.abs(P[:, 1]) < ay), "plane", box)
         return _planar_build(outline, h, triangles, seed,
                              lambda P: (np.abs(P[:, 0]) < ax - 0.5 * h) & (np.abs(P[:, 1]) < ay - 0.5 * h), box)
 
-    return _check(_cached(spec, build, _fast(triangles)), "plane", 1, 1, triangles)
+    return _check(_cached(spec, build, fast), "plane", 1, 1, triangles)
 
 
 _MAX_ASPECT = 20.0

@@ -296,11 +296,7 @@ def remesh(vertices: np.ndarray, faces: np.ndarray, edge: float | None = None, c
     input units; default: the input's mean edge length), projected onto the input surface.
     Boundaries are kept. Texture coordinates are carried over per face: each new face takes the
     chart of the input face under its centroid. Returns (vertices, faces, corner_uv, note)."""
-    import warnings
-
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", DeprecationWarning)
-        import gpytoolbox as gpy
+    gpy = meshes.gpytoolbox()
 
     V = np.asarray(vertices, dtype=np.float64)
     F = np.asarray(faces, dtype=np.int64)
@@ -438,11 +434,7 @@ def _break_regularity(V0, F0, V, F, h, seed=0):
             break
         idx = np.unique(F[bad])
         P[idx] = V[idx]
-    import warnings
-
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", DeprecationWarning)
-        import gpytoolbox as gpy
+    gpy = meshes.gpytoolbox()
     V, F = gpy.remesh_botsch(P, F.astype(np.int32), i=5, h=h, project=True)  # onto the jittered mesh
     V, F = np.asarray(V, dtype=np.float64), np.asarray(F, dtype=np.int64)
     F = meshes.delaunay_flips(V, F, surface.normal)

@@ -2,12 +2,15 @@
 
 A rectangle of area 4 (``aspect=1:1``: the square [-1, 1)², like ``builtin:plane``) whose opposite
 edges are identified: there is no outline, and a crack that leaves on the right enters on the
-left. The mesh is a periodic Delaunay triangulation of points cut from ``builtin:plane``'s
-vertices (a plane a little larger than the tile), relaxed by periodic ODT steps: it has the
-plane's mesh statistics (edge-length CV 0.09, valence s.d. 0.54 at 10,840 triangles; the plane
-0.09, 0.52), which a pattern depends on — random points relaxed by ODT alone gave 0.16 and 0.73,
-and mud cracked 2.1% denser on them (spacing 0.11, seeds 1–6; docs/scale.md, "On a tile") —
-and, relaxed, no seam of its own (as many points along a seam as along any other line).
+left. The mesh is a periodic Delaunay triangulation of points cut from a Poisson-disk plane a
+little larger than the tile (``builtin:plane``'s fast construction), relaxed by over-relaxed
+periodic Lloyd steps (each point towards its Voronoi cell's centroid): it has the plane's mesh
+statistics (edge-length CV 0.092, valence s.d. 0.54; the plane 0.094, 0.52), which a pattern
+depends on — random points relaxed by ODT alone gave 0.16 and 0.73, and mud cracked 2.1% denser
+on them (spacing 0.11, seeds 1–6; docs/scale.md, "On a tile") — and, relaxed, no seam of its
+own (as many points along a seam as along any other line). Lloyd's steps converge where ODT's
+stall (ODT from the same start: CV 0.115 after 30 rounds), and the whole build is a few seconds
+at 40,000 triangles (cutting the points from the plane's slow, finer construction took 23 s).
 
 The :class:`~crackle.mesh.meshes.Mesh` it returns is *unwrapped*: every face is whole in the
 plane (a face across a seam uses a vertex's image one period away), and ``mesh.period`` says
@@ -32,14 +35,15 @@ from crackle.mesh import meshes
 MAX_ASPECT = 16.0
 #: the largest triangle count accepted (the simulation's own limit is far below it)
 MAX_TRIANGLES = 4_000_000
-#: relaxation rounds (periodic ODT steps) of the start points (they even out the seams, where
-#: the points cut from the plane meet)
-_ROUNDS = 10
+#: relaxation rounds (over-relaxed periodic Lloyd steps, factor _OMEGA) of the start points:
+#: edge CV 0.098 after 15 rounds at 1.7, 0.092 after 20 at 1.8, 0.095 after 30 at 1.0 (40k)
+_ROUNDS = 20
+_OMEGA = 1.8
 #: the plane the start points are cut from, as a multiple of the tile's size (its outline rows
 #: stay outside the tile)
 _GROW = 1.15
 #: the construction's version in the mesh cache's key (the spec stays the user's)
-_CACHE_KEY = "#plane-cut"
+_CACHE_KEY = "#lloyd"
 
 
 def parse_aspect(text: str | float) -> tuple[float, float]:
@@ -66,7 +70,8 @@ def periods(aspect: str | float = "1:1") -> tuple[float, float]:
 
 def _periodic_triangles(P: np.ndarray, px: float, py: float, band: float):
     """Periodic Delaunay of points in the base cell [-px/2, px/2) × [-py/2, py/2): per kept
-    triangle its point ids and per corner the shift (in periods) of the copy it came from."""
+    triangle its point ids, per corner the shift (in periods) of the copy it came from, and its
+    corners' positions."""
     n = len(P)
     tiles, ids, shifts = [P], [np.arange(n)], [np.zeros((n, 2), np.int64)]
     for sx in (-1, 0, 1):
@@ -81,44 +86,54 @@ def _periodic_triangles(P: np.ndarray, px: float, py: float, band: float):
     Q = np.concatenate(tiles)
     ids = np.concatenate(ids)
     shifts = np.concatenate(shifts)
-    T = meshes._delaunay_ccw(Q)
+    T = meshes._fast_delaunay(Q)
     cen = Q[T].mean(axis=1)
     keep = (cen[:, 0] >= -0.5 * px) & (cen[:, 0] < 0.5 * px) & (cen[:, 1] >= -0.5 * py) & (cen[:, 1] < 0.5 * py)
     T = T[keep]
     return ids[T], shifts[T], Q[T]
 
 
-def _odt(P: np.ndarray, px: float, py: float, band: float) -> np.ndarray:
-    """One periodic ODT step: each point to the area-weighted mean of its triangles'
-    circumcentres (in its own image), wrapped back into the base cell."""
+def _lloyd(P: np.ndarray, px: float, py: float, band: float, omega: float = 1.0) -> np.ndarray:
+    """One periodic Lloyd step, over-relaxed by ``omega``: each point moves ``omega`` times the
+    way to the centroid of its Voronoi cell (in its own image), wrapped back into the base cell.
+    A triangle's part of a corner's cell is the kite (corner, mid-edge, circumcentre, mid-edge),
+    with signed areas where the circumcentre lies outside."""
     I, S, X = _periodic_triangles(P, px, py, band)
     a, b, c = X[:, 0], X[:, 1], X[:, 2]
     d = 2.0 * ((b[:, 0] - a[:, 0]) * (c[:, 1] - a[:, 1]) - (b[:, 1] - a[:, 1]) * (c[:, 0] - a[:, 0]))
-    bb, cc = b - a, c - a
-    b2, c2 = (bb**2).sum(1), (cc**2).sum(1)
-    ux = (cc[:, 1] * b2 - bb[:, 1] * c2) / d
-    uy = (bb[:, 0] * c2 - cc[:, 0] * b2) / d
-    centre = a + np.c_[ux, uy]
-    area = 0.5 * np.abs(d) / 2.0
-    acc = np.zeros_like(P)
-    w = np.zeros(len(P))
+    ab, ac = b - a, c - a
+    b2, c2 = (ab**2).sum(1), (ac**2).sum(1)
+    cc = a + np.c_[(ac[:, 1] * b2 - ab[:, 1] * c2) / d, (ab[:, 0] * c2 - ac[:, 0] * b2) / d]
+
+    def part(p, q, r):  # signed area and area × centroid of triangle (p, q, r)
+        ar = 0.5 * ((q[:, 0] - p[:, 0]) * (r[:, 1] - p[:, 1]) - (q[:, 1] - p[:, 1]) * (r[:, 0] - p[:, 0]))
+        return ar, ar[:, None] * (p + q + r) / 3.0
+
+    n = len(P)
     per = np.array([px, py])
-    for k in range(3):  # the circumcentre seen from the corner's own image
-        local = centre - S[:, k] * per
-        np.add.at(acc, I[:, k], local * area[:, None])
-        np.add.at(w, I[:, k], area)
-    Pn = acc / np.maximum(w, 1e-300)[:, None]
-    return (Pn + 0.5 * per) % per - 0.5 * per
+    area, moment = np.zeros(n), np.zeros((n, 2))
+    for k in range(3):
+        p, q, r = X[:, k], X[:, (k + 1) % 3], X[:, (k + 2) % 3]
+        a1, m1 = part(p, 0.5 * (p + q), cc)
+        a2, m2 = part(p, cc, 0.5 * (p + r))
+        w = a1 + a2
+        m = m1 + m2 - w[:, None] * (S[:, k] * per)  # in the corner's own image
+        area += np.bincount(I[:, k], weights=w, minlength=n)
+        for j in (0, 1):
+            moment[:, j] += np.bincount(I[:, k], weights=m[:, j], minlength=n)
+    move = moment / area[:, None] - P
+    move = (move + 0.5 * per) % per - 0.5 * per
+    return (P + omega * move + 0.5 * per) % per - 0.5 * per
 
 
 def _start_points(n: int, px: float, py: float, seed: int) -> np.ndarray:
-    """``n`` points in the base cell spread as ``builtin:plane`` spreads its vertices: the plane's
-    vertices for this rectangle grown by :data:`_GROW` (its outline and the rows it aligns lie
-    outside the cell), cut to the cell; the count made exact by dropping or adding random
-    points. The cut's two sides do not match across a seam (a gap or a crowding there, under a
-    mesh edge): the ODT rounds of :func:`build` even it out."""
+    """``n`` points in the base cell spread as ``builtin:plane``'s fast construction spreads its
+    vertices (Poisson disk): the plane's vertices for this rectangle grown by :data:`_GROW` (its
+    outline and the rows it aligns lie outside the cell), cut to the cell; the count made exact by
+    dropping or adding random points. The cut's two sides do not match across a seam (a gap or a
+    crowding there, under a mesh edge): the Lloyd rounds of :func:`build` even it out."""
     g2 = _GROW * _GROW
-    plane = meshes.plane(triangles=2 * max(8, int(round(n * g2))), seed=seed, aspect=px / py)
+    plane = meshes.plane(triangles=2 * max(8, int(round(n * g2))), seed=seed, aspect=px / py, fast=True)
     P = plane.vertices[:, :2] * _GROW
     P = P[(P[:, 0] >= -0.5 * px) & (P[:, 0] < 0.5 * px) & (P[:, 1] >= -0.5 * py) & (P[:, 1] < 0.5 * py)]
     rng = np.random.default_rng(seed)
@@ -137,7 +152,7 @@ def build(triangles: int, aspect: str, seed: int) -> tuple[np.ndarray, np.ndarra
     h = math.sqrt(4.0 * px * py / (math.sqrt(3.0) * 2 * n))
     band = 4.0 * h
     for _ in range(_ROUNDS):
-        P = _odt(P, px, py, band)
+        P = _lloyd(P, px, py, band, _OMEGA)
     I, S, _ = _periodic_triangles(P, px, py, band)
     # unwrapped: one vertex per (point, shift) the kept triangles use
     key = I * 9 + (S[..., 0] + 1) * 3 + (S[..., 1] + 1)
