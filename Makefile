@@ -22,6 +22,9 @@ $(STAMP): pyproject.toml
 # dependencies from pyproject.toml) into .venv.
 build: $(STAMP)
 	cd $(CURDIR) && maturin develop --release --extras test -q
+	@# bytecode for the editable package: where PYTHONDONTWRITEBYTECODE is set, every process
+	@# would otherwise compile crackle's modules again (~0.1 s of each run's start)
+	$(PY) -m compileall -q python/crackle
 
 demo: build
 	crackle demo
