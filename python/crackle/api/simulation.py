@@ -11,6 +11,7 @@ message); errors found here are :class:`crackle.CrackleError` (a ValueError).
 
 from __future__ import annotations
 
+import math
 import os
 import time
 from collections.abc import Mapping
@@ -297,15 +298,103 @@ class Simulation:
         return out
 
 
-#: a draft preview (``preview(..., draft=True)``): simulated at this fraction of the preset's
-#: edges per spacing (a quarter of the triangles), with the relaxation of an iteration shortened
-#: so that the spacing stays: relax_steps × DRAFT_RELAX_STEPS (at least 1), relax_rate ×
-#: DRAFT_RELAX_RATE. Measured on mud (plane, seeds 1-3, against the final): spacing 0.113-0.115
-#: vs 0.110-0.112, cells per area 54.7-55.7 vs 52.7-56.0, T 0.85-0.87 vs 0.89-0.91, corners
-#: 4.02-4.05 vs 4.06-4.10, at a sixth of the CPU time (performance issue #16)
+#: a draft preview (``preview(..., draft=True)``, issue #16: re-cracking while a slider moves):
+#: the same material in a fraction of the work, by one rule for every preset (constants below;
+#: measured against the full preview in docs/performance.md, "Draft previews"):
+#:
+#: * resolution: DRAFT_RESOLUTION × the preset's edges per spacing, at least DRAFT_MIN_EDGES
+#:   (a cell must still span a few edges) and at most DRAFT_MAX_EDGES; ``ratio`` = new / old;
+#: * η × ratio: a crack event adds about one mesh edge, so a coarser mesh needs fewer events for
+#:   the same crack length (glaze spends its whole η·N_T: without this its draft was twice as
+#:   dense);
+#: * the schedule compressed k = N_T / DRAFT_ITERATIONS times (k ≥ 1): iterations / k, η × k,
+#:   the per-iteration shrinkage c × k, every stage's ``after`` / k — the same cracks and the
+#:   same stress in fewer, larger batches, ending in the same state;
+#: * relaxation per iteration R·Δt × ratio^DRAFT_RELAX_RES × k^DRAFT_RELAX_BATCH (k¹: the run's
+#:   whole relaxation kept; ratio^1.75, between the diffusion length's ratio² and 1, measured),
+#:   in as few steps as Δt ≤ max(DRAFT_MAX_RATE, the preset's Δt) allows (0.12: below 0.4 × the
+#:   stability limit ≈ 0.32-0.36 of the built-in meshes, where the relaxation guard starts).
+#:
+#: A parameter or size key the caller states wins over the rule (a stated ``iterations`` also
+#: keeps the schedule uncompressed).
 DRAFT_RESOLUTION = 0.5
-DRAFT_RELAX_STEPS = 2 / 3
-DRAFT_RELAX_RATE = 0.87
+DRAFT_MIN_EDGES = 2.5
+DRAFT_MAX_EDGES = float("inf")
+DRAFT_ITERATIONS = 30
+DRAFT_ETA_RES = 1.0
+DRAFT_RELAX_RES = 1.75
+DRAFT_RELAX_BATCH = 1.0
+DRAFT_MAX_RATE = 0.12
+
+
+def _draft_relax(p: dict, factor: float, keep: set) -> None:
+    """``p``'s relaxation per iteration, R·Δt, times ``factor``: in as few steps as
+    DRAFT_MAX_RATE (or the preset's own Δt, if larger) allows; a stated R or Δt is kept."""
+    steps, rate = int(p["relax_steps"]), float(p["relax_rate"])
+    if steps <= 0 or rate <= 0 or {"relax_steps", "relax_rate"} <= keep:
+        return
+    amount = steps * rate * factor
+    if "relax_rate" in keep:
+        p["relax_steps"] = max(1, round(amount / rate))
+    elif "relax_steps" in keep:
+        p["relax_rate"] = amount / steps
+    else:
+        n = max(1, math.ceil(amount / max(rate, DRAFT_MAX_RATE) - 1e-9))
+        p["relax_steps"], p["relax_rate"] = n, amount / n
+
+
+def _draft(config: dict, params: Mapping[str, Any], top: Mapping[str, Any]) -> dict:
+    """``config`` made a draft (the rule above); ``params`` / ``top``: what the caller stated."""
+    keep = set(params)
+    eps = float(config["edges_per_spacing"])
+    if "edges_per_spacing" not in top:
+        config["edges_per_spacing"] = min(max(eps * DRAFT_RESOLUTION, min(eps, DRAFT_MIN_EDGES)), DRAFT_MAX_EDGES)
+    ratio = float(config["edges_per_spacing"]) / eps
+    k = 1.0
+    if DRAFT_ITERATIONS and "iterations" not in keep:
+        k = max(1.0, int(config["params"]["iterations"]) / DRAFT_ITERATIONS)
+    relax = ratio ** DRAFT_RELAX_RES * k ** DRAFT_RELAX_BATCH
+    eta_f = k * ratio ** DRAFT_ETA_RES
+
+    def schedule(p: dict, keep_: set, base: bool) -> None:
+        if "iterations" in p and "iterations" not in keep_:
+            p["iterations"] = max(1, math.ceil(int(p["iterations"]) / k))
+        if "cracks_per_iteration" in p and "cracks_per_iteration" not in keep_:
+            eta = (int(p["cracks_per_iteration"]) + float(p.get("cracks_fraction", 0.0))) * eta_f
+            p["cracks_per_iteration"] = max(1, int(math.floor(eta + 1e-9)))
+            p["cracks_fraction"] = min(max(eta - p["cracks_per_iteration"], 0.0), 0.999999)
+        if "shrinkage_rate" in p and "shrinkage_rate" not in keep_:
+            p["shrinkage_rate"] = float(p["shrinkage_rate"]) * k
+        if base or "relax_steps" in p or "relax_rate" in p:
+            _draft_relax(p, relax, keep_)
+
+    def over(base: Mapping[str, Any], own: Mapping[str, Any], whole: bool) -> dict:
+        """A stage's or set's own parameters drafted over the preset's: the keys it states (η
+        with its fraction, relaxation as a pair)."""
+        full = {**base, **own}
+        schedule(full, keep, whole)
+        keys = set(own)
+        if "cracks_per_iteration" in own:
+            keys.add("cracks_fraction")
+        if keys & {"relax_steps", "relax_rate"}:
+            keys |= {"relax_steps", "relax_rate"}
+        return {key: full[key] for key in full if key in keys}
+
+    def stages(entries) -> None:
+        for st in entries or []:
+            if "after" in st:
+                st["after"] = max(1, round(int(st["after"]) / k))
+            if isinstance(st.get("params"), Mapping):
+                st["params"] = over(base, st["params"], False)
+
+    base = dict(config["params"])
+    schedule(config["params"], keep, True)
+    stages(config.get("stages"))
+    for s in config.get("sets") or []:
+        if isinstance(s.get("params"), Mapping):
+            s["params"] = over(base, s["params"], False)
+        stages(s.get("stages"))
+    return config
 
 
 def preview(mesh: Any, preset: str | Mapping[str, Any] = "mud", seed: int = 0, draft: bool = False,
@@ -314,19 +403,13 @@ def preview(mesh: Any, preset: str | Mapping[str, Any] = "mud", seed: int = 0, d
     pattern's resolution and not carried onto ``mesh`` (docs/scale.md): quick to iterate on
     seed, spacing and preset. ``preset``: a name or a configuration; ``params``: parameter
     overrides and the top-level ``spacing`` / ``units``. Finishes as the preset says.
-    ``draft``: at half the resolution with a shorter relaxation (DRAFT_*): the pattern's
-    statistics close to the final's at a sixth of the time, for sliders."""
+    ``draft``: coarser, in about DRAFT_ITERATIONS larger batches (DRAFT_*, :func:`_draft`): the
+    pattern's statistics close to the full preview's in a fraction of the time, for sliders."""
     config = _params.resolve(preset=preset) if isinstance(preset, str) else _params.simulation_params(preset)
     top = {k: params.pop(k) for k in ("units",) + _params.SIZE_KEYS if k in params}
     config = _params.finish(_params.merge(config, {**top, "params": _params.check_params(params, "preview")}))
     if draft and config.get("units") == "spacing":
-        if "edges_per_spacing" not in top:
-            config["edges_per_spacing"] = float(config["edges_per_spacing"]) * DRAFT_RESOLUTION
-        p = config["params"]
-        if "relax_steps" not in params:
-            p["relax_steps"] = max(1, round(int(p["relax_steps"]) * DRAFT_RELAX_STEPS))
-        if "relax_rate" not in params:
-            p["relax_rate"] = float(p["relax_rate"]) * DRAFT_RELAX_RATE
+        config = _draft(config, params, top)
     sim = Simulation(mesh, config, seed=seed, preview=True)
     sim.run(progress=False)
     if config.get("finish"):

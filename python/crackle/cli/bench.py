@@ -41,7 +41,7 @@ PER_EVENT_FLAT_GOAL = 1.5
 BANDWIDTH_GOAL = 0.5  # relaxation at ≥ 50% of the measured bandwidth (meshes beyond cache)
 #: the second performance issue (#16): whole processes, previews, threads
 PROCESS_GOALS = {"run-mud": 0.5, "mud-thesis-19602": 2.5}
-PREVIEW_GOAL = 0.1  # seconds for crackle.preview of a preset, mesh in memory
+PREVIEW_GOAL = 0.1  # wall seconds for a draft crackle.preview of any preset, mesh in memory (quiet machine)
 #: relaxation triangle-steps/s per GB/s of triad on main before #16 (measured with the same
 #: bench on these machines: 49/45/27 M/s at 20k/100k/1M against 28 GB/s), and its goals
 RELAX_PER_GBS_BEFORE = {"mud-100k": 1.6e6, "mud-1m": 0.96e6}
@@ -348,8 +348,10 @@ def _in_subprocess(what: str) -> Any:
 
 def previews() -> dict[str, Any]:
     """Seconds of ``crackle.preview(mesh, preset)`` and of its draft (``draft=True``) per preset,
-    its mesh already in memory (best of two seeds: a slider re-cracks the same mesh); the draft
-    against PREVIEW_GOAL."""
+    its mesh already in memory (best of two seeds: a slider re-cracks the same mesh, so one
+    draft first warms the caches); wall clock, and the process's CPU seconds beside it (both
+    threads: a shared machine's wall clock says little); the draft's wall clock against
+    PREVIEW_GOAL."""
     from crackle.api.simulation import as_mesh, preview
     from crackle.config import presets
 
@@ -357,18 +359,22 @@ def previews() -> dict[str, Any]:
     for name in sorted(p.stem for p in (Path(presets.__file__).parent / "presets").glob("*.toml")):
         cfg = presets.load(name)
         mesh = as_mesh(cfg["mesh"])
+        preview(mesh, name, seed=0, draft=True)
         row: dict[str, Any] = {}
         for key, draft in (("seconds", False), ("draft_seconds", True)):
-            best = float("inf")
+            best, cpu = float("inf"), float("inf")
             for seed in (1, 2):
-                t0 = time.perf_counter()
+                t0, c0 = time.perf_counter(), time.process_time()
                 preview(mesh, name, seed=seed, draft=draft)
                 best = min(best, time.perf_counter() - t0)
+                cpu = min(cpu, time.process_time() - c0)
             row[key] = best
+            row[key.replace("seconds", "cpu_seconds")] = cpu
         row["met"] = row["draft_seconds"] <= PREVIEW_GOAL
         out[name] = row
     worst = max(v["draft_seconds"] for v in out.values())
     return {"goal": PREVIEW_GOAL, "worst_draft": worst, "worst": max(v["seconds"] for v in out.values()),
+            "worst_draft_cpu": max(v["draft_cpu_seconds"] for v in out.values()),
             "met": worst <= PREVIEW_GOAL, "presets": out}
 
 
