@@ -1,55 +1,73 @@
 """Draft previews (issue #16): ``crackle.preview(mesh, preset, draft=True)`` is the same material
 as the full preview, and what the caller states wins over the draft rule.
 
-The full previews' statistics are not recomputed here (a full preview of mud costs ~1 s, of rock
-~2 s): the reference values below are the means and the single-run standard deviations of
-``crackle.analysis.network.analyze_network`` over the full previews of seeds 1-4, measured on
-the preset's own mesh (docs/performance.md, "Draft previews"). A draft statistic passes when its
-3-seed mean is within 3 standard errors of the difference of the two means, the draft's scatter
-taken as the full's. The spacing is the exception: its seed scatter is ~1 %, and the draft's
-spacing is 1-4 % off the full's on these presets (beyond the scatter: recorded in the docs), so
-it is held to 5 %.
+The reference is the full preview (``draft=False``, unchanged by the draft rule) of seeds 1-4,
+run here: a draft statistic passes when its 3-seed mean is within 3 standard errors of the
+difference of the two means, the draft's scatter taken as the full's (at least a floor for a
+statistic that hardly scatters). The spacing is the exception: its seed scatter is ~1 %, and the
+draft's spacing is 1-4 % off the full's on these presets (beyond the scatter: recorded in
+docs/performance.md, "Draft previews"), so it is held to 5 %.
 """
 
 import math
+import statistics
 
 import pytest
 
 from conftest import needs_core
 
-#: full preview (draft=False), seeds 1-4: statistic -> (mean, single-run s.d.)
-FULL = {
-    "mud": {"T": (0.988, 0.0026), "corners": (4.08, 0.025), "spacing": (0.111, 0.00085)},
-    "rock-crosscut": {"corners": (4.04, 0.016), "order": (0.0368, 0.0029), "spacing": (0.277, 0.00087)},
-    "wood-grain": {"T": (1.0, 0.0), "spacing": (0.212, 0.0025)},
-}
+#: presets and the statistics compared (the others are recorded in docs/performance.md)
+COMPARED = {"mud": ("T", "corners", "spacing"), "rock-crosscut": ("corners", "order", "spacing"),
+            "wood-grain": ("T", "spacing")}
 SEEDS = (1, 2, 3)
+FULL_SEEDS = (1, 2, 3, 4)
+#: the least standard deviation assumed (T is exactly 1 on every wood-grain seed)
+FLOOR = {"T": 0.002, "corners": 0.01, "order": 0.002}
 
 
-def _stats(preset):
+def _stats(preset, seeds, draft):
     from crackle.analysis.network import analyze_network
     from crackle.api import simulation as api
     from crackle.config import presets
 
     mesh = api.as_mesh(presets.load(preset)["mesh"])
     rows = []
-    for seed in SEEDS:
-        s = analyze_network(api.preview(mesh, preset, seed=seed, draft=True))
+    for seed in seeds:
+        s = analyze_network(api.preview(mesh, preset, seed=seed, draft=draft))
         rows.append({"T": s["fractions"]["T"], "corners": s["cells"].get("corners_mean"),
                      "spacing": s["spacing_mean"], "order": s["orientation"]["order_cos2"]})
-    return {k: sum(r[k] for r in rows) / len(rows) for k in rows[0] if rows[0][k] is not None}
+    return rows
 
 
 @needs_core
-@pytest.mark.parametrize("preset", sorted(FULL))
+@pytest.mark.parametrize("preset", sorted(COMPARED))
 def test_a_draft_preview_has_the_full_previews_statistics(preset):
-    draft = _stats(preset)
-    for key, (mean, sd) in FULL[preset].items():
+    full = _stats(preset, FULL_SEEDS, False)
+    draft = _stats(preset, SEEDS, True)
+    for key in COMPARED[preset]:
+        mean = statistics.fmean(r[key] for r in full)
+        got = statistics.fmean(r[key] for r in draft)
         if key == "spacing":
-            assert abs(draft[key] / mean - 1) <= 0.05, (preset, key, draft[key], mean)
+            assert abs(got / mean - 1) <= 0.05, (preset, key, got, mean)
             continue
-        tol = 3 * sd * math.sqrt(1 / 4 + 1 / len(SEEDS)) + 1e-9
-        assert abs(draft[key] - mean) <= max(tol, 0.005), (preset, key, draft[key], mean, tol)
+        sd = max(statistics.stdev(r[key] for r in full), FLOOR[key])
+        tol = 3 * sd * math.sqrt(1 / len(FULL_SEEDS) + 1 / len(SEEDS))
+        assert abs(got - mean) <= tol, (preset, key, got, mean, tol)
+
+
+@needs_core
+def test_a_glaze_draft_keeps_its_open_crazing():
+    """glaze keeps its schedule in a draft (``draft_iterations = 0``): compressed into 30 batches
+    of 13 × η its crack tips ran on to the next crack and every cell closed (0-2 free ends
+    against the full preview's ~700); at the draft's coarser resolution about half remain."""
+    from crackle.analysis.network import analyze_network
+    from crackle.api import simulation as api
+    from crackle.config import presets
+
+    mesh = api.as_mesh(presets.load("glaze")["mesh"])
+    full = analyze_network(api.preview(mesh, "glaze", seed=1))["junctions"]["free_ends"]
+    draft = analyze_network(api.preview(mesh, "glaze", seed=1, draft=True))["junctions"]["free_ends"]
+    assert full > 300 and draft >= 0.3 * full, (full, draft)
 
 
 @needs_core
@@ -57,7 +75,10 @@ def test_the_draft_rule_compresses_the_schedule_and_coarsens():
     from crackle.api import simulation as api
     from crackle.config import params
 
-    cfg = api._draft(params.resolve(preset="glaze"), {}, {})
+    glaze = params.resolve(preset="glaze")
+    assert glaze.pop("draft_iterations") == 0  # glaze keeps its schedule (the test above) ...
+    assert api._draft(params.resolve(preset="glaze"), {}, {})["params"]["iterations"] == 400
+    cfg = api._draft(glaze, {}, {})  # ... the rule's arithmetic, on its parameters without that
     p = cfg["params"]
     k = 400 / api.DRAFT_ITERATIONS
     ratio = cfg["edges_per_spacing"] / 3.83

@@ -316,7 +316,11 @@ class Simulation:
 #:   stability limit ≈ 0.32-0.36 of the built-in meshes, where the relaxation guard starts).
 #:
 #: A parameter or size key the caller states wins over the rule (a stated ``iterations`` also
-#: keeps the schedule uncompressed).
+#: keeps the schedule uncompressed). A preset's ``draft_iterations`` replaces DRAFT_ITERATIONS;
+#: 0 keeps its schedule: glaze's open crazing (about 700 free ends on the vase) needs few cracks
+#: per iteration — in batches of 13× (or 4×) η a tip keeps winning the queue and runs on to the
+#: next crack, and the draft closed every cell (0–5 free ends, with the relaxation per batch
+#: scaled by k, k^0.5 or not at all).
 DRAFT_RESOLUTION = 0.5
 DRAFT_MIN_EDGES = 2.5
 DRAFT_MAX_EDGES = float("inf")
@@ -351,8 +355,9 @@ def _draft(config: dict, params: Mapping[str, Any], top: Mapping[str, Any]) -> d
         config["edges_per_spacing"] = min(max(eps * DRAFT_RESOLUTION, min(eps, DRAFT_MIN_EDGES)), DRAFT_MAX_EDGES)
     ratio = float(config["edges_per_spacing"]) / eps
     k = 1.0
-    if DRAFT_ITERATIONS and "iterations" not in keep:
-        k = max(1.0, int(config["params"]["iterations"]) / DRAFT_ITERATIONS)
+    batches = int(config.get("draft_iterations", DRAFT_ITERATIONS))
+    if batches and "iterations" not in keep:
+        k = max(1.0, int(config["params"]["iterations"]) / batches)
     relax = ratio ** DRAFT_RELAX_RES * k ** DRAFT_RELAX_BATCH
     eta_f = k * ratio ** DRAFT_ETA_RES
 

@@ -29,7 +29,7 @@ from crackle.config import catalog
 
 #: top-level keys of a preset file
 PRESET_KEYS = ("name", "figure", "description", "mesh", "finish", "units", "spacing", "spacing_fraction",
-               "edges_per_spacing", "params", "stress", "fixed", "stages", "sets")
+               "edges_per_spacing", "draft_iterations", "params", "stress", "fixed", "stages", "sets")
 #: how a run is sized (docs/scale.md): "spacing" (a pattern of a physical size, the default) or
 #: "thesis" (the thesis's own parameterisation: mean edge 0.75, counts and rates as given)
 UNITS = ("spacing", "thesis")
@@ -151,6 +151,11 @@ def check_config(data: Mapping[str, Any], where: str = "", specs_=None) -> dict[
             if not isinstance(value, bool):
                 raise ParamError(f"'finish'{at} must be true or false (finishing, §6.4), got {value!r}")
             out[key] = value
+        elif key == "draft_iterations":
+            if isinstance(value, bool) or not isinstance(value, numbers.Integral) or value < 0:
+                raise ParamError(f"'draft_iterations'{at} must be a whole number ≥ 0 (the iterations of a draft "
+                                 f"preview; 0 keeps the preset's schedule), got {value!r}")
+            out[key] = int(value)
     return out
 
 
@@ -289,6 +294,8 @@ def finish(data: Mapping[str, Any], specs_=None) -> dict[str, Any]:
         out["seed"] = data["seed"]
     if "finish" in data:
         out["finish"] = data["finish"]
+    if "draft_iterations" in data:
+        out["draft_iterations"] = data["draft_iterations"]
     # a preset states its resolution (edges_per_spacing) and runs sized by spacing; a bare
     # table of parameters has nothing to size by and runs as the thesis does
     out["units"] = data.get("units", "spacing" if "edges_per_spacing" in data else "thesis")
