@@ -124,3 +124,33 @@ def test_a_full_preview_ignores_the_draft_rule():
     d = api.preview("builtin:plane?triangles=5000", "mud", seed=3, draft=True)
     assert a["counts"] == b["counts"]
     assert d["counts"]["iterations"] <= api.DRAFT_ITERATIONS
+
+
+@needs_core
+def test_previews_reuse_the_set_up_of_the_same_mesh_and_only_of_it():
+    """What a slider's previews share (crackle.base.memo: the mesh's measures, its fixed
+    vertices, where its faces lie) gives the same result as computing it afresh, and a mesh
+    changed in place is a new mesh, not a stale hit."""
+    import numpy as np
+
+    from crackle.api import simulation as api
+    from crackle.mesh import surface
+    from crackle.sim import driver, scale
+
+    def fresh():
+        for memo in (scale._MEASURES, scale._BUILTINS, api._FIXED, driver._SURFACES):
+            memo.clear()
+
+    mesh = api.as_mesh("builtin:plane?triangles=5000")
+    V, F = np.array(mesh.vertices), np.array(mesh.faces)
+    fresh()
+    a = api.preview((V, F), "wood-end", seed=4, draft=True)  # a heuristic preset: the driver's surface
+    b = api.preview((V, F), "wood-end", seed=4, draft=True)  # kept set-up
+    assert a["counts"] == b["counts"]
+    assert np.array_equal(a["vertices"], b["vertices"]) and np.array_equal(a["faces"], b["faces"])
+    s1 = api.preview((V, F), "mud", seed=1, draft=True)["pattern"]["spacing"]
+    V *= 2.0  # the same arrays, changed in place: a surface four times the area
+    s2 = api.preview((V, F), "mud", seed=1, draft=True)["pattern"]["spacing"]
+    assert s2 == pytest.approx(2 * s1, rel=1e-9)
+    kept = next(iter(driver._SURFACES._kept.values()))
+    assert isinstance(kept, surface.InputSurface) and not np.shares_memory(kept.V, V)

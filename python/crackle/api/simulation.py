@@ -20,12 +20,16 @@ from typing import Any, Callable, Iterator
 import numpy as np
 
 from crackle.base.errors import InputError
+from crackle.base.memo import Memo, digest
 from crackle.base.progress import progress_callback
 from crackle.config import params as _params
 from crackle.mesh import meshes
 from crackle.sim import driver as _driver
 from crackle.sim import scale as _scale
 from crackle.sim.selection import fixed_mask
+
+#: the fixed vertices of a mesh and selection, kept between runs (a slider's previews)
+_FIXED = Memo(8)
 
 # imported where used, so that a run imports only what it uses (start-up time, #16): the mesh
 # reader (mesh files), the output folder (saving: `crackle run` imports it during the
@@ -172,7 +176,8 @@ class Simulation:
 
                 fixed = fixed[cKDTree(self.mesh.vertices).query(vertices)[1]]
         else:
-            fixed = fixed_mask(self.config.get("fixed"), vertices, faces)
+            sel = self.config.get("fixed")
+            fixed = _FIXED.get(digest(vertices, faces, sel), lambda: fixed_mask(sel, vertices, faces)) if sel else None
         # heuristics (§4.2, crackle.sim.driver): checked first, the scale goes in with the mesh
         plan = _driver.plan(run_config)
         driver = None if plan.empty else _driver.Driver(plan, self.sim_mesh, run_config)

@@ -12,6 +12,7 @@ from __future__ import annotations
 import numpy as np
 
 from crackle.base.errors import ParamError
+from crackle.base.memo import Memo, digest
 from crackle.base.geometry import barycentric, face_normals
 from crackle.mesh.curvature import curvature_reference, curvature_tensors, principal_curvatures
 
@@ -41,6 +42,9 @@ class InputSurface:
         self._tree = cKDTree(self.centroids)
         self._K = None
         self._vertex_faces = None
+        #: the located centroids of a whole mesh by their digest (a run's first look-up: the
+        #: same on every run of that mesh, kept while the surface is, crackle.base.memo)
+        self.first = Memo(2)
 
     def locate(self, points: np.ndarray, k: int = 12) -> tuple[np.ndarray, np.ndarray]:
         """(input face, barycentric coordinates) of each point (points on or very near the
@@ -114,7 +118,10 @@ class FaceCache:
         if len(centroids) < n0:  # renumbered after all: start over
             n0 = 0
             self.face, self.bary = self.face[:0], self.bary[:0]
-        if len(centroids) > n0:
+        if n0 == 0 and len(centroids):
+            self.face, self.bary = (np.array(a) for a in self.surface.first.get(
+                digest(centroids), lambda: self.surface.locate(centroids)))
+        elif len(centroids) > n0:
             f, b = self.surface.locate(centroids[n0:])
             self.face = np.concatenate([self.face, f])
             self.bary = np.concatenate([self.bary, b])

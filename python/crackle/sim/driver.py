@@ -16,6 +16,7 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 
 from crackle.base.errors import ParamError
+from crackle.base.memo import Memo, digest
 from crackle.config.schema import check_entry, check_stage
 from crackle.mesh.curvature import curvature_measure
 from crackle.mesh.surface import FaceCache, InputSurface
@@ -84,6 +85,9 @@ def _first_image(config_entries: Sequence[Mapping[str, Any]]) -> str | None:
     return None
 
 
+_SURFACES = Memo(4)
+
+
 class Driver:
     """Applies a :class:`Plan` to a core simulation: initial heuristics after construction,
     per-iteration ones and stages between iterations (``after_step``)."""
@@ -91,7 +95,10 @@ class Driver:
     def __init__(self, plan_: Plan, mesh, config: Mapping[str, Any]):
         self.plan = plan_
         self.mesh = mesh
-        self.surface = InputSurface(mesh.vertices, mesh.faces, getattr(mesh, "corner_uv", None))
+        uv = getattr(mesh, "corner_uv", None)
+        # one surface per mesh, kept between runs (crackle.base.memo: a slider's previews)
+        self.surface = _SURFACES.get(digest(mesh.vertices, mesh.faces, uv), lambda: InputSurface(
+            np.array(mesh.vertices), np.array(mesh.faces), None if uv is None else np.array(uv)))
         self.cache = FaceCache(self.surface)
         self._images: dict[str, np.ndarray] = {}
         entries = list(plan_.initial) + list(plan_.every) + list(plan_.scales)

@@ -30,6 +30,7 @@ import numpy as np
 
 from crackle.base.errors import ParamError
 from crackle.base.geometry import face_areas, network_segments
+from crackle.base.memo import Memo, digest
 from crackle.mesh import meshes
 from crackle.mesh.repair import remesh
 
@@ -75,13 +76,26 @@ def mean_edge(V: np.ndarray, F: np.ndarray) -> float:
     return float(np.sqrt(dx * dx + dy * dy + dz * dz).mean())
 
 
+#: kept between calls (crackle.base.memo: a slider's previews size the same mesh every time):
+#: a mesh's (area, mean edge) by its arrays, a built-in simulation mesh by its spec
+_MEASURES = Memo(8)
+_BUILTINS = Memo(4)
+
+
+def _frozen(mesh: meshes.Mesh) -> meshes.Mesh:
+    """``mesh`` with read-only arrays (it is shared between runs)."""
+    for a in (mesh.vertices, mesh.faces, mesh.corner_uv):
+        if a is not None:
+            a.setflags(write=False)
+    return mesh
+
+
 def sizing(mesh: meshes.Mesh, config: Mapping[str, Any], preview: bool = False, keep_mesh: bool = False) -> Sizing:
     """The sizing of ``config`` on ``mesh`` (see the module doc). ``preview``: never carry;
     ``keep_mesh``: carry onto any mesh finer than the simulation's, so the result is always
     on the user's triangles when it can be (a host application's object keeps its mesh)."""
     V, F = mesh.vertices, mesh.faces
-    area = float(face_areas(V, F).sum())
-    h = mean_edge(V, F)
+    area, h = _MEASURES.get(digest(V, F), lambda: (float(face_areas(V, F).sum()), mean_edge(V, F)))
     units = config.get("units", "thesis")
     if units == "thesis":
         return Sizing("thesis", None, area, h, None, "thesis", 1.0)
@@ -124,7 +138,7 @@ def simulation_mesh(mesh: meshes.Mesh, sz: Sizing) -> meshes.Mesh:
     q = sz.mesh_edge / sz.edge
     spec = _builtin_with_triangles(mesh.source, round(len(mesh.faces) * q * q))
     if spec is not None:
-        return meshes.from_spec(spec)
+        return _BUILTINS.get(spec, lambda: _frozen(meshes.from_spec(spec)))
     V, F, uv, note = remesh(mesh.vertices, mesh.faces, sz.edge, mesh.corner_uv)
     return meshes.Mesh(vertices=V, faces=F, source=mesh.source, corner_uv=uv,
                        notes=mesh.notes + (f"simulated on the surface remeshed at edge {sz.edge:.4g} "
