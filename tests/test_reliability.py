@@ -325,3 +325,29 @@ def test_render_and_textures_update_the_manifest(two_results, tmp_path):
     assert "render.png" in _folder.read_manifest(out)
     _save(a, out)
     assert not (out / "render.png").exists()  # a render of the old result is stale
+
+
+def test_a_bad_simulation_mesh_is_blamed_on_crackle_not_on_the_users_mesh(monkeypatch):
+    """When the user's mesh passed its checks and crackle's own remeshed surface fails the
+    core's (a degenerate face remeshing left), the message says so instead of telling the user
+    to repair or remesh their mesh."""
+    import numpy as np
+
+    import crackle
+    from crackle.base.errors import MeshError
+    from crackle.mesh import meshes
+    from crackle.sim import scale
+
+    good = scale.simulation_mesh
+
+    def broken(mesh, sz):
+        m = good(mesh, sz)
+        F = np.array(m.faces)
+        F[0, 2] = F[0, 1]  # a face that uses a vertex twice
+        return meshes.Mesh(np.array(m.vertices), F, m.source)
+
+    monkeypatch.setattr(scale, "simulation_mesh", broken)
+    with pytest.raises(MeshError) as e:
+        crackle.Simulation("builtin:plane?triangles=8000", crackle.presets.load("mud"))
+    msg = str(e.value)
+    assert "crackle's simulation mesh" in msg and "crackle's fault" in msg and "--remesh" not in msg, msg

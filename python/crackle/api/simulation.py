@@ -19,7 +19,7 @@ from typing import Any, Callable, Iterator
 
 import numpy as np
 
-from crackle.base.errors import InputError
+from crackle.base.errors import InputError, MeshError
 from crackle.base.memo import Memo, digest
 from crackle.base.progress import progress_callback
 from crackle.config import params as _params
@@ -182,9 +182,17 @@ class Simulation:
         plan = _driver.plan(run_config)
         driver = None if plan.empty else _driver.Driver(plan, self.sim_mesh, run_config)
         sep_scale = None if driver is None else driver.initial_sep_scale()
-        self._sim = core.Simulation(vertices, faces, _params.as_core_params(run_config),
-                                    seed=self.seed, fixed=fixed, threads=threads, sep_scale=sep_scale,
-                                    **({"period": tuple(self.sim_mesh.period)} if periodic else {}))
+        try:
+            self._sim = core.Simulation(vertices, faces, _params.as_core_params(run_config),
+                                        seed=self.seed, fixed=fixed, threads=threads, sep_scale=sep_scale,
+                                        **({"period": tuple(self.sim_mesh.period)} if periodic else {}))
+        except MeshError as exc:
+            if self.sim_mesh is self.mesh:
+                raise
+            # the user's mesh passed its checks above: the fault is in crackle's own mesh of it
+            raise MeshError(f"crackle's simulation mesh of this surface (remeshed to edge {self.sizing.edge:.4g}, "
+                            f"{len(faces)} triangles) is invalid: {str(exc).split(';')[0]}. This is crackle's fault, not the mesh's; "
+                            f"a slightly different spacing (--set spacing=...) avoids it, and please report it") from None
         #: what steps: the core itself, or the core plus the heuristics between iterations
         self._stepper = self._sim
         if driver is not None:
