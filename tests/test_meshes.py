@@ -693,3 +693,30 @@ def test_remesh_merges_a_vanishing_edge():
     _check_manifold_disk(V2, F2)
     F0 = np.array([[0, 5, 4], [1, 2, 4]])
     assert _drop_degenerate(V[:6], F0)[1] is F0  # nothing degenerate: returned as it is
+
+
+DRAGON_203K = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "dragon-203k.ply"
+
+
+@pytest.mark.skipif(not DRAGON_203K.is_file(), reason="../shared/data/dragon-203k.ply not present")
+def test_remeshing_a_fine_mesh_down_survives_a_decimation_that_pinches_edges():
+    """Remeshing dragon-203k to crackle-glass's spacing decimates it first (199k -> ~17k faces),
+    and the quadric collapses left edges of three or more faces, which remesh_botsch refused
+    ('--remesh failed ... non-manifold', though no --remesh was asked for): the decimated mesh
+    is repaired before remeshing. The remeshed surface is a valid mesh for the core."""
+    from crackle._core import check_mesh
+    from crackle.base.geometry import face_areas
+    from crackle.mesh import meshes, repair
+    from crackle.mesh.read import load
+
+    m = load(DRAGON_203K)
+    edge = 0.003755  # crackle-glass's simulation edge on this mesh
+    fine_faces = len(m.faces)
+    area = float(face_areas(m.vertices, m.faces).sum())
+    expect = 4.0 * area / (math.sqrt(3.0) * edge * edge)  # as repair.remesh sizes it
+    Vd, Fd = repair.decimate(m.vertices, m.faces, int(1.5 * expect))
+    gpy = meshes.gpytoolbox()
+    assert len(gpy.non_manifold_edges(Fd.astype(np.int32))) > 0  # what the decimation does here
+    V, F, _, note = repair.remesh(m.vertices, m.faces, edge)
+    check_mesh(V, F)
+    assert fine_faces > 3 * len(F) and "remesh_botsch" in note

@@ -25,7 +25,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from crackle.base.errors import MeshError
+from crackle.base.errors import CrackleError, MeshError
 from crackle.base.geometry import barycentric, face_areas, face_normals
 from crackle.mesh import meshes
 from crackle.mesh.meshes import boundary_vertices
@@ -315,10 +315,19 @@ def remesh(vertices: np.ndarray, faces: np.ndarray, edge: float | None = None, c
     Vs, Fs = V, F
     if len(F) > 3 * expect:
         Vs, Fs = decimate(V, F, int(1.5 * expect))
+        if len(gpy.non_manifold_edges(Fs.astype(np.int32))):
+            # quadric collapses can pinch a thin part into edges of three or more faces
+            # (dragon-203k to crackle-glass's spacing), which remesh_botsch refuses: repaired as a
+            # loaded mesh is, or, failing that, the mesh is remeshed as it is (slower)
+            try:
+                Vs, Fs, _, _ = repair(Vs, Fs, name="the decimated mesh")
+            except CrackleError:
+                Vs, Fs = V, F
     try:
         Vn, Fn = gpy.remesh_botsch(Vs, Fs.astype(np.int32), i=int(iterations), h=h, project=True)
     except Exception as exc:  # gpytoolbox raises assorted errors on bad input
-        raise MeshError(f"--remesh failed ({type(exc).__name__}: {exc}); repair the mesh first") from None
+        raise MeshError(f"remeshing the surface (remesh_botsch, edge {h:.4g}) failed ({type(exc).__name__}: {exc}); "
+                        "repair the mesh first") from None
     Vn = np.asarray(Vn, dtype=np.float64)
     Fn = np.asarray(Fn, dtype=np.int64)
     Vn, Fn, _ = _drop_unused(Vn, Fn)
