@@ -632,3 +632,35 @@ def test_sample_photo_targets():
     assert 4.0 <= s["corners"] <= 7.0, s
     assert 0.65 <= photo["cells"]["count"] / skel["cells"]["count"] <= 1.5, (photo["cells"], skel["cells"])
     assert s["T"] == pytest.approx(summary(skel)["T"], abs=0.10), (s, summary(skel))
+
+
+def _pixel_network(polylines, box):
+    """A picture-like network: each polyline cut into 1-px pieces (a skeleton's pixel nodes)."""
+    segs = []
+    for line in polylines:
+        for a, b in zip(line[:-1], line[1:]):
+            a, b = np.asarray(a, float), np.asarray(b, float)
+            n = max(1, int(round(np.hypot(*(b - a)))))
+            pts = [a + (b - a) * k / n for k in range(n + 1)]
+            segs += list(zip(pts[:-1], pts[1:]))
+    return from_segments(segs, box)
+
+
+def test_picture_close_t_pair_side_by_side():
+    """Two T's facing across a crack closer than it is wide, their nodes side by side across the
+    through crack (4 px across, 5 px along: the piece between them 39 deg off the crack), read
+    as two T's on a picture; a Voronoi-like
+    close Y pair (branches 120 deg apart, piece 10 px, 3 px wide cracks) stays two Y's."""
+    box = (0.0, 0.0, 200.0, 200.0)
+    w = 6.0
+    kw = dict(border_tol=1e-6, units="px", dir_skip=w, resolution=0.8 * w)
+    t_pair = _pixel_network([[(0, 100), (95, 100), (100, 104), (200, 104)],
+                             [(95, 100), (95, 0)], [(100, 104), (100, 200)]], box)
+    s = A._analyze_network(t_pair, **kw)[0]
+    assert (s["junctions"]["T"], s["junctions"]["Y"]) == (2, 0), s["junctions"]
+    r = 60.0
+    arm = lambda p, deg: (p[0] + r * math.cos(math.radians(deg)), p[1] + r * math.sin(math.radians(deg)))
+    a, b = (95.0, 100.0), (105.0, 100.0)
+    y_pair = _pixel_network([[a, b], [a, arm(a, 120)], [a, arm(a, 240)], [b, arm(b, 60)], [b, arm(b, -60)]], box)
+    s = A._analyze_network(y_pair, **{**kw, "dir_skip": 3.0, "resolution": 2.4})[0]
+    assert (s["junctions"]["T"], s["junctions"]["Y"]) == (0, 2), s["junctions"]

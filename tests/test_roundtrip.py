@@ -96,9 +96,10 @@ def test_rendered_round_trip(preset, spacing, width, seed, tmp_path):
     a Mitsuba render of the glaze look instead of the drawing. The look draws each crack as a dim
     fuzzy band (the glaze falloff) around a thin core, whose junction blobs put the nodes a crack
     width off; the T's are read on the branches past the blob (docs/junctions.md). The mud and
-    crackle-glass looks are not here: they do not pass yet (the mud render loses the thin last
-    stretch of a crack before its junction; crackle-glass draws a light band split by a dark
-    core, which the extraction takes for two cracks)."""
+    crackle-glass looks are not here: they do not pass yet (docs/junctions.md, the end: the mud
+    render does not draw a crack's unopened last stretch before the crack it meets, so cells
+    merge and corners read +9-25%; crackle-glass's light band around a dark core reads as two
+    cracks, and on the checkerboard's light squares as none)."""
     pytest.importorskip("mitsuba")
     net, img, _ = rendered_round_trip(preset, spacing, seed, width, tmp_path)
     for k in ("T", "Y", "X"):

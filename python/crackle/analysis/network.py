@@ -35,7 +35,9 @@ Definitions (the parameters used are echoed in the result's `params`):
   reported apart under `cells.border`. A corner is a place where a cell's outline turns by more
   than `corner_turn` (20 deg), measured at junctions, border junctions and outline vertices with
   the same `dir_len` rule; so a T-junction is a corner of two of its three cells only, and bends
-  inside a segment are not corners. `corners_mean` leaves out the cells smaller than
+  inside a segment are not corners. On images the turn is between the principal axes of the
+  ring's points from `dir_skip` to `dir_skip + dir_len` on either side (`_ring_corners`), as a
+  picture's branch directions are. `corners_mean` leaves out the cells smaller than
   (`dir_len` / 2)^2 (`cells.small`: their whole ring is within `dir_len` of a corner, so their
   turns are not measured). Non-planar inputs get `cells` values of None.
 * Orientation: length-weighted <cos 2 theta> of the simplified pieces against `axis` (or, when
@@ -419,7 +421,7 @@ class _Paths:
         return out
 
 
-def _continue_links(paths, junction: np.ndarray, reach: float) -> None:
+def _continue_links(paths, junction: np.ndarray, reach: float, pos=None, offset: float = 0.0) -> None:
     """On a picture, a piece between two junctions shorter than `reach` (the direction window)
     takes, at either end, the direction of the branch that continues it at its other end, where
     one does (within `LINK_TURN_DEG` of its chord; in place).
@@ -427,7 +429,15 @@ def _continue_links(paths, junction: np.ndarray, reach: float) -> None:
     Two T's facing across a crack are joined by such a piece, a stretch of the through crack; its
     chord runs between two nodes each uncertain by about a crack width (each pulled towards its
     own stem), 2 px across 10 px turn it by 11 deg and the T's read as Y's. The through crack's
-    long stretch beyond the other junction gives its direction instead."""
+    long stretch beyond the other junction gives its direction instead.
+
+    Where the two junctions are closer than the crack is wide, their nodes can sit side by side
+    across the through crack and the chord runs across it (40-60 deg off: two T's a few pixels
+    apart in a wide trench). With node positions `pos` and `offset` (the crack width): a branch at
+    one junction and a branch at the other that run straight through (within 180 - `T_ANGLE_DEG`
+    of opposite) on lines less than `offset` apart are the through crack, and the piece takes their
+    directions. A Voronoi diagram's close Y pair has such parallel branches too, but on lines
+    0.87 piece lengths apart: resolved (piece longer than the width) it stays a Y pair."""
     link = np.flatnonzero(junction[paths.start] & junction[paths.end] & ~paths.closed & (paths.raw_length < reach))
     if not len(link):
         return
@@ -439,8 +449,24 @@ def _continue_links(paths, junction: np.ndarray, reach: float) -> None:
     lo = np.searchsorted(node[order], node, "left")
     hi = np.searchsorted(node[order], node, "right")
     cos_min = math.cos(math.radians(LINK_TURN_DEG))
+    cos_through = math.cos(math.radians(180.0 - T_ANGLE_DEG))
     new = {}
     for s in link.tolist():
+        if pos is not None and offset > 0:
+            ea = order[lo[s]:hi[s]]
+            ea = ea[(ea % S) != s]
+            eb = order[lo[S + s]:hi[S + s]]
+            eb = eb[(eb % S) != s]
+            if len(ea) and len(eb):
+                c = -(unit[ea] @ unit[eb].T)  # 1: a branch at one end runs on as one at the other
+                i, j = np.unravel_index(int(np.argmax(c)), c.shape)
+                d = pos[node[S + s]] - pos[node[s]]
+                side = max(float(np.linalg.norm(np.cross(d, unit[ea[i]]))),
+                           float(np.linalg.norm(np.cross(d, unit[eb[j]]))))
+                if c[i, j] >= cos_through and side <= offset:
+                    new[s] = unit[eb[j]] * np.linalg.norm(dirs[s])
+                    new[S + s] = unit[ea[i]] * np.linalg.norm(dirs[S + s])
+                    continue
         for here, there in ((s, S + s), (S + s, s)):  # the end at the node, the end at the far node
             # continuing at the far node: its branch (other than this piece) most along this piece's
             # chord, i.e. most opposite to this piece's direction seen from the far node
@@ -477,11 +503,16 @@ def _node_normals(net: _Net, nodes: np.ndarray, dirs_by_node=None) -> np.ndarray
     return out
 
 
-def _ring_corners(R: np.ndarray, K: np.ndarray, L: float, turn_deg: float) -> int:
+def _ring_corners(R: np.ndarray, K: np.ndarray, L: float, turn_deg: float, skip: float = 0.0) -> int:
     """Corners of one CCW ring: key vertices where the outline turns by more than `turn_deg`.
 
     Directions from a key vertex go to the centroid of the ring points within arc L, stopping at
-    the next key vertex (the same rule as junction directions).
+    the next key vertex (the same rule as junction directions). On a picture (`skip` > 0, the
+    crack width) the direction is the principal axis of the ring points at arc `skip` to
+    `skip + L` (still stopping at the next key vertex; at least `AXIS_MIN` of them, else the
+    centroid), pointing away from the vertex, as a picture's branch directions are: the node sits
+    in the junction blob, up to a crack width off the crack it lies on (pulled into the shadowed
+    wedge where two cracks meet), and a ring measured from it turns where the crack does not.
     """
     m = len(R)
     ks = np.flatnonzero(K)
@@ -498,7 +529,18 @@ def _ring_corners(R: np.ndarray, K: np.ndarray, L: float, turn_deg: float) -> in
         sa = np.searchsorted(c2, c2[kidx] + L, side="left")
         j = np.minimum(np.minimum(nk, sa), kidx + m)
         cnt = j - kidx
-        return CS[j + 1] - CS[kidx + 1] - cnt[:, None] * Rr[kidx]
+        out = CS[j + 1] - CS[kidx + 1] - cnt[:, None] * Rr[kidx]
+        if skip > 0:
+            s0 = np.searchsorted(c2, c2[kidx] + skip, side="left")
+            s1 = np.minimum(np.searchsorted(c2, c2[kidx] + skip + L, side="right"), np.minimum(nk, kidx + m) + 1)
+            for i in np.flatnonzero(s1 - s0 >= AXIS_MIN).tolist():
+                q = R2[s0[i]:s1[i]]
+                u = np.linalg.svd(q - q.mean(axis=0), full_matrices=False)[2][0]
+                toward = q.mean(axis=0) - Rr[kidx[i]]
+                side = float(u @ toward)
+                if side != 0:
+                    out[i] = u * (np.sign(side) * np.linalg.norm(out[i]))
+        return out
 
     f = forward(R, ks)
     rk = np.sort(m - 1 - ks)
@@ -510,7 +552,8 @@ def _ring_corners(R: np.ndarray, K: np.ndarray, L: float, turn_deg: float) -> in
     return int(np.sum(np.abs(ang - 180.0) > turn_deg))
 
 
-def _cells(net: _Net, paths, loops: list, key_xy: np.ndarray, L: float, tol: float, turn_deg: float):
+def _cells(net: _Net, paths, loops: list, key_xy: np.ndarray, L: float, tol: float, turn_deg: float,
+           skip: float = 0.0):
     """Cells of a planar network: (areas, corners, border flags, polygons) via shapely polygonize."""
     import shapely
     from scipy.spatial import cKDTree
@@ -556,7 +599,7 @@ def _cells(net: _Net, paths, loops: list, key_xy: np.ndarray, L: float, tol: flo
             x, y = R[:, 0], R[:, 1]
             if np.dot(x, np.roll(y, -1)) - np.dot(np.roll(x, -1), y) < 0:  # make it CCW
                 R, K = R[::-1], K[::-1]
-            corners[i] = _ring_corners(R, K, L, turn_deg)
+            corners[i] = _ring_corners(R, K, L, turn_deg, skip)
     return areas, corners, np.asarray(border, bool), list(polys)
 
 
@@ -679,7 +722,7 @@ def _segment_stats(net: _Net, paths):
     return segments, crack_length
 
 
-def _cell_stats(net: _Net, paths, junction, on_outline, seg_of, t_of, L, tol, corner_turn):
+def _cell_stats(net: _Net, paths, junction, on_outline, seg_of, t_of, L, tol, corner_turn, skip=0.0):
     """(cells, geometry (areas, border flags, polygons), domain area or None): the stats' cells."""
     cells = {"count": None, "area_mean": None, "area_cv": None, "corners_mean": None, "total": None,
              "border": {"count": None, "area_mean": None, "corners_mean": None}, "computed": False}
@@ -688,7 +731,7 @@ def _cell_stats(net: _Net, paths, junction, on_outline, seg_of, t_of, L, tol, co
     if net.planar:
         loops = _noded_loops(net.loops, net.pos, seg_of, t_of, tol)
         key_xy = np.vstack([net.pos[junction | on_outline, :2]] + [lp[:, :2] for lp in loops])
-        areas, corners, border, polys = _cells(net, paths, loops, key_xy, L, tol, corner_turn)
+        areas, corners, border, polys = _cells(net, paths, loops, key_xy, L, tol, corner_turn, skip)
         inner = ~border
         ai = areas[inner]
         # a cell smaller than (L / 2)^2 is all within L of its corners: its turns are not measured
@@ -785,7 +828,7 @@ def _analyze_network(cracks: dict, axis=None, center=None, dir_len=None, t_angle
     if paths is not None:
         paths.directions(L, dir_skip)
         if dir_skip > 0:
-            _continue_links(paths, net.deg >= 3, dir_skip + L)
+            _continue_links(paths, net.deg >= 3, dir_skip + L, net.pos, dir_skip)
 
     # junctions: branch directions at each interior node of degree >= 3
     junction = active & (net.deg >= 3) & ~on_outline
@@ -794,7 +837,7 @@ def _analyze_network(cracks: dict, axis=None, center=None, dir_len=None, t_angle
     segments, crack_length = _segment_stats(net, paths)
     orientation = _orientation(net, paths, axis, center)
     cells, geom_cells, domain_area = _cell_stats(net, paths, junction, on_outline, seg_of, t_of, L, tol,
-                                                 corner_turn)
+                                                 corner_turn, dir_skip)
 
     area = net.area if net.area is not None else domain_area
     lpa = crack_length / area if area else None
