@@ -138,16 +138,17 @@ def test_previews_reuse_the_set_up_of_the_same_mesh_and_only_of_it():
     from crackle.sim import driver, scale
 
     def fresh():
-        for memo in (scale._MEASURES, scale._BUILTINS, api._FIXED, driver._SURFACES):
+        for memo in (scale._MEASURES, scale._BUILTINS, scale._REMESHED, api._FIXED, driver._SURFACES):
             memo.clear()
 
-    mesh = api.as_mesh("builtin:plane?triangles=5000")
+    mesh = api.as_mesh("builtin:plane")  # as a user's mesh, finer than a draft: remeshed
     V, F = np.array(mesh.vertices), np.array(mesh.faces)
     fresh()
     a = api.preview((V, F), "wood-end", seed=4, draft=True)  # a heuristic preset: the driver's surface
     b = api.preview((V, F), "wood-end", seed=4, draft=True)  # kept set-up
     assert a["counts"] == b["counts"]
     assert np.array_equal(a["vertices"], b["vertices"]) and np.array_equal(a["faces"], b["faces"])
+    assert len(scale._REMESHED._kept) == 1  # (V, F) is no built-in: remeshed once, for both
     s1 = api.preview((V, F), "mud", seed=1, draft=True)["pattern"]["spacing"]
     V *= 2.0  # the same arrays, changed in place: a surface four times the area
     s2 = api.preview((V, F), "mud", seed=1, draft=True)["pattern"]["spacing"]

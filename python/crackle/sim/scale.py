@@ -77,9 +77,11 @@ def mean_edge(V: np.ndarray, F: np.ndarray) -> float:
 
 
 #: kept between calls (crackle.base.memo: a slider's previews size the same mesh every time):
-#: a mesh's (area, mean edge) by its arrays, a built-in simulation mesh by its spec
+#: a mesh's (area, mean edge) by its arrays, a built-in simulation mesh by its spec, a remeshed
+#: one by the input's arrays and the edge
 _MEASURES = Memo(8)
 _BUILTINS = Memo(4)
+_REMESHED = Memo(2)
 
 
 def _frozen(mesh: meshes.Mesh) -> meshes.Mesh:
@@ -139,10 +141,14 @@ def simulation_mesh(mesh: meshes.Mesh, sz: Sizing) -> meshes.Mesh:
     spec = _builtin_with_triangles(mesh.source, round(len(mesh.faces) * q * q))
     if spec is not None:
         return _BUILTINS.get(spec, lambda: _frozen(meshes.from_spec(spec)))
-    V, F, uv, note = remesh(mesh.vertices, mesh.faces, sz.edge, mesh.corner_uv)
-    return meshes.Mesh(vertices=V, faces=F, source=mesh.source, corner_uv=uv,
-                       notes=mesh.notes + (f"simulated on the surface remeshed at edge {sz.edge:.4g} "
-                                           f"({len(F)} triangles, {note})",))
+
+    def remeshed() -> meshes.Mesh:
+        V, F, uv, note = remesh(mesh.vertices, mesh.faces, sz.edge, mesh.corner_uv)
+        return _frozen(meshes.Mesh(vertices=V, faces=F, source=mesh.source, corner_uv=uv,
+                                   notes=mesh.notes + (f"simulated on the surface remeshed at edge {sz.edge:.4g} "
+                                                       f"({len(F)} triangles, {note})",)))
+
+    return _REMESHED.get(digest(mesh.vertices, mesh.faces, mesh.corner_uv, sz.edge, mesh.source, mesh.notes), remeshed)
 
 
 def _builtin_with_triangles(source: str, triangles: int) -> str | None:
