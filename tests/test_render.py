@@ -98,6 +98,30 @@ def test_mud_render_shows_gaps_on_the_cracks(folder):
     assert img[lines & inside].mean() < img[far & inside].mean() - 15
 
 
+def test_mud_hairlines_draw_the_unopened_cracks_only(folder):
+    """The mud look's ribbons (render._hairlines) run along crack edges whose nodes are open less
+    than HAIRLINE_OPEN half-widths (where the gap alone would not show), and nowhere else."""
+    shading = render._read_layer(folder / "cracked.ply")
+    widened = render._read_layer(folder / "widened.ply")
+    quad, faces = render._hairlines(folder / "cracked.ply", shading, widened)
+    V, F, origin = shading["vertices"], shading["faces"], shading["origin"].astype(np.int64)
+    edge = np.linalg.norm(V[F[:, [1, 2, 0]]] - V[F], axis=2).mean()
+    hw = render.HAIRLINE_HALF_WIDTH * edge
+    spread = {}
+    W = widened["vertices"][: len(V)]
+    for o in np.unique(origin):
+        P = W[origin == o]
+        spread[o] = float(np.linalg.norm(P.max(axis=0) - P.min(axis=0)))
+    e = crackle.outputs.ply.read_ply(folder / "cracked.ply")["crack_edge"]
+    ab = np.c_[e["vertex1"], e["vertex2"]].astype(np.int64)
+    narrow = {o for o, g in spread.items() if g < render.HAIRLINE_OPEN * hw}
+    wants = {tuple(sorted(origin[x])) for x in ab if origin[x[0]] in narrow or origin[x[1]] in narrow}
+    assert len(wants) > 0 and len(quad) == 4 * len(wants) and len(faces) == 2 * len(wants)
+    width = np.linalg.norm(quad[0::4] - quad[1::4], axis=1)  # at each ribbon's first end
+    assert width.max() <= 2 * hw * (1 + 1e-9)
+    assert len(wants) < len({tuple(sorted(origin[x])) for x in ab})  # some cracks are open wider
+
+
 def test_render_cli_and_errors(folder, tmp_path):
     from typer.testing import CliRunner
 

@@ -4,7 +4,9 @@ Three looks, chosen from the preset's name (``glaze``/``ceramic``/``crackle`` �
 ``glass`` → glass, anything else → mud), or named explicitly (``crackle render --look``):
 
 - ``mud``: earthy brown surface, darker crack walls, a darker moist under-layer; rendered from
-  the widened (or curled) mesh, so the cracks are gaps with walls.
+  the widened (or curled) mesh, so the cracks are gaps with walls; on the widened mesh a dark
+  hairline draws the stretches of crack the widening leaves (nearly) unopened
+  (:func:`crackle.outputs.render._hairlines`).
 - ``glaze``: ivory ceramic whose cracks are dark and fuzzy: colour = mix(surface, crack, g) with
   g the glaze falloff of eq. 6.1 at each vertex's crack distance; rendered from ``cracked.ply``.
 - ``glass``: clear glass whose cracks scatter white: the glaze falloff mixes a thin dielectric

@@ -307,6 +307,58 @@ def _layer_meshes(mi, name: str, lay: Mapping[str, np.ndarray], under: bool, loo
     return meshes
 
 
+#: mud's hairlines: half-width and lift over the surface, in the cracked mesh's mean edges
+HAIRLINE_HALF_WIDTH = 0.04
+HAIRLINE_LIFT = 0.002
+#: a node whose crack is open wider than this many half-widths has no hairline (its gap shows;
+#: a ribbon down the middle of a wide trench reads as a second crack)
+HAIRLINE_OPEN = 4.0
+
+
+def _hairlines(path: Path, shading: Mapping[str, np.ndarray], widened: Mapping[str, np.ndarray]):
+    """(vertices, faces) of a thin dark ribbon along the crack edges of ``cracked.ply``, just over
+    the surface, for the mud look, or None. A crack is a fracture whether or not it has opened, and
+    where the widening (eq. 6.2) leaves a stretch unopened — often the last stretch before the
+    crack it ends on — the gap alone draws nothing there. The ribbon is HAIRLINE_HALF_WIDTH mean
+    edges wide at a node whose gap (the spread of its widened copies) is under HAIRLINE_OPEN
+    half-widths, tapering to nothing towards one open wider, where the gap shows."""
+    ply = read_ply(path)
+    if "crack_edge" not in ply or len(ply["crack_edge"]) == 0:
+        return None
+    e = ply["crack_edge"]
+    ab = np.c_[e["vertex1"], e["vertex2"]].astype(np.int64)
+    V, F = shading["vertices"], shading["faces"]
+    origin = np.asarray(shading["origin"], np.int64) if "origin" in shading else np.arange(len(V))
+    _, one = np.unique(np.sort(origin[ab], axis=1), axis=0, return_index=True)  # a crack's two sides: one ribbon
+    ab = ab[np.sort(one)]
+    edge = np.linalg.norm(V[F[:, [1, 2, 0]]] - V[F], axis=2).mean()
+    hw, lift = HAIRLINE_HALF_WIDTH * edge, HAIRLINE_LIFT * edge
+    # each node's gap: the widest spread of its copies in the widened mesh (top copies: the
+    # cracked mesh's vertices, in its order)
+    W = np.asarray(widened["vertices"])[: len(V)]
+    order = np.argsort(origin, kind="stable")
+    uo, start = np.unique(origin[order], return_index=True)
+    spread = np.linalg.norm(np.maximum.reduceat(W[order], start, axis=0) - np.minimum.reduceat(W[order], start, axis=0),
+                            axis=1)
+    half = np.where(spread[np.searchsorted(uo, origin[ab])] < HAIRLINE_OPEN * hw, hw, 0.0)  # (E, 2)
+    keep = half.max(axis=1) > 0.05 * hw
+    ab, half = ab[keep], half[keep]
+    if not len(ab):
+        return None
+    n = vertex_normals(V, F)
+    a, b = V[ab[:, 0]], V[ab[:, 1]]
+    t = b - a
+    t = t / np.maximum(np.linalg.norm(t, axis=1, keepdims=True), 1e-300)
+    side = np.cross(n[ab[:, 0]] + n[ab[:, 1]], t)
+    side /= np.maximum(np.linalg.norm(side, axis=1, keepdims=True), 1e-300)
+    ha, hb = half[:, :1], half[:, 1:]
+    a = a - ha * t + lift * n[ab[:, 0]]  # each ribbon runs its half-width past its ends: no gaps at bends
+    b = b + hb * t + lift * n[ab[:, 1]]
+    quad = np.stack([a - ha * side, a + ha * side, b + hb * side, b - hb * side], axis=1).reshape(-1, 3)
+    k = 4 * np.arange(len(ab))[:, None]
+    return quad, np.concatenate([k + [0, 1, 2], k + [0, 2, 3]])
+
+
 def _ground(mi, allv: np.ndarray, shading_v: np.ndarray, planar: bool, look: str) -> dict[str, Any]:
     """The ground rectangle under the object: grey, or a checkerboard for glass (behind a planar one)."""
     lo, hi = allv.min(axis=0), allv.max(axis=0)
@@ -400,6 +452,11 @@ def build_scene(out_dir: str | os.PathLike, size: tuple[int, int], spp: int, loo
     sky = scene.pop("sky")
     for name, lay, under in layers:
         scene.update(_layer_meshes(mi, name, lay, under, look, lk))
+    if look == "mud" and [name for name, _, _ in layers] == ["widened"]:
+        lines = _hairlines(out / "cracked.ply", shading, layers[0][1])
+        if lines is not None:
+            mat = mi.load_dict(_twosided({"type": "diffuse", "reflectance": {"type": "rgb", "value": lk["crack"]}}))
+            scene["hairlines"] = _mesh(mi, "hairlines", lines[0], lines[1], mat, None, None, smooth=False)
     if not planar or look == "glass":
         scene["ground"] = _ground(mi, allv, shading["vertices"], planar, look)
     return _light_scenes(mi, scene, sky, lights, look), _rotated(cam, R.T), look
