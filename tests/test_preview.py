@@ -155,3 +155,4 @@ def test_previews_reuse_the_set_up_of_the_same_mesh_and_only_of_it():
     assert s2 == pytest.approx(2 * s1, rel=1e-9)
     kept = next(iter(driver._SURFACES._kept.values()))
     assert isinstance(kept, surface.InputSurface) and not np.shares_memory(kept.V, V)
+

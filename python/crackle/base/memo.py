@@ -7,6 +7,7 @@ by whoever gets it (arrays are handed out read-only)."""
 from __future__ import annotations
 
 import hashlib
+import threading
 from collections import OrderedDict
 from typing import Any, Callable
 
@@ -33,19 +34,24 @@ class Memo:
     def __init__(self, size: int = 4):
         self.size = size
         self._kept: OrderedDict[Any, Any] = OrderedDict()
+        self._lock = threading.Lock()  # runs in threads of one process (a Dask worker's) share it
 
     def get(self, key: Any, make: Callable[[], Any]) -> Any:
-        if key in self._kept:
+        with self._lock:
+            if key in self._kept:
+                self._kept.move_to_end(key)
+                return self._kept[key]
+        value = _read_only(make())  # outside the lock: two threads may both make it, one is kept
+        with self._lock:
+            value = self._kept.setdefault(key, value)
             self._kept.move_to_end(key)
-            return self._kept[key]
-        value = _read_only(make())
-        self._kept[key] = value
-        while len(self._kept) > self.size:
-            self._kept.popitem(last=False)
+            while len(self._kept) > self.size:
+                self._kept.popitem(last=False)
         return value
 
     def clear(self) -> None:
-        self._kept.clear()
+        with self._lock:
+            self._kept.clear()
 
 
 def _read_only(value: Any) -> Any:
