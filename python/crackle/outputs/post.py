@@ -75,6 +75,27 @@ def mean_edge(result: Mapping[str, Any]) -> float:
     return float(np.linalg.norm(e, axis=2).mean()) if len(f) else 1.0
 
 
+def node_gaps(vertices: np.ndarray, top: np.ndarray, origin: np.ndarray, copies: np.ndarray,
+              period=None) -> tuple[np.ndarray, np.ndarray]:
+    """(nodes, gap): for the crack nodes (``origin`` values) of the vertex copies ``copies``, in
+    ascending order, how far the crack has opened there — the widest spread of its copies'
+    widened positions ``top`` (eq. 6.2), each copy brought to its node's first image on a tile
+    (``period``, (Px, Py) or a vector: images across a seam are a period apart in ``vertices``)."""
+    cv = np.unique(copies)
+    o = origin[cv]
+    order = np.argsort(o, kind="stable")
+    cv, o = cv[order], o[order]
+    nodes, start = np.unique(o, return_index=True)
+    tw = top[cv]
+    if period is not None:
+        ref = vertices[cv[np.repeat(start, np.diff(np.r_[start, len(cv)]))]]
+        per = np.zeros(3)
+        per[:len(period)] = np.asarray(period, dtype=np.float64)  # (Px, Py) or a 3-vector
+        tw = tw - np.round((vertices[cv] - ref) / np.where(per > 0, per, 1.0)) * per
+    gap = np.linalg.norm(np.maximum.reduceat(tw, start, axis=0) - np.minimum.reduceat(tw, start, axis=0), axis=1)
+    return nodes, gap
+
+
 def crack_vertex_mask(result: Mapping[str, Any]) -> np.ndarray:
     """(V,) bool: the vertex copies on a crack side."""
     mask = np.zeros(len(result["vertices"]), dtype=bool)

@@ -24,6 +24,7 @@ Progress: the samples are taken in passes (4 per pixel each) with a progress bar
 
 from __future__ import annotations
 
+import json
 import os
 import time
 from dataclasses import dataclass
@@ -36,7 +37,7 @@ from crackle.base.errors import InputError
 from crackle.base.files import atomic_write
 from crackle.base.geometry import plane_frame, vertex_normals
 from crackle.base.progress import progress_callback
-from crackle.outputs import axes, looks
+from crackle.outputs import axes, looks, post
 from crackle.outputs.ply import read_ply
 
 PLANAR_ELEVATION = 60.0
@@ -315,13 +316,15 @@ HAIRLINE_LIFT = 0.002
 HAIRLINE_OPEN = 4.0
 
 
-def _hairlines(path: Path, shading: Mapping[str, np.ndarray], widened: Mapping[str, np.ndarray]):
+def _hairlines(path: Path, shading: Mapping[str, np.ndarray], widened: Mapping[str, np.ndarray],
+               period: np.ndarray | None = None):
     """(vertices, faces) of a thin dark ribbon along the crack edges of ``cracked.ply``, just over
     the surface, for the mud look, or None. A crack is a fracture whether or not it has opened, and
     where the widening (eq. 6.2) leaves a stretch unopened — often the last stretch before the
     crack it ends on — the gap alone draws nothing there. The ribbon is HAIRLINE_HALF_WIDTH mean
     edges wide at a node whose gap (the spread of its widened copies) is under HAIRLINE_OPEN
-    half-widths, tapering to nothing towards one open wider, where the gap shows."""
+    half-widths, tapering to nothing towards one open wider, where the gap shows. ``period``: a
+    tile's period as a vector in the layers' frame."""
     ply = read_ply(path)
     if "crack_edge" not in ply or len(ply["crack_edge"]) == 0:
         return None
@@ -329,18 +332,14 @@ def _hairlines(path: Path, shading: Mapping[str, np.ndarray], widened: Mapping[s
     ab = np.c_[e["vertex1"], e["vertex2"]].astype(np.int64)
     V, F = shading["vertices"], shading["faces"]
     origin = np.asarray(shading["origin"], np.int64) if "origin" in shading else np.arange(len(V))
+    # each node's gap, over the copies on both sides (the widened mesh's top copies are the
+    # cracked mesh's vertices, in order; on a tile its copies across a seam are one point)
+    nodes, gap = post.node_gaps(V, np.asarray(widened["vertices"])[: len(V)], origin, ab, period)
     _, one = np.unique(np.sort(origin[ab], axis=1), axis=0, return_index=True)  # a crack's two sides: one ribbon
     ab = ab[np.sort(one)]
-    edge = np.linalg.norm(V[F[:, [1, 2, 0]]] - V[F], axis=2).mean()
+    edge = post.mean_edge({"vertices": V, "faces": F})
     hw, lift = HAIRLINE_HALF_WIDTH * edge, HAIRLINE_LIFT * edge
-    # each node's gap: the widest spread of its copies in the widened mesh (top copies: the
-    # cracked mesh's vertices, in its order)
-    W = np.asarray(widened["vertices"])[: len(V)]
-    order = np.argsort(origin, kind="stable")
-    uo, start = np.unique(origin[order], return_index=True)
-    spread = np.linalg.norm(np.maximum.reduceat(W[order], start, axis=0) - np.minimum.reduceat(W[order], start, axis=0),
-                            axis=1)
-    half = np.where(spread[np.searchsorted(uo, origin[ab])] < HAIRLINE_OPEN * hw, hw, 0.0)  # (E, 2)
+    half = np.where(gap[np.searchsorted(nodes, origin[ab])] < HAIRLINE_OPEN * hw, hw, 0.0)  # (E, 2)
     keep = half.max(axis=1) > 0.05 * hw
     ab, half = ab[keep], half[keep]
     if not len(ab):
@@ -453,7 +452,9 @@ def build_scene(out_dir: str | os.PathLike, size: tuple[int, int], spp: int, loo
     for name, lay, under in layers:
         scene.update(_layer_meshes(mi, name, lay, under, look, lk))
     if look == "mud" and [name for name, _, _ in layers] == ["widened"]:
-        lines = _hairlines(out / "cracked.ply", shading, layers[0][1])
+        period = json.loads((out / "cracks.json").read_text()).get("period") if (out / "cracks.json").is_file() else None
+        lines = _hairlines(out / "cracked.ply", shading, layers[0][1],
+                           None if period is None else R @ np.array([period[0], period[1], 0.0]))
         if lines is not None:
             mat = mi.load_dict(_twosided({"type": "diffuse", "reflectance": {"type": "rgb", "value": lk["crack"]}}))
             scene["hairlines"] = _mesh(mi, "hairlines", lines[0], lines[1], mat, None, None, smooth=False)

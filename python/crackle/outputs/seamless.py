@@ -31,6 +31,7 @@ from typing import Any
 import numpy as np
 
 from crackle.base.errors import CrackleError
+from crackle.outputs import post
 
 #: cracks are at least this many texels wide, so that every crack shows
 MIN_WIDTH_TEXELS = 1.5
@@ -330,18 +331,8 @@ def bake_periodic(vertices: np.ndarray, origin: np.ndarray, sides: np.ndarray, t
         flat["tile"] = np.tile(flat["mask"][::2, ::2], (2, 2))
         return {**flat, "texel": texel, "distance_range": drange, "shape": (H, W), "plates": 0,
                 "seams": {"origin_texels": [0, 0], "unmatched": [0, 0], "origin": [-0.5 * px, 0.5 * py]}}
-    # the crack width at each node: the widest spread of its copies' widened positions, each
-    # copy brought to its node's first image (images across a seam are a period apart)
-    cv = np.unique(sides[:, :2])
-    o = origin[cv]
-    order = np.argsort(o, kind="stable")
-    cv, o = cv[order], o[order]
-    uo, start = np.unique(o, return_index=True)
-    ref = v[cv[np.repeat(start, np.diff(np.r_[start, len(cv)]))]]
-    per = np.array([px, py, 0.0])
-    shift = np.round((v[cv] - ref) / np.where(per > 0, per, 1.0)) * per
-    tw = top[cv] - shift
-    gap = np.linalg.norm(np.maximum.reduceat(tw, start, axis=0) - np.minimum.reduceat(tw, start, axis=0), axis=1)
+    # the crack width at each node: how far it opened (the spread of its widened copies)
+    uo, gap = post.node_gaps(v, top, origin, sides[:, :2], (px, py))
     # the two sides of a crack edge are one segment (their copies share the unwidened position)
     _, one = np.unique(np.sort(origin[sides[:, :2]], axis=1), axis=0, return_index=True)
     sides = sides[np.sort(one)]
@@ -436,12 +427,12 @@ def bake_periodic(vertices: np.ndarray, origin: np.ndarray, sides: np.ndarray, t
     for r0, r1 in strips:
         cells[r0:r1] = colours[plates[r0:r1]]
     maps = {"mask": mask, "height": height, "normal": nrm, "distance": distance, "cells": cells}
-    seams = {"origin_texels": [0, 0], "unmatched": [0, 0]}
+    r = c = 0
     if place_seams:
-        (r, c), seams["unmatched"] = place_seam_lines(mask, (height, nrm, distance, cells)), seam_unmatched(mask)
+        r, c = place_seam_lines(mask, (height, nrm, distance, cells))
         if r or c:
             maps = {k: np.roll(a, (-r, -c), axis=(0, 1)) for k, a in maps.items()}
-            seams = {"origin_texels": [c, r], "unmatched": seam_unmatched(maps["mask"])}
+    seams = {"origin_texels": [c, r], "unmatched": seam_unmatched(maps["mask"]) if place_seams else [0, 0]}
     seams["origin"] = [-0.5 * px + seams["origin_texels"][0] * texel, 0.5 * py - seams["origin_texels"][1] * texel]
     maps["tile"] = np.tile(maps["mask"][::2, ::2], (2, 2))
     return {**maps, "texel": texel, "distance_range": drange, "shape": (H, W), "plates": int(plates.max()),
