@@ -316,15 +316,15 @@ class Simulation:
 #: measured against the full preview in docs/performance.md, "Draft previews"):
 #:
 #: * resolution: DRAFT_RESOLUTION × the preset's edges per spacing, at least DRAFT_MIN_EDGES
-#:   (a cell must still span a few edges) and at most DRAFT_MAX_EDGES; ``ratio`` = new / old;
+#:   (a cell must still span a few edges); ``ratio`` = new / old;
 #: * η × ratio: a crack event adds about one mesh edge, so a coarser mesh needs fewer events for
 #:   the same crack length (glaze spends its whole η·N_T: without this its draft was twice as
 #:   dense);
 #: * the schedule compressed k = N_T / DRAFT_ITERATIONS times (k ≥ 1): iterations / k, η × k,
 #:   the per-iteration shrinkage c × k, every stage's ``after`` / k — the same cracks and the
 #:   same stress in fewer, larger batches, ending in the same state;
-#: * relaxation per iteration R·Δt × ratio^DRAFT_RELAX_RES × k^DRAFT_RELAX_BATCH (k¹: the run's
-#:   whole relaxation kept; ratio^1.75, between the diffusion length's ratio² and 1, measured),
+#: * relaxation per iteration R·Δt × ratio^DRAFT_RELAX_RES × k (k: the run's whole relaxation
+#:   kept; ratio^1.75, between the diffusion length's ratio² and 1, measured),
 #:   in as few steps as Δt ≤ max(DRAFT_MAX_RATE, the preset's Δt) allows (0.12: below 0.4 × the
 #:   stability limit ≈ 0.32-0.36 of the built-in meshes, where the relaxation guard starts).
 #:
@@ -336,11 +336,8 @@ class Simulation:
 #: scaled by k, k^0.5 or not at all).
 DRAFT_RESOLUTION = 0.5
 DRAFT_MIN_EDGES = 2.5
-DRAFT_MAX_EDGES = float("inf")
 DRAFT_ITERATIONS = 30
-DRAFT_ETA_RES = 1.0
 DRAFT_RELAX_RES = 1.75
-DRAFT_RELAX_BATCH = 1.0
 DRAFT_MAX_RATE = 0.12
 
 
@@ -365,16 +362,16 @@ def _draft(config: dict, params: Mapping[str, Any], top: Mapping[str, Any]) -> d
     keep = set(params)
     eps = float(config["edges_per_spacing"])
     if "edges_per_spacing" not in top:
-        config["edges_per_spacing"] = min(max(eps * DRAFT_RESOLUTION, min(eps, DRAFT_MIN_EDGES)), DRAFT_MAX_EDGES)
+        config["edges_per_spacing"] = max(eps * DRAFT_RESOLUTION, min(eps, DRAFT_MIN_EDGES))
     ratio = float(config["edges_per_spacing"]) / eps
     k = 1.0
     batches = int(config.get("draft_iterations", DRAFT_ITERATIONS))
     if batches and "iterations" not in keep:
         k = max(1.0, int(config["params"]["iterations"]) / batches)
-    relax = ratio ** DRAFT_RELAX_RES * k ** DRAFT_RELAX_BATCH
-    eta_f = k * ratio ** DRAFT_ETA_RES
+    relax = ratio ** DRAFT_RELAX_RES * k
+    eta_f = k * ratio
 
-    def schedule(p: dict, keep_: set, base: bool) -> None:
+    def schedule(p: dict, keep_: set) -> None:
         if "iterations" in p and "iterations" not in keep_:
             p["iterations"] = max(1, math.ceil(int(p["iterations"]) / k))
         if "cracks_per_iteration" in p and "cracks_per_iteration" not in keep_:
@@ -383,14 +380,13 @@ def _draft(config: dict, params: Mapping[str, Any], top: Mapping[str, Any]) -> d
             p["cracks_fraction"] = min(max(eta - p["cracks_per_iteration"], 0.0), 0.999999)
         if "shrinkage_rate" in p and "shrinkage_rate" not in keep_:
             p["shrinkage_rate"] = float(p["shrinkage_rate"]) * k
-        if base or "relax_steps" in p or "relax_rate" in p:
-            _draft_relax(p, relax, keep_)
+        _draft_relax(p, relax, keep_)  # (every table has R and Δt: defaults are filled in)
 
-    def over(base: Mapping[str, Any], own: Mapping[str, Any], whole: bool) -> dict:
+    def over(base: Mapping[str, Any], own: Mapping[str, Any]) -> dict:
         """A stage's or set's own parameters drafted over the preset's: the keys it states (η
         with its fraction, relaxation as a pair)."""
         full = {**base, **own}
-        schedule(full, keep, whole)
+        schedule(full, keep)
         keys = set(own)
         if "cracks_per_iteration" in own:
             keys.add("cracks_fraction")
@@ -403,14 +399,14 @@ def _draft(config: dict, params: Mapping[str, Any], top: Mapping[str, Any]) -> d
             if "after" in st:
                 st["after"] = max(1, round(int(st["after"]) / k))
             if isinstance(st.get("params"), Mapping):
-                st["params"] = over(base, st["params"], False)
+                st["params"] = over(base, st["params"])
 
     base = dict(config["params"])
-    schedule(config["params"], keep, True)
+    schedule(config["params"], keep)
     stages(config.get("stages"))
     for s in config.get("sets") or []:
         if isinstance(s.get("params"), Mapping):
-            s["params"] = over(base, s["params"], False)
+            s["params"] = over(base, s["params"])
         stages(s.get("stages"))
     return config
 
