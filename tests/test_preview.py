@@ -156,3 +156,17 @@ def test_previews_reuse_the_set_up_of_the_same_mesh_and_only_of_it():
     kept = next(iter(driver._SURFACES._kept.values()))
     assert isinstance(kept, surface.InputSurface) and not np.shares_memory(kept.V, V)
 
+
+
+def test_a_memo_keeps_small_values_read_only_and_not_large_ones():
+    """A kept value is shared, so its arrays are read-only; one over max_bytes of arrays is handed
+    back but not kept (a long-lived process would hold it for good)."""
+    import numpy as np
+
+    from crackle.base.memo import Memo
+
+    memo = Memo(2, max_bytes=1000)
+    small = memo.get("small", lambda: (np.zeros(10), 1.5))
+    assert not small[0].flags.writeable and memo.get("small", lambda: None) is small
+    big = memo.get("big", lambda: np.zeros(1000))
+    assert big.flags.writeable and memo.get("big", lambda: "made again") == "made again"

@@ -84,14 +84,6 @@ _BUILTINS = Memo(4)
 _REMESHED = Memo(2)
 
 
-def _frozen(mesh: meshes.Mesh) -> meshes.Mesh:
-    """``mesh`` with read-only arrays (it is shared between runs)."""
-    for a in (mesh.vertices, mesh.faces, mesh.corner_uv):
-        if a is not None:
-            a.setflags(write=False)
-    return mesh
-
-
 def sizing(mesh: meshes.Mesh, config: Mapping[str, Any], preview: bool = False, keep_mesh: bool = False) -> Sizing:
     """The sizing of ``config`` on ``mesh`` (see the module doc). ``preview``: never carry;
     ``keep_mesh``: carry onto any mesh finer than the simulation's, so the result is always
@@ -140,13 +132,13 @@ def simulation_mesh(mesh: meshes.Mesh, sz: Sizing) -> meshes.Mesh:
     q = sz.mesh_edge / sz.edge
     spec = _builtin_with_triangles(mesh.source, round(len(mesh.faces) * q * q))
     if spec is not None:
-        return _BUILTINS.get(spec, lambda: _frozen(meshes.from_spec(spec)))
+        return _BUILTINS.get(spec, lambda: meshes.from_spec(spec))
 
     def remeshed() -> meshes.Mesh:
         V, F, uv, note = remesh(mesh.vertices, mesh.faces, sz.edge, mesh.corner_uv)
-        return _frozen(meshes.Mesh(vertices=V, faces=F, source=mesh.source, corner_uv=uv,
-                                   notes=mesh.notes + (f"simulated on the surface remeshed at edge {sz.edge:.4g} "
-                                                       f"({len(F)} triangles, {note})",)))
+        return meshes.Mesh(vertices=V, faces=F, source=mesh.source, corner_uv=uv,
+                           notes=mesh.notes + (f"simulated on the surface remeshed at edge {sz.edge:.4g} "
+                                               f"({len(F)} triangles, {note})",))
 
     return _REMESHED.get(digest(mesh.vertices, mesh.faces, mesh.corner_uv, sz.edge, mesh.source, mesh.notes), remeshed)
 
